@@ -1,0 +1,1 @@
+"""Demonstrations: the file format, the simulated human teacher and the automatic segmentation."""

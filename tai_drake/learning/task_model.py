@@ -1,0 +1,131 @@
+"""The learned task T = <O, A, Psi>: the intention likelihood and the action library, saved as one JSON file.
+
+``extras`` is a hook for the action motion models (learned elsewhere): JSON-able dicts stored verbatim under their
+key, so they travel with the task model without this module knowing their structure.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from tai_drake.learning.intention import DEFAULT_ENTROPY_SAMPLES, BandwidthRule, IntentionModel
+from tai_drake.learning.templates import (
+    DEFAULT_N_GOAL_SAMPLES,
+    NOOP,
+    ActionExampleLike,
+    ActionLibrary,
+    Goal,
+    GoalClustering,
+    Template,
+)
+from tai_drake.state import State
+
+FORMAT = "tai_drake.task_model"
+FORMAT_VERSION = 1
+
+
+class TaskModel:
+    """Psi plus the action library, fitted from the demonstrations' final states and their segmented actions."""
+
+    def __init__(self, bandwidth_rule: BandwidthRule = BandwidthRule(),
+                 n_entropy_samples: int = DEFAULT_ENTROPY_SAMPLES, clustering: GoalClustering = GoalClustering()):
+        self.bandwidth_rule = bandwidth_rule
+        self.n_entropy_samples = int(n_entropy_samples)
+        self.clustering = clustering
+        self.extras: dict[str, dict] = {}
+
+    def fit(
+        self,
+        final_states: Sequence[State],
+        action_examples: Sequence[ActionExampleLike],
+        initial_states: Sequence[State] | None = None,
+        *,
+        rng: np.random.Generator,
+    ) -> TaskModel:
+        """Objects of the action examples count as moved (plus any seen moving from ``initial_states``)."""
+        self.library = ActionLibrary.fit(action_examples, self.bandwidth_rule, self.clustering)
+        self.intention = IntentionModel(self.bandwidth_rule, self.n_entropy_samples).fit(
+            final_states, initial_states, moved=self.library.manipulated or None, rng=rng)
+        self._reference = float(np.median(self.intention.score_many(final_states)))
+        return self
+
+    # -- planner-facing API
+
+    @property
+    def actions(self) -> tuple[str, ...]:
+        """Manipulated objects (one action each, named after the object), then :data:`NOOP`."""
+        return self.library.actions
+
+    @property
+    def noop(self) -> str:
+        return NOOP
+
+    def templates(self, action: str) -> tuple[Template, ...]:
+        return self.library.templates(action)
+
+    def sample_goals(self, state: State, action: str, template: Template | str,
+                     n_samples: int = DEFAULT_N_GOAL_SAMPLES, *, rng: np.random.Generator) -> list[Goal]:
+        return self.library.sample_goals(state, action, template, n_samples, rng=rng)
+
+    def score(self, state: State) -> float:
+        return self.intention.score(state)
+
+    def score_many(self, states: Sequence[State]) -> np.ndarray:
+        return self.intention.score_many(states)
+
+    def reference_score(self) -> float:
+        """Median Psi of the demonstrations' own final states: a plan scoring about this much is as complete as
+        a demonstration; far below it is partial (the threshold is the planner's choice)."""
+        return self._reference
+
+    # -- persistence
+
+    def to_dict(self) -> dict:
+        return {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "intention": self.intention.to_dict(),
+            "library": self.library.to_dict(),
+            "reference_score": self._reference,
+            "n_entropy_samples": self.n_entropy_samples,
+            "extras": self.extras,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> TaskModel:
+        if d.get("format") != FORMAT or d.get("version") != FORMAT_VERSION:
+            raise ValueError(f"not a {FORMAT} v{FORMAT_VERSION} document: {d.get('format')!r} v{d.get('version')!r}")
+        intention = IntentionModel.from_dict(d["intention"])
+        library = ActionLibrary.from_dict(d["library"])
+        m = cls(intention.bandwidth_rule, int(d["n_entropy_samples"]), library.clustering)
+        m.intention, m.library = intention, library
+        m._reference = float(d["reference_score"])
+        m.extras = {str(k): dict(v) for k, v in d["extras"].items()}
+        return m
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write JSON atomically (temp file in the same directory, then ``os.replace``)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = json.dumps(self.to_dict(), allow_nan=False)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> TaskModel:
+        return cls.from_dict(json.loads(Path(path).read_text()))

@@ -1,0 +1,205 @@
+"""The plan the search returns: steps of (action, template, goal) with their realized trajectories.
+
+A plan is saved as JSON so a run can be inspected, replayed or executed later without re-planning. Poses
+are ``xyz`` + quaternion ``wxyz``; a state is its object poses plus ``base`` (x, y, yaw) and ``torso``.
+Step payloads are opaque: a payload with ``to_dict()`` is stored as that dict and turned back by the
+``payload_loader`` given to :meth:`Plan.load`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydrake.math import RigidTransform
+
+from tai_drake.poses import from_pq, to_pq
+from tai_drake.state import BasePose, State
+
+PLAN_FORMAT = "tai_drake.plan"
+PLAN_VERSION = 1
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """Apply ``action`` (move that object) relative to ``template`` so that it ends at ``goal_pose``."""
+
+    action: str
+    template: str
+    goal_pose: RigidTransform
+    state_before: State
+    state_after: State
+    payload: Any = None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The best feasible plan found, possibly empty (no-op from the start) or partial.
+
+    ``complete`` means ``psi_final`` reached the problem's threshold; ``partial`` means the plan is
+    feasible and does something useful but falls short of complete (e.g. "open the cabinet and stop").
+    """
+
+    steps: tuple[PlanStep, ...]
+    psi_start: float
+    psi_final: float
+    total_cost: float
+    feasible: bool
+    complete: bool
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def objective(self) -> float:
+        """The paper's objective Psi(s_T) - sum_t cost(a_t)."""
+        return self.psi_final - self.total_cost
+
+    @property
+    def partial(self) -> bool:
+        improved = len(self.steps) > 0 or self.psi_final > self.psi_start
+        return self.feasible and improved and not self.complete
+
+    @property
+    def actions(self) -> tuple[tuple[str, str], ...]:
+        """``(action, template)`` per step: the plan's symbolic skeleton."""
+        return tuple((s.action, s.template) for s in self.steps)
+
+    def __len__(self) -> int:
+        return len(self.steps)
+
+    # ------------------------------------------------------------------ JSON
+
+    def to_dict(self) -> dict:
+        return {
+            "format": PLAN_FORMAT,
+            "version": PLAN_VERSION,
+            "psi_start": self.psi_start,
+            "psi_final": self.psi_final,
+            "total_cost": self.total_cost,
+            "objective": self.objective,  # derived; written for readers, ignored on load
+            "feasible": self.feasible,
+            "complete": self.complete,
+            "partial": self.partial,  # derived as well
+            "steps": [_step_to_json(s) for s in self.steps],
+            "stats": self.stats,
+        }
+
+    @staticmethod
+    def from_dict(d: dict, payload_loader: Callable[[Any], Any] | None = None) -> Plan:
+        if d.get("format") != PLAN_FORMAT:
+            raise ValueError(f"not a plan file (format={d.get('format')!r})")
+        if d.get("version") != PLAN_VERSION:
+            raise ValueError(f"unsupported plan version {d.get('version')!r}")
+        return Plan(
+            steps=tuple(_step_from_json(s, payload_loader) for s in d["steps"]),
+            psi_start=float(d["psi_start"]),
+            psi_final=float(d["psi_final"]),
+            total_cost=float(d["total_cost"]),
+            feasible=bool(d["feasible"]),
+            complete=bool(d["complete"]),
+            stats=dict(d.get("stats", {})),
+        )
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write atomically (temp file in the same directory + ``os.replace``): readers never see half a plan."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = json.dumps(self.to_dict(), indent=1, allow_nan=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @staticmethod
+    def load(path: str | os.PathLike, payload_loader: Callable[[Any], Any] | None = None) -> Plan:
+        """Read a saved plan; ``payload_loader`` maps each stored non-null payload back (default: keep it)."""
+        with open(path) as f:
+            return Plan.from_dict(json.load(f), payload_loader)
+
+
+# ---------------------------------------------------------------------- encoding helpers
+
+
+def pose_to_json(X: RigidTransform) -> dict:
+    p, q = to_pq(X)
+    return {"xyz": [float(v) for v in p], "wxyz": [float(v) for v in q]}
+
+
+def pose_from_json(d: dict) -> RigidTransform:
+    return from_pq(d["xyz"], d["wxyz"])
+
+
+def state_to_json(s: State) -> dict:
+    return {
+        "objects": {name: pose_to_json(X) for name, X in s.objects.items()},
+        "base": [float(v) for v in s.base.as_array()],
+        "torso": float(s.torso),
+    }
+
+
+def state_from_json(d: dict) -> State:
+    objects = {name: pose_from_json(p) for name, p in d["objects"].items()}
+    x, y, yaw = (float(v) for v in d["base"])
+    return State(objects, BasePose(x, y, yaw), float(d["torso"]))
+
+
+def _payload_to_json(payload: Any) -> Any:
+    if payload is None:
+        return None
+    if hasattr(payload, "to_dict"):
+        return payload.to_dict()
+    json.dumps(payload)  # raises TypeError early for payloads JSON cannot hold
+    return payload
+
+
+def _step_to_json(s: PlanStep) -> dict:
+    return {
+        "action": s.action,
+        "template": s.template,
+        "goal_pose": pose_to_json(s.goal_pose),
+        "state_before": state_to_json(s.state_before),
+        "state_after": state_to_json(s.state_after),
+        "payload": _payload_to_json(s.payload),
+    }
+
+
+def _step_from_json(d: dict, payload_loader: Callable[[Any], Any] | None) -> PlanStep:
+    payload = d.get("payload")
+    if payload is not None and payload_loader is not None:
+        payload = payload_loader(payload)
+    return PlanStep(
+        action=d["action"],
+        template=d["template"],
+        goal_pose=pose_from_json(d["goal_pose"]),
+        state_before=state_from_json(d["state_before"]),
+        state_after=state_from_json(d["state_after"]),
+        payload=payload,
+    )
+
+
+def plans_close(a: Plan, b: Plan, atol: float = 1e-9) -> bool:
+    """Equality up to float round-off (poses pass through quaternions, so bitwise equality is too strict)."""
+    return _close(a.to_dict(), b.to_dict(), atol)
+
+
+def _close(x: Any, y: Any, atol: float) -> bool:
+    if isinstance(x, dict) and isinstance(y, dict):
+        return list(x) == list(y) and all(_close(x[k], y[k], atol) for k in x)
+    if isinstance(x, list | tuple) and isinstance(y, list | tuple):
+        return len(x) == len(y) and all(_close(u, v, atol) for u, v in zip(x, y, strict=True))
+    if isinstance(x, bool) or isinstance(y, bool):
+        return x == y
+    if isinstance(x, int | float) and isinstance(y, int | float):
+        return x == y or abs(float(x) - float(y)) <= atol
+    return x == y

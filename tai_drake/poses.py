@@ -1,0 +1,141 @@
+"""Rigid-pose math shared by every layer.
+
+Poses are Drake ``RigidTransform`` objects where one pose crosses an API, and stacks of 4x4 homogeneous
+matrices (shape ``(N, 4, 4)``) where many poses are processed at once (scoring thousands of states,
+clustering goal samples). Quaternions are always ``(w, x, y, z)``, as Drake and the demonstration format use.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from scipy.spatial.transform import Rotation
+
+
+def from_xyz_rpy_deg(xyz: Sequence[float], rpy_deg: Sequence[float]) -> RigidTransform:
+    """The pose a scenario file writes as ``xyz`` (m) and ``rpy`` (degrees, Drake's roll-pitch-yaw)."""
+    return RigidTransform(RollPitchYaw(np.deg2rad(np.asarray(rpy_deg, float))), np.asarray(xyz, float))
+
+
+def to_xyz_rpy_deg(X: RigidTransform) -> tuple[np.ndarray, np.ndarray]:
+    return X.translation().copy(), np.rad2deg(RollPitchYaw(X.rotation()).vector())
+
+
+def from_pq(p: Sequence[float], q_wxyz: Sequence[float]) -> RigidTransform:
+    """Pose from a position and a (w, x, y, z) quaternion; the quaternion is normalised."""
+    q = np.asarray(q_wxyz, float)
+    q = q / np.linalg.norm(q)
+    R = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
+    return RigidTransform(RotationMatrix(R), np.asarray(p, float))
+
+
+def to_pq(X: RigidTransform) -> tuple[np.ndarray, np.ndarray]:
+    """Position and (w, x, y, z) quaternion with w >= 0."""
+    return X.translation().copy(), quat_wxyz_from_matrices(X.rotation().matrix()[None])[0]
+
+
+def planar(x: float, y: float, yaw: float, z: float = 0.0) -> RigidTransform:
+    return RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, z])
+
+
+def yaw_of(X: RigidTransform) -> float:
+    """Heading of the pose's x axis projected on the ground plane."""
+    R = X.rotation().matrix()
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def wrap_angle(a):
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+# ---------------------------------------------------------------- stacks of 4x4 matrices
+
+
+def as_matrices(poses: Sequence[RigidTransform] | RigidTransform) -> np.ndarray:
+    """``(N, 4, 4)`` homogeneous matrices of a pose or a sequence of poses."""
+    if isinstance(poses, RigidTransform):
+        return poses.GetAsMatrix4()[None]
+    if len(poses) == 0:
+        return np.zeros((0, 4, 4))
+    return np.stack([X.GetAsMatrix4() for X in poses])
+
+
+def to_rigid_transform(T: np.ndarray) -> RigidTransform:
+    """One 4x4 matrix to a RigidTransform; the rotation block is re-orthonormalised."""
+    R = Rotation.from_matrix(T[:3, :3]).as_matrix()
+    return RigidTransform(RotationMatrix(R), T[:3, 3].copy())
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    """Inverse of a stack of rigid transforms without a general matrix inverse."""
+    T = np.asarray(T, float)
+    R = T[..., :3, :3]
+    p = T[..., :3, 3]
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(R, -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, p)
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def relative(T_WA: np.ndarray, T_WB: np.ndarray) -> np.ndarray:
+    """Pose of B in A's frame, ``X_AB = X_WA^-1 X_WB``, broadcast over leading dimensions."""
+    return invert(T_WA) @ np.asarray(T_WB, float)
+
+
+def rotation_angle(R: np.ndarray) -> np.ndarray:
+    """Geodesic angle (rad) of rotation matrices ``(..., 3, 3)``."""
+    tr = np.trace(R, axis1=-2, axis2=-1)
+    return np.arccos(np.clip((tr - 1.0) * 0.5, -1.0, 1.0))
+
+
+def rotation_distance(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """Geodesic angle between two stacks of rotations."""
+    return rotation_angle(np.swapaxes(R_a, -1, -2) @ R_b)
+
+
+def translation_distance(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(np.asarray(T_a)[..., :3, 3] - np.asarray(T_b)[..., :3, 3], axis=-1)
+
+
+def quat_wxyz_from_matrices(R: np.ndarray) -> np.ndarray:
+    """``(N, 4)`` unit quaternions (w, x, y, z), sign chosen so that w >= 0."""
+    q = Rotation.from_matrix(np.asarray(R).reshape(-1, 3, 3)).as_quat()  # x, y, z, w
+    q = q[:, [3, 0, 1, 2]]
+    q[q[:, 0] < 0] *= -1.0
+    return q
+
+
+def matrices_from_pq(p: np.ndarray, q_wxyz: np.ndarray) -> np.ndarray:
+    """``(N, 4, 4)`` from ``(N, 3)`` positions and ``(N, 4)`` (w, x, y, z) quaternions (normalised here)."""
+    p = np.asarray(p, float).reshape(-1, 3)
+    q = np.asarray(q_wxyz, float).reshape(-1, 4)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    T = np.tile(np.eye(4), (len(p), 1, 1))
+    T[:, :3, :3] = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+    T[:, :3, 3] = p
+    return T
+
+
+def mean_pose(T: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Weighted mean of poses: arithmetic mean of positions, chordal L2 mean of rotations.
+
+    The rotation mean is scipy's ``Rotation.mean`` (the rotation closest in Frobenius norm to the
+    weighted sum of the matrices), the proper average on SO(3) for clusters of nearby rotations.
+    """
+    T = np.asarray(T, float).reshape(-1, 4, 4)
+    w = np.ones(len(T)) if weights is None else np.asarray(weights, float)
+    out = np.eye(4)
+    out[:3, 3] = np.average(T[:, :3, 3], axis=0, weights=w)
+    out[:3, :3] = Rotation.from_matrix(T[:, :3, :3]).mean(weights=w).as_matrix()
+    return out
+
+
+def slerp_matrices(R_a: np.ndarray, R_b: np.ndarray, s: float) -> np.ndarray:
+    """Rotation ``s`` of the way from ``R_a`` to ``R_b`` along the geodesic."""
+    d = Rotation.from_matrix(R_a.T @ R_b).as_rotvec()
+    return R_a @ Rotation.from_rotvec(s * d).as_matrix()

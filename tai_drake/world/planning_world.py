@@ -1,0 +1,277 @@
+"""The planning world: one Drake diagram per scenario, reused for every query.
+
+Every movable task object is a free body whose pose comes from a ``State``; the PR2's base (x, y, theta)
+and torso come from the state too, its arms from a joint vector. The diagram and its contexts are built once;
+a query only writes positions into the context and asks SceneGraph, so thousands of checks stay cheap.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Role, SceneGraph
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+
+from tai_drake.scenario import Scenario
+from tai_drake.state import BasePose, State
+from tai_drake.world import pr2
+from tai_drake.world.assembly import ScenarioModels, add_scenario_models
+
+ROBOT = "robot"
+OBJECT = "object"
+SCENE = "scene"
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A penetrating pair of geometries, named by owner (an object name, ``pr2/<link>`` or ``scene/<model>``)."""
+
+    a: str
+    b: str
+    depth: float
+    kind_a: str
+    kind_b: str
+
+
+@dataclass
+class QueryCounts:
+    """How many queries of each kind were asked (the planner reports them)."""
+
+    collision: int = 0
+    distance: int = 0
+    ik: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return {"collision": self.collision, "distance": self.distance, "ik": self.ik}
+
+
+class PlanningWorld:
+    """A kinematic Drake world of a scenario: the PR2, the scenery and the task objects as free bodies."""
+
+    def __init__(self, scenario: Scenario, *, arm: str | None = None):
+        self.scenario = scenario
+        self.arm = arm or scenario.planner.arm
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+        self.models: ScenarioModels = add_scenario_models(plant, scenario, hinged=False)
+        plant.Finalize()
+        self.plant: MultibodyPlant = plant
+        self.scene_graph: SceneGraph = scene_graph
+        self.diagram = builder.Build()
+        self.context = self.diagram.CreateDefaultContext()
+        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
+        self.sg_context = scene_graph.GetMyMutableContextFromRoot(self.context)
+        self.counts = QueryCounts()
+        self.robot = self.models.robot
+        self.object_names = scenario.object_names
+        self.movable = scenario.movable_objects
+        self._index_robot()
+        self._index_geometry()
+        self.q_nominal = pr2.named_positions(plant, "ready", side_active=self.arm)[self._robot_slice_all]
+        self.set_robot_positions(self.q_nominal)
+        self.set_state(scenario.initial())
+
+    # ------------------------------------------------------------------------------ indexing
+
+    def _index_robot(self) -> None:
+        plant = self.plant
+        start = plant.GetJointByName(pr2.BASE_JOINTS[0], self.robot).position_start()
+        n = plant.num_positions(self.robot)
+        self._robot_slice_all = np.arange(n)  # robot-instance position vector indexing
+        self._robot_offset = start
+
+        def idx(name: str) -> int:
+            return plant.GetJointByName(name, self.robot).position_start() - start
+
+        self.base_indices = np.array([idx(j) for j in pr2.BASE_JOINTS])
+        self.torso_index = idx(pr2.TORSO_JOINT)
+        self.arm_indices = {s: np.array([idx(j) for j in pr2.arm_joints(s)]) for s in ("r", "l")}
+        self.gripper_indices = {s: np.array([idx(j) for j in pr2.gripper_joints(s)]) for s in ("r", "l")}
+        self.q_lower = plant.GetPositionLowerLimits()[start:start + n]
+        self.q_upper = plant.GetPositionUpperLimits()[start:start + n]
+        self.tool_frames = {s: plant.GetFrameByName(pr2.tool_frame(s), self.robot) for s in ("r", "l")}
+        self.gripper_bodies = {
+            s: [b for b in plant.GetBodiesWeldedTo(plant.GetBodyByName(f"{s}_gripper_palm_link", self.robot))]
+            + [plant.get_joint(plant.GetJointByName(j, self.robot).index()).child_body()
+               for j in pr2.gripper_joints(s)]
+            for s in ("r", "l")
+        }
+
+    def _index_geometry(self) -> None:
+        inspector = self.scene_graph.model_inspector()
+        plant = self.plant
+        object_of_instance = {inst: name for name, inst in self.models.object_instances.items()}
+        self._owner: dict = {}
+        self._kind: dict = {}
+        self._geoms_of_object: dict[str, list] = {n: [] for n in self.object_names}
+        self._robot_geoms: list = []
+        for gid in inspector.GetAllGeometryIds(Role.kProximity):
+            body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+            inst = body.model_instance()
+            if inst == self.robot:
+                self._owner[gid], self._kind[gid] = f"pr2/{body.name()}", ROBOT
+                self._robot_geoms.append(gid)
+            elif inst in object_of_instance:
+                name = object_of_instance[inst]
+                self._owner[gid], self._kind[gid] = name, OBJECT
+                self._geoms_of_object[name].append(gid)
+            else:
+                self._owner[gid], self._kind[gid] = f"scene/{plant.GetModelInstanceName(inst)}", SCENE
+        self._gripper_geoms = {
+            s: GeometrySet(
+                [g for b in self.gripper_bodies[s] for g in plant.GetCollisionGeometriesForBody(b)])
+            for s in ("r", "l")
+        }
+
+    def geometry_owner(self, gid) -> str:
+        return self._owner[gid]
+
+    # ------------------------------------------------------------------------------ state in/out
+
+    def set_state(self, state: State, *, robot_base: bool = True) -> None:
+        """Write object poses (movable objects) and the base/torso of ``state`` into the context."""
+        for name in self.movable:
+            self.plant.SetFreeBodyPose(self.plant_context, self.models.object_bodies[name], state.pose(name))
+        if robot_base:
+            q = self.robot_positions()
+            q[self.base_indices] = state.base.as_array()
+            q[self.torso_index] = state.torso
+            self.set_robot_positions(q)
+
+    def set_object_pose(self, name: str, X_WO: RigidTransform) -> None:
+        self.plant.SetFreeBodyPose(self.plant_context, self.models.object_bodies[name], X_WO)
+
+    def object_pose(self, name: str) -> RigidTransform:
+        return self.plant.EvalBodyPoseInWorld(self.plant_context, self.models.object_bodies[name])
+
+    def current_state(self) -> State:
+        q = self.robot_positions()
+        objects = {n: self.object_pose(n) for n in self.object_names}
+        return State(objects, BasePose.from_array(q[self.base_indices]), float(q[self.torso_index]))
+
+    def robot_positions(self) -> np.ndarray:
+        return self.plant.GetPositions(self.plant_context, self.robot).copy()
+
+    def set_robot_positions(self, q: np.ndarray) -> None:
+        self.plant.SetPositions(self.plant_context, self.robot, np.asarray(q, float))
+
+    def robot_q(self, base: BasePose, torso: float, arm_q: np.ndarray | None = None,
+                side: str | None = None, template: np.ndarray | None = None) -> np.ndarray:
+        """A robot position vector from base, torso and (optionally) one arm's joints."""
+        q = (self.q_nominal if template is None else template).copy()
+        q[self.base_indices] = base.as_array()
+        q[self.torso_index] = torso
+        if arm_q is not None:
+            q[self.arm_indices[side or self.arm]] = arm_q
+        return q
+
+    def tool_pose(self, side: str | None = None, q: np.ndarray | None = None) -> RigidTransform:
+        if q is not None:
+            self.set_robot_positions(q)
+        frame = self.tool_frames[side or self.arm]
+        return frame.CalcPoseInWorld(self.plant_context)
+
+    # ------------------------------------------------------------------------------ collisions
+
+    def _query(self):
+        return self.scene_graph.get_query_output_port().Eval(self.sg_context)
+
+    def has_collisions(self) -> bool:
+        """Any penetration at all (robot, objects, scenery)."""
+        self.counts.collision += 1
+        return self._query().HasCollisions()
+
+    def contacts(self, *, object_tolerance: float = 1e-3) -> list[Contact]:
+        """Penetrating pairs. Object-object and object-scenery touches shallower than ``object_tolerance``
+        are resting contact, not collisions; anything touching the robot counts at any depth."""
+        self.counts.collision += 1
+        out: list[Contact] = []
+        for pair in self._query().ComputePointPairPenetration():
+            ka, kb = self._kind[pair.id_A], self._kind[pair.id_B]
+            if ROBOT not in (ka, kb) and pair.depth < object_tolerance:
+                continue
+            out.append(Contact(self._owner[pair.id_A], self._owner[pair.id_B], float(pair.depth), ka, kb))
+        return out
+
+    def robot_contacts(self, *, ignore_objects: Sequence[str] = ()) -> list[Contact]:
+        ignore = set(ignore_objects)
+        return [c for c in self.contacts()
+                if ROBOT in (c.kind_a, c.kind_b)
+                and not ({c.a, c.b} & ignore)]
+
+    def object_contacts(self, names: Sequence[str] | None = None, *, tolerance: float = 1e-3) -> list[Contact]:
+        """Collisions of the given objects (default all) with anything but the robot."""
+        wanted = set(self.object_names if names is None else names)
+        return [c for c in self.contacts(object_tolerance=tolerance)
+                if ROBOT not in (c.kind_a, c.kind_b) and ({c.a, c.b} & wanted)]
+
+    def robot_min_distance(self, max_distance: float = 0.1) -> float:
+        """Smallest signed distance between the robot and anything else (or itself), capped at max_distance."""
+        self.counts.distance += 1
+        best = max_distance
+        for d in self._query().ComputeSignedDistancePairwiseClosestPoints(max_distance):
+            if ROBOT in (self._kind[d.id_A], self._kind[d.id_B]):
+                best = min(best, d.distance)
+        return best
+
+    def is_supported(self, name: str, *, gap: float = 0.015) -> bool:
+        """Rests on something: another body (not the robot) within ``gap`` at or below its centre."""
+        self.counts.distance += 1
+        z_centre = self._centre_height(name)
+        mine = set(self._geoms_of_object[name])
+        for d in self._query().ComputeSignedDistancePairwiseClosestPoints(gap):
+            if (d.id_A in mine) == (d.id_B in mine):
+                continue
+            other, p_other = (d.id_B, d.p_BCb) if d.id_A in mine else (d.id_A, d.p_ACa)
+            if self._kind[other] == ROBOT:
+                continue
+            X_WF = self._query().GetPoseInWorld(other)
+            if (X_WF @ p_other)[2] <= z_centre + 1e-6:
+                return True
+        return False
+
+    def _centre_height(self, name: str) -> float:
+        body = self.models.object_bodies[name]
+        X_WB = self.plant.EvalBodyPoseInWorld(self.plant_context, body)
+        return float((X_WB @ body.default_com())[2])
+
+    @contextmanager
+    def carrying(self, name: str, side: str | None = None) -> Iterator[None]:
+        """While the gripper holds ``name``: the gripper-object contact is the grasp, not a collision."""
+        manager = self.scene_graph.collision_filter_manager(self.sg_context)
+        decl = CollisionFilterDeclaration().ExcludeBetween(
+            self._gripper_geoms[side or self.arm], GeometrySet(self._geoms_of_object[name]))
+        handle = manager.ApplyTransient(decl)
+        try:
+            yield
+        finally:
+            manager.RemoveDeclaration(handle)
+
+    # ------------------------------------------------------------------------------ summaries
+
+    def object_geometry_extent(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounds (min, max) of an object's collision geometry in its body frame."""
+        from tai_drake.world.shapes import geometry_bounds_in_body
+
+        return geometry_bounds_in_body(self, name)
+
+    def summary(self) -> str:
+        plant = self.plant
+        lines = [
+            f"scenario {self.scenario.name!r}: {plant.num_bodies()} bodies, {plant.num_positions()} positions "
+            f"({plant.num_positions(self.robot)} robot), {len(self._owner)} collision geometries",
+            f"task objects: {', '.join(self.object_names)} (movable: {', '.join(self.movable)})",
+        ]
+        state = self.current_state()
+        for n in self.object_names:
+            p = state.pose(n).translation()
+            lines.append(f"  {n:14s} at ({p[0]:+.3f}, {p[1]:+.3f}, {p[2]:+.3f})"
+                         + ("  fixed" if n not in self.movable else ""))
+        b = state.base
+        lines.append(f"robot base at ({b.x:+.3f}, {b.y:+.3f}, yaw {np.degrees(b.yaw):+.1f} deg), torso {state.torso:.3f} m")
+        return "\n".join(lines)

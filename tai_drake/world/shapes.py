@@ -1,0 +1,63 @@
+"""The primitive collision shapes of a task object, in its body frame.
+
+Grasp generation and support checks need an object's geometry, not just its pose; Drake's SceneGraph
+inspector has it, so we read it from there instead of duplicating sizes in code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Box, Capsule, Cylinder, Sphere
+from pydrake.math import RigidTransform
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """A box (``size`` = full extents), cylinder/capsule (``size`` = radius, radius, length) or sphere."""
+
+    kind: str
+    size: np.ndarray
+    X_BG: RigidTransform
+
+    def corners(self) -> np.ndarray:
+        """Corners of the shape's bounding box in the body frame, ``(8, 3)``."""
+        h = 0.5 * self.size if self.kind == "box" else np.array(
+            [self.size[0], self.size[1], 0.5 * self.size[2]] if self.kind != "sphere" else self.size)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+        local = signs * h
+        return (self.X_BG.rotation().matrix() @ local.T).T + self.X_BG.translation()
+
+
+def _primitive(shape, X_BG: RigidTransform) -> Primitive | None:
+    if isinstance(shape, Box):
+        return Primitive("box", np.array([shape.width(), shape.depth(), shape.height()]), X_BG)
+    if isinstance(shape, Cylinder):
+        r = shape.radius()
+        return Primitive("cylinder", np.array([r, r, shape.length()]), X_BG)
+    if isinstance(shape, Capsule):
+        r = shape.radius()
+        return Primitive("capsule", np.array([r, r, shape.length() + 2 * r]), X_BG)
+    if isinstance(shape, Sphere):
+        r = shape.radius()
+        return Primitive("sphere", np.array([r, r, r]), X_BG)
+    return None
+
+
+def object_primitives(world, name: str) -> list[Primitive]:
+    """Collision primitives of a task object of a ``PlanningWorld``, posed in the object's body frame."""
+    plant = world.plant
+    inspector = world.scene_graph.model_inspector()
+    body = world.models.object_bodies[name]
+    out: list[Primitive] = []
+    for gid in plant.GetCollisionGeometriesForBody(body):
+        prim = _primitive(inspector.GetShape(gid), inspector.GetPoseInFrame(gid))
+        if prim is not None:
+            out.append(prim)
+    return out
+
+
+def geometry_bounds_in_body(world, name: str) -> tuple[np.ndarray, np.ndarray]:
+    corners = np.vstack([p.corners() for p in object_primitives(world, name)])
+    return corners.min(axis=0), corners.max(axis=0)

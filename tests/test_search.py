@@ -1,0 +1,462 @@
+"""The anytime tree search on a kinematics-free point world (no Drake plant, no learned model).
+
+Objects are points (poses that only translate), Psi is a hand-written intention ("A near target 1, B on top
+of A"), goals are a few fixed clustered offsets relative to a template object, and feasibility is a fake
+oracle. Optima are checked against brute-force enumeration of the same discrete options.
+"""
+
+from __future__ import annotations
+
+import ast
+import itertools
+import math
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.math import RigidTransform
+
+from tai_drake.planning.plan import Plan, PlanStep, plans_close
+from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization, TaskProblem
+from tai_drake.planning.search import NodeKind, SearchConfig, TreeSearch, solve
+from tai_drake.state import BasePose, State
+
+COST = 0.01
+SIGMA = 0.1
+ON_TOP = np.array([0.0, 0.0, 0.1])
+
+
+def near(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.exp(-np.sum((a - b) ** 2) / (2 * SIGMA**2)))
+
+
+def positions(state: State) -> dict[str, np.ndarray]:
+    return {n: X.translation() for n, X in state.objects.items()}
+
+
+Offsets = dict[tuple[str, str], list[tuple[tuple[float, float, float], float]]]
+GoalOracle = Callable[[str, str, dict], "str | None"]
+StepOracle = Callable[[PlanStep], "str | None"]
+
+
+@dataclass(frozen=True)
+class FakeTrajectory:
+    """Stands in for a joint trajectory: a payload with to_dict()/from_dict()."""
+
+    action: str
+    template: str
+    knots: tuple[float, ...]
+
+    def to_dict(self) -> dict:
+        return {"action": self.action, "template": self.template, "knots": list(self.knots)}
+
+    @staticmethod
+    def from_dict(d: dict) -> FakeTrajectory:
+        return FakeTrajectory(d["action"], d["template"], tuple(d["knots"]))
+
+
+@dataclass
+class PointWorld:
+    """A TaskProblem whose objects are points; records every oracle call to check laziness and caching."""
+
+    start: dict[str, tuple[float, float, float]]
+    movable: tuple[str, ...]
+    template_map: dict[str, tuple[str, ...]]
+    offsets: Offsets
+    psi: Callable[[dict[str, np.ndarray]], float]
+    goal_oracle: GoalOracle | None = None
+    step_oracle: StepOracle | None = None
+    jitter: float = 0.0
+    action_cost: float = COST
+    noop: str = "noop"
+    complete_threshold: float = 0.95
+    check_calls: Counter = field(default_factory=Counter)
+    realize_calls: Counter = field(default_factory=Counter)
+    _keep: list = field(default_factory=list)  # keeps id()-keyed objects alive
+
+    def __post_init__(self):
+        objects = {n: RigidTransform(np.asarray(p, float)) for n, p in self.start.items()}
+        self.initial_state = State(objects, BasePose(0.5, -0.2, 0.3), 0.1)
+
+    def actions(self, state):
+        return self.movable
+
+    def templates(self, action):
+        return self.template_map[action]
+
+    def sample_goals(self, state, action, template, rng):
+        P = positions(state)
+        out = []
+        for offset, prob in self.offsets[(action, template)]:
+            p = P[template] + np.asarray(offset)
+            if self.jitter:
+                p = p + rng.normal(0.0, self.jitter, 3)
+            X = RigidTransform(p)
+            out.append(GoalOption(state.with_object(action, X), prob, X))
+        return out
+
+    def score(self, state):
+        return self.psi(positions(state))
+
+    def check_goal(self, parent_state, action, template, child_state):
+        self.check_calls[id(child_state)] += 1
+        self._keep.append(child_state)
+        reason = self.goal_oracle(action, template, positions(child_state)) if self.goal_oracle else None
+        return FeasibilityVerdict(reason is None, reason or "", {"ik_calls": 2})
+
+    def realize_step(self, context, step):
+        self.realize_calls[(id(step.state_after), id(context))] += 1
+        self._keep.append((step.state_after, context))
+        reason = self.step_oracle(step) if self.step_oracle else None
+        if reason is not None:
+            return StepRealization(False, reason)
+        traj = FakeTrajectory(step.action, step.template, tuple(step.goal_pose.translation()))
+        return StepRealization(True, "", traj, end_context=("ended", step.action, step.template))
+
+
+def brute_force(world: PointWorld, depth: int) -> tuple[float, float, tuple]:
+    """(objective, psi, steps) of the best sequence of at most ``depth`` feasible moves (oracles applied)."""
+    rng = np.random.default_rng(0)  # unused: jitter is 0 in the worlds enumerated here
+    best = (world.score(world.initial_state), world.score(world.initial_state), ())
+
+    def rec(state: State, steps: tuple, d: int):
+        nonlocal best
+        if d == depth:
+            return
+        for a in world.actions(state):
+            for t in world.templates(a):
+                for opt in world.sample_goals(state, a, t, rng):
+                    P = positions(opt.state)
+                    if world.goal_oracle and world.goal_oracle(a, t, P):
+                        continue
+                    step = PlanStep(a, t, opt.goal_pose, state, opt.state)
+                    if world.step_oracle and world.step_oracle(step):
+                        continue
+                    psi = world.score(opt.state)
+                    obj = psi - world.action_cost * (len(steps) + 1)
+                    if obj > best[0] + 1e-12:
+                        best = (obj, psi, (*steps, (a, t)))
+                    rec(opt.state, (*steps, (a, t)), d + 1)
+
+    rec(world.initial_state, (), 0)
+    return best
+
+
+# ---------------------------------------------------------------------- worlds
+
+
+def stack_world(**kw) -> PointWorld:
+    """Put A on target T1, then B on top of A; the two terms weigh 1/2 each (optimum Psi = 1)."""
+    base = dict(
+        start={"A": (1.0, 1.0, 0.0), "B": (2.0, -1.0, 0.0), "T1": (0.0, 0.0, 0.0), "T2": (0.0, 1.5, 0.0)},
+        movable=("A", "B"),
+        template_map={"A": ("T1", "T2", "A"), "B": ("A", "T1", "B")},
+        offsets={
+            ("A", "T1"): [((0.0, 0.0, 0.0), 0.6), ((0.25, 0.0, 0.0), 0.4)],
+            ("A", "T2"): [((0.0, 0.0, 0.0), 0.5), ((0.0, 0.3, 0.0), 0.5)],
+            ("A", "A"): [((0.2, 0.0, 0.0), 1.0)],
+            ("B", "A"): [((0.0, 0.0, 0.1), 0.7), ((0.15, 0.0, 0.0), 0.3)],
+            ("B", "T1"): [((0.0, 0.2, 0.0), 1.0)],
+            ("B", "B"): [((0.0, 0.2, 0.0), 1.0)],
+        },
+        psi=lambda P: 0.5 * near(P["A"], P["T1"]) + 0.5 * near(P["B"], P["A"] + ON_TOP),
+    )
+    return PointWorld(**(base | kw))
+
+
+def reach_world(**kw) -> PointWorld:
+    """Only A near T1 matters; two self-shifts of -0.5 reach T1 exactly too (a costlier detour); B is useless."""
+    base = dict(
+        start={"A": (1.0, 0.0, 0.0), "B": (0.0, 2.0, 0.0), "T1": (0.0, 0.0, 0.0)},
+        movable=("A", "B"),
+        template_map={"A": ("T1", "A"), "B": ("T1", "B")},
+        offsets={
+            ("A", "T1"): [((0.0, 0.0, 0.0), 1.0)],
+            ("A", "A"): [((-0.5, 0.0, 0.0), 0.5), ((0.0, 0.3, 0.0), 0.5)],
+            ("B", "T1"): [((0.5, 0.5, 0.0), 1.0)],
+            ("B", "B"): [((0.0, -0.4, 0.0), 1.0)],
+        },
+        psi=lambda P: near(P["A"], P["T1"]),
+    )
+    return PointWorld(**(base | kw))
+
+
+def two_targets_world(**kw) -> PointWorld:
+    """A at T1 is worth 1, A at T2 is worth 0.9."""
+    base = dict(
+        start={"A": (1.0, 1.0, 0.0), "T1": (0.0, 0.0, 0.0), "T2": (2.0, 0.0, 0.0)},
+        movable=("A",),
+        template_map={"A": ("T1", "T2", "A")},
+        offsets={
+            ("A", "T1"): [((0.0, 0.0, 0.0), 0.8), ((0.0, 0.3, 0.0), 0.2)],
+            ("A", "T2"): [((0.0, 0.0, 0.0), 0.8), ((0.0, 0.3, 0.0), 0.2)],
+            ("A", "A"): [((0.0, 0.5, 0.0), 1.0)],
+        },
+        psi=lambda P: max(near(P["A"], P["T1"]), 0.9 * near(P["A"], P["T2"])),
+    )
+    return PointWorld(**(base | kw))
+
+
+def run(world: PointWorld, seed: int = 0, iterations: int = 400, max_depth: int = 3):
+    return solve(
+        world,
+        iterations=iterations,
+        rng=np.random.default_rng(seed),
+        config=SearchConfig(max_depth=max_depth),
+    )
+
+
+# ---------------------------------------------------------------------- tests
+
+
+def test_point_world_satisfies_the_protocol():
+    assert isinstance(stack_world(), TaskProblem)
+
+
+def test_finds_the_intention_optimum_and_stops_through_the_noop():
+    world = stack_world()
+    obj, psi, steps = brute_force(world, depth=3)
+    assert steps == (("A", "T1"), ("B", "A")) and psi == pytest.approx(1.0)
+
+    result = run(world)
+    plan = result.plan
+    assert plan.psi_final == pytest.approx(psi, abs=1e-6)
+    assert plan.objective == pytest.approx(obj, abs=1e-6)
+    assert plan.actions == steps  # exactly the two needed moves: the no-op stops it
+    assert plan.feasible and plan.complete and not plan.partial
+    assert plan.total_cost == pytest.approx(2 * COST)
+    assert result.tree.root.value == pytest.approx(obj, abs=1e-9)
+    # the steps chain: each starts where the previous ended, and payloads came from realize_step
+    assert plan.steps[0].state_before is world.initial_state
+    assert plan.steps[1].state_before is plan.steps[0].state_after
+    assert all(isinstance(s.payload, FakeTrajectory) for s in plan.steps)
+    np.testing.assert_allclose(plan.steps[1].goal_pose.translation(), ON_TOP)
+    # the greedy descent stopped where the no-op is the best child (or at a leaf: stopping is its value)
+    (last,) = [n for n in result.tree.nodes(NodeKind.ACTION) if n.state is plan.steps[-1].state_after]
+    assert result.tree.path(last)[0].state is plan.steps[0].state_after
+    if last.children:
+        assert max(last.children, key=lambda c: c.value).kind is NodeKind.NOOP
+    best = result.tree.best_branches(3)
+    assert best[0].steps == steps and best[0].objective == pytest.approx(obj)
+
+
+def test_prefers_the_shorter_plan_and_never_adds_useless_moves():
+    world = reach_world()
+    result = run(world, iterations=300)
+    plan = result.plan
+    assert plan.actions == (("A", "T1"),)
+    assert plan.psi_final == pytest.approx(1.0) and plan.objective == pytest.approx(1.0 - COST)
+    # the two-step detour with the same final Psi exists in the tree, and lost on cost alone
+    detours = [
+        n
+        for n in result.tree.nodes(NodeKind.ACTION)
+        if n.depth == 2 and n.psi == pytest.approx(1.0) and result.tree.path(n)[0].template == "A"
+    ]
+    assert detours, "the detour A(self) -> A(self) should have been generated"
+    assert all(n.psi - 2 * COST < plan.objective for n in detours)
+    assert brute_force(world, depth=3)[2] == (("A", "T1"),)
+
+
+def test_start_already_optimal_gives_the_empty_complete_plan():
+    world = reach_world(start={"A": (0.0, 0.0, 0.0), "B": (0.0, 2.0, 0.0), "T1": (0.0, 0.0, 0.0)})
+    plan = run(world, iterations=50).plan
+    assert plan.steps == () and plan.psi_final == pytest.approx(1.0)
+    assert plan.feasible and plan.complete and not plan.partial and plan.objective == pytest.approx(1.0)
+
+
+def test_realize_failure_prunes_the_first_choice_and_returns_the_alternative():
+    blocked = "arm collides with the T1 shelf"
+    world = two_targets_world(step_oracle=lambda s: blocked if s.template == "T1" else None)
+    obj, psi, steps = brute_force(world, depth=3)
+    assert steps == (("A", "T2"),)
+
+    result = run(world, iterations=200)
+    plan = result.plan
+    assert plan.actions == steps
+    assert plan.psi_final == pytest.approx(psi, abs=1e-6) and plan.psi_final == pytest.approx(0.9)
+    pruned = [p for p in result.tree.pruned() if p.stage == "realize_step"]
+    assert pruned and all(p.reason == blocked and p.node.template == "T1" for p in pruned)
+    assert all(p.node.value == -math.inf for p in pruned)
+    assert result.stats.retrievals == len(pruned) + 1
+    assert result.stats.pruned_by_reason[f"realize_step: {blocked}"] == len(pruned)
+    assert result.plan.stats["retrievals"] == result.stats.retrievals
+
+
+def test_partial_solution_when_the_second_action_is_always_infeasible():
+    heavy = "B is too heavy to lift"
+    world = stack_world(step_oracle=lambda s: heavy if s.action == "B" else None)
+    obj, psi, steps = brute_force(world, depth=3)
+    assert steps == (("A", "T1"),)
+
+    result = run(world)
+    plan = result.plan
+    assert plan.actions == steps
+    assert plan.psi_final == pytest.approx(psi, abs=1e-6)
+    assert plan.feasible and plan.partial and not plan.complete
+    assert plan.psi_final < world.complete_threshold
+    # realizations are cached: no step was ever realized twice from the same context
+    assert max(world.realize_calls.values()) == 1
+    assert result.stats.realize_cache_hits >= 1
+    assert result.stats.realize_step_calls == sum(world.realize_calls.values())
+
+
+def test_lazy_goal_check_prunes_leaves_that_are_never_expanded():
+    collide = "A collides with T1"
+
+    def oracle(action, template, P):
+        return collide if np.linalg.norm(P["A"] - P["T1"]) < 0.05 else None
+
+    world = two_targets_world(goal_oracle=oracle)
+    result = run(world, iterations=200)
+    tree = result.tree
+    pruned = [p for p in tree.pruned() if p.stage == "check_goal"]
+    assert pruned and all(p.reason == collide for p in pruned)
+    for p in pruned:
+        assert p.node.value == -math.inf and p.node.children == [] and not p.node.expanded
+    # check_goal ran once per checked node, never on the root, never twice
+    assert max(world.check_calls.values()) == 1
+    assert id(world.initial_state) not in world.check_calls
+    assert result.stats.check_goal_calls == len(world.check_calls)
+    assert result.stats.check_counts["ik_calls"] == 2 * result.stats.check_goal_calls
+    assert result.stats.pruned_by_reason[f"check_goal: {collide}"] == len(pruned)
+    # every expanded non-root node passed its check first
+    assert all(n.checked for n in tree.nodes(NodeKind.ACTION) if n.expanded)
+    assert result.plan.actions == (("A", "T2"),)
+    assert result.plan.psi_final == pytest.approx(brute_force(world, depth=3)[1], abs=1e-6)
+
+
+def test_nothing_feasible_returns_the_empty_plan():
+    world = stack_world(step_oracle=lambda s: "no arm")
+    plan = run(world, iterations=100).plan
+    assert plan.steps == () and plan.feasible and not plan.complete and not plan.partial
+    assert plan.psi_final == plan.psi_start == pytest.approx(world.score(world.initial_state))
+
+
+def test_same_seed_same_plan_and_tree():
+    def go(seed):
+        world = stack_world(jitter=0.01)
+        res = run(world, seed=seed, iterations=250)
+        values = [(n.kind, n.value, n.visits, n.depth) for n in res.tree.nodes()]
+        return res, values
+
+    (a, va), (b, vb) = go(3), go(3)
+    assert a.plan.actions == b.plan.actions
+    assert a.plan.psi_final == b.plan.psi_final and a.plan.objective == b.plan.objective
+    for sa, sb in zip(a.plan.steps, b.plan.steps, strict=True):
+        np.testing.assert_array_equal(sa.goal_pose.GetAsMatrix4(), sb.goal_pose.GetAsMatrix4())
+    assert va == vb
+    assert a.stats.nodes_by_kind == b.stats.nodes_by_kind
+
+
+def test_json_round_trip(tmp_path: Path):
+    plan = run(stack_world()).plan
+    path = plan.save(tmp_path / "plans" / "plan.json")
+    assert path.exists() and not list(path.parent.glob("*.tmp"))
+
+    back = Plan.load(path, payload_loader=FakeTrajectory.from_dict)
+    assert plans_close(plan, back)
+    assert back.actions == plan.actions and back.partial == plan.partial
+    assert back.objective == pytest.approx(plan.objective)
+    assert [s.payload for s in back.steps] == [s.payload for s in plan.steps]
+    s0, t0 = plan.steps[0].state_before, back.steps[0].state_before
+    assert t0.base == s0.base and t0.torso == s0.torso and t0.names == s0.names
+    for n in s0.names:
+        np.testing.assert_allclose(t0.pose(n).GetAsMatrix4(), s0.pose(n).GetAsMatrix4(), atol=1e-12)
+
+    raw = Plan.load(path)  # default: payloads stay dicts
+    assert raw.steps[0].payload == plan.steps[0].payload.to_dict()
+
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "something else"}')
+    with pytest.raises(ValueError):
+        Plan.load(bad)
+
+
+def test_stops_on_solved_root_time_budget_and_reports_progress():
+    calls = []
+    world = reach_world()
+    res = solve(
+        world,
+        iterations=10_000,
+        rng=np.random.default_rng(1),
+        config=SearchConfig(max_depth=1),
+        progress=lambda i, v: calls.append((i, v)),
+    )
+    assert res.stats.stop_reason == "solved" and res.tree.root.solved
+    assert len(calls) == res.stats.iterations < 10_000
+    assert [i for i, _ in calls] == list(range(1, len(calls) + 1))
+    assert all(n.depth <= 1 for n in res.tree.nodes())
+
+    res = solve(world, iterations=10_000, time_budget=0.0, rng=np.random.default_rng(1))
+    assert res.stats.stop_reason == "time_budget" and res.stats.iterations == 0
+    assert res.plan.steps == ()
+
+
+def test_temperature_schedule_goes_from_uniform_to_greedy():
+    cfg = SearchConfig()
+    taus = [cfg.temperature(n) for n in (0, 10, 100, 1000, 10**6)]
+    assert taus[0] == cfg.tau0 and all(a > b for a, b in itertools.pairwise(taus[:-1]))
+    assert taus[-1] == cfg.tau_min
+
+
+def test_incremental_use_and_stats():
+    world = stack_world()
+    search = TreeSearch(world, rng=np.random.default_rng(0), config=SearchConfig(max_depth=3))
+    search.run(20)
+    first = search.retrieve()
+    search.run(300)
+    second = search.retrieve()
+    assert second.objective >= first.objective - 1e-12
+    st = search.stats
+    assert st.iterations == 320
+    assert sum(st.nodes_by_kind.values()) == len(search.tree)
+    assert st.nodes_by_kind["noop"] == sum(1 for n in search.tree.nodes(NodeKind.ACTION) if n.expanded)
+    assert set(st.time_s) == {"select", "expand", "check", "retrieve"} and min(st.time_s.values()) >= 0
+    assert "root" in search.tree.format(max_depth=1)
+    with pytest.raises(TypeError):
+        TreeSearch(world, rng=np.random)  # the global RNG is refused
+
+
+def test_search_module_imports_no_drake_and_no_learning():
+    import tai_drake.planning.search as search_module
+
+    tree = ast.parse(Path(search_module.__file__).read_text())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            names.add(node.module or "")
+    assert not any(n.startswith(("pydrake", "tai_drake.learning", "tai_drake.world")) for n in names)
+
+
+GRID = st.sampled_from([-0.2, -0.1, 0.0, 0.1, 0.2])
+OFFSET = st.tuples(GRID, GRID, st.sampled_from([0.0, 0.1]))
+OPTIONS = st.lists(st.tuples(OFFSET, st.floats(0.1, 1.0)), min_size=1, max_size=2)
+PAIRS = [("A", "T1"), ("A", "A"), ("B", "A"), ("B", "B")]
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    offsets=st.fixed_dictionaries({pair: OPTIONS for pair in PAIRS}),
+    blocked=st.sets(st.sampled_from(PAIRS), max_size=2),
+    seed=st.integers(0, 2**16),
+)
+def test_exhausted_tree_matches_brute_force(offsets, blocked, seed):
+    """With the whole depth-2 tree expanded (root solved), retrieval returns the exact feasible optimum."""
+    world = stack_world(
+        start={"A": (0.3, 0.2, 0.0), "B": (0.1, -0.2, 0.0), "T1": (0.0, 0.0, 0.0)},
+        template_map={"A": ("T1", "A"), "B": ("A", "B")},
+        offsets=offsets,
+        step_oracle=lambda s: "blocked" if (s.action, s.template) in blocked else None,
+    )
+    res = solve(world, iterations=10_000, rng=np.random.default_rng(seed), config=SearchConfig(max_depth=2))
+    assert res.stats.stop_reason == "solved"
+    obj, psi, _ = brute_force(world, depth=2)
+    assert res.plan.objective == pytest.approx(obj, abs=1e-9)
+    assert res.plan.feasible and not set(res.plan.actions) & blocked

@@ -1,0 +1,142 @@
+"""The task model on synthetic task-2-like demonstrations: open the cabinet door, put the cereal next to the bowl."""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+from scipy.spatial.transform import Rotation
+
+from tai_drake.learning.task_model import FORMAT, TaskModel
+from tai_drake.learning.templates import NOOP, ActionExample
+from tai_drake.poses import planar
+from tai_drake.state import State
+
+HINGE = RigidTransform([-0.25, 0.0, 0.0])
+CEREAL_IN_BOWL_FRAME = RigidTransform(RotationMatrix.MakeZRotation(0.3), [0.0, 0.18, 0.08])
+
+
+def _jitter(X: RigidTransform, rng, t=0.003, r_deg=1.0) -> RigidTransform:
+    R = Rotation.from_rotvec(np.deg2rad(r_deg) * rng.standard_normal(3) / np.sqrt(3)).as_matrix()
+    return RigidTransform(RotationMatrix(X.rotation().matrix() @ R), X.translation() + t * rng.standard_normal(3))
+
+
+def _opened(door: RigidTransform, deg: float) -> RigidTransform:
+    return door @ HINGE @ RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(deg))) @ HINGE.inverse()
+
+
+def start_state(rng) -> State:
+    table = planar(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-np.pi, np.pi))
+    cabinet = table @ planar(rng.uniform(1.2, 1.8), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5) + np.pi)
+    return State({
+        "table": table,
+        "cabinet": cabinet,
+        "door": cabinet @ RigidTransform([0.3, 0.0, 0.5]),
+        "cereal": _jitter(cabinet @ RigidTransform([0.0, 0.0, 0.4]), rng, 0.02, 5.0),
+        "bowl": table @ planar(rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3), rng.uniform(-np.pi, np.pi), 0.75),
+    })
+
+
+def demo(rng):
+    """Start, final and the two segmented actions of one demonstration."""
+    s0 = start_state(rng)
+    s1 = s0.with_object("door", _jitter(_opened(s0.pose("door"), rng.uniform(85, 95)), rng))
+    s2 = s1.with_object("cereal", _jitter(s1.pose("bowl") @ CEREAL_IN_BOWL_FRAME, rng))
+    return s0, s2, [ActionExample("door", s0, s1), ActionExample("cereal", s1, s2)]
+
+
+@lru_cache(maxsize=None)
+def data(n=5, seed=0):
+    rng = np.random.default_rng(seed)
+    demos = [demo(rng) for _ in range(n)]
+    starts = tuple(d[0] for d in demos)
+    finals = tuple(d[1] for d in demos)
+    examples = tuple(e for d in demos for e in d[2])
+    return starts, finals, examples
+
+
+@lru_cache(maxsize=None)
+def fitted() -> TaskModel:
+    starts, finals, examples = data()
+    return TaskModel().fit(finals, examples, starts, rng=np.random.default_rng(0))
+
+
+def test_actions_templates_and_exclusions():
+    m = fitted()
+    assert m.actions == ("cereal", "door", NOOP) and m.noop == NOOP
+    assert [t.reference for t in m.templates("door")] == ["door", "table", "cabinet", "cereal", "bowl"]
+    assert m.templates(NOOP) == ()
+    static = {"table", "cabinet", "bowl"}
+    assert set(m.intention.excluded_) == {(k, l) for k in static for l in static if k != l}
+    assert len(m.intention.relations_) == 20 - 6
+
+
+def test_moved_from_action_examples_when_no_start_states():
+    _, finals, examples = data()
+    m = TaskModel().fit(finals, examples, rng=np.random.default_rng(0))
+    assert set(m.intention.excluded_) == set(fitted().intention.excluded_)
+
+
+def test_reference_score_separates_complete_and_partial_plans():
+    m = fitted()
+    starts, finals, _ = data()
+    ref = m.reference_score()
+    assert ref == pytest.approx(float(np.median(m.score_many(list(finals)))))
+    assert 0.5 < ref <= 1.0
+    # improvise on a new scene with the learned templates: open the door, then cereal next to the bowl
+    rng = np.random.default_rng(42)
+    s0 = start_state(rng)
+    s1 = m.sample_goals(s0, "door", "door", rng=rng)[0].state
+    s2 = m.sample_goals(s1, "cereal", "bowl", rng=rng)[0].state
+    wrong = m.sample_goals(s1, "cereal", "table", rng=rng)[0].state
+    assert m.score(s0) < 0.2 * ref
+    assert m.score(s0) < m.score(s1) < 0.5 * ref
+    assert m.score(s2) > 0.9 * ref
+    assert m.score(wrong) < m.score(s2)
+
+
+def test_save_load_gives_identical_scores_and_samples(tmp_path):
+    m = fitted()
+    m.extras["motion:door"] = {"kind": "gmm", "means": [[0.0, 1.0], [2.0, 3.5]], "k": 8}
+    try:
+        path = m.save(tmp_path / "sub" / "task.json")
+        assert sorted(p.name for p in path.parent.iterdir()) == ["task.json"]  # no temp file left behind
+        doc = json.loads(path.read_text())
+        assert doc["format"] == FORMAT and doc["version"] == 1
+        other = TaskModel.load(path)
+    finally:
+        m.extras.clear()
+    assert other.extras == {"motion:door": {"kind": "gmm", "means": [[0.0, 1.0], [2.0, 3.5]], "k": 8}}
+    starts, finals, _ = data()
+    states = list(starts + finals)
+    np.testing.assert_array_equal(other.score_many(states), m.score_many(states))
+    assert other.reference_score() == m.reference_score()
+    assert other.actions == m.actions
+    for action in ("door", "cereal"):
+        for t in m.templates(action):
+            a = m.sample_goals(starts[0], action, t.reference, rng=np.random.default_rng(5))
+            b = other.sample_goals(starts[0], action, t.reference, rng=np.random.default_rng(5))
+            assert [g.probability for g in a] == [g.probability for g in b]
+            for x, y in zip(a, b, strict=True):
+                np.testing.assert_array_equal(x.pose.GetAsMatrix4(), y.pose.GetAsMatrix4())
+
+
+def test_save_overwrites_atomically_and_refuses_foreign_documents(tmp_path):
+    m = fitted()
+    path = tmp_path / "task.json"
+    path.write_text("old")
+    m.save(path)
+    assert TaskModel.load(path).reference_score() == m.reference_score()
+    bad = m.to_dict() | {"format": "something-else"}
+    with pytest.raises(ValueError):
+        TaskModel.from_dict(bad)
+
+
+def test_same_seed_same_fit():
+    starts, finals, examples = data()
+    a = TaskModel().fit(finals, examples, starts, rng=np.random.default_rng(3))
+    b = TaskModel().fit(finals, examples, starts, rng=np.random.default_rng(3))
+    assert a.to_dict() == b.to_dict()
