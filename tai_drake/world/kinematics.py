@@ -22,7 +22,7 @@ from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 from pydrake.math import RigidTransform
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.solvers import SnoptSolver, Solve
+from pydrake.solvers import SnoptSolver, Solve, SolverOptions
 
 from tai_drake.poses import planar, rotation_distance, wrap_angle, yaw_of
 from tai_drake.state import BasePose
@@ -152,6 +152,14 @@ class Kinematics:
             seeds.append(q)
         last = "no solution"
         for attempt, seed in enumerate(seeds):
+            # cheap first: Gauss-Newton on the arm alone from this seed
+            qn, converged = self._newton(seed, X_WG, iters=20)
+            w.counts.ik += 1
+            if converged and self.in_limits(qn):
+                dp, da = self.pose_error(qn, X_WG)
+                if dp <= position_tol and da <= angle_tol:
+                    if not collision_free or not self.collision_reason(qn, carried):
+                        return IkResult(True, qn, "", dp, da, time.perf_counter() - t0)
             for with_distance in ((False, True) if collision_free else (False,)):
                 if with_distance and attempt > 0:
                     continue  # the distance-constrained solve is dear; once is enough
@@ -219,7 +227,13 @@ class Kinematics:
             handle = manager.ApplyTransient(decl)
             ik.AddMinimumDistanceLowerBoundConstraint(min_distance, influence_distance_offset=0.03)
         try:
-            result = self._snopt.Solve(prog, q_full) if self._snopt.available() else Solve(prog, q_full)
+            if self._snopt.available():
+                options = SolverOptions()
+                # distance-constrained solves either converge quickly or not at all: cap their effort
+                options.SetOption(self._snopt.id(), "Major iterations limit", 120 if with_distance else 300)
+                result = self._snopt.Solve(prog, q_full, options)
+            else:
+                result = Solve(prog, q_full)
         finally:
             if handle is not None:
                 w.scene_graph.collision_filter_manager(w.sg_context).RemoveDeclaration(handle)

@@ -72,7 +72,9 @@ class PlanningWorld:
         self.movable = scenario.movable_objects
         self._index_robot()
         self._index_geometry()
-        self.q_nominal = pr2.named_positions(plant, "ready", side_active=self.arm)[self._robot_slice_all]
+        q = pr2.named_positions(plant, "ready", side_active=self.arm)
+        self.q_nominal = q[self._robot_offset:self._robot_offset + len(self._robot_slice_all)].copy()
+        self.q_nominal[self.gripper_indices[self.arm]] = 0.5 * pr2.GRIPPER_MAX_OPENING  # planning: hand open
         self.set_robot_positions(self.q_nominal)
         self.set_state(scenario.initial())
 

@@ -1,0 +1,131 @@
+"""Scenario files: the shipped ones load; each kind of bad input stops with a message naming file and field."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from tai_drake.scenario import ScenarioError, load_initial_state, load_scenario
+
+from conftest import SCENARIOS, TASKS, scenario_path
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_shipped_scenarios_load(task):
+    s = load_scenario(scenario_path(task))
+    assert s.name == task
+    assert set(s.movable_objects) <= set(s.object_names)
+    state = s.initial()
+    assert set(state.names) == set(s.object_names)
+    assert all(r.object in s.object_names for r in s.success)
+    assert s.planner.iterations > 0 and s.planner.action_cost > 0
+
+
+def _write_variant(tmp_path, mutate, task="task1_box_lid"):
+    raw = yaml.safe_load(scenario_path(task).read_text())
+    mutate(raw)
+    path = tmp_path / "bad.yaml"
+    text = yaml.safe_dump(raw, sort_keys=False).replace("'.nan'", ".nan")
+    # relative demo globs and model paths resolve against the file: keep the shipped location semantics
+    path.write_text(text)
+    return path
+
+
+def _error(path):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    return info.value
+
+
+def test_unknown_field(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["planner"].update(iteratons=10))
+    e = _error(p)
+    assert e.file == str(p) and e.field == "planner.iteratons" and "unknown field" in e.problem
+
+
+def test_wrong_type(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["planner"].update(iterations="many"))
+    e = _error(p)
+    assert e.field == "planner.iterations" and "integer" in e.problem
+
+
+def test_missing_section(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r.pop("success"))
+    e = _error(p)
+    assert e.field == "success" and "missing" in e.problem
+
+
+def test_unknown_object_name(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["success"][0].update(reference="crate"))
+    e = _error(p)
+    assert e.field == "success[0].reference" and "crate" in e.problem
+
+
+def test_unknown_object_in_initial_state(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["initial_state"]["objects"].update(mug={"xyz": [0, 0, 0]}))
+    e = _error(p)
+    assert e.field == "initial_state.objects.mug"
+
+
+def test_unreadable_model_file(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["objects"][1].update(model="package://tai_drake/models/objects/nope.sdf"))
+    e = _error(p)
+    assert e.field == "objects[1].model" and "not readable" in e.problem
+
+
+def test_nan_in_pose(tmp_path):
+    def mutate(r):
+        r["initial_state"]["objects"]["box"]["xyz"] = [0.7, ".nan", 0.72]
+
+    p = _write_variant(tmp_path, mutate)
+    e = _error(p)
+    assert e.field == "initial_state.objects.box.xyz[1]" and "finite" in e.problem
+
+
+def test_bad_yaml_syntax(tmp_path):
+    p = tmp_path / "broken.yaml"
+    p.write_text("objects: [\n  {name: a\n")
+    e = _error(p)
+    assert e.file == str(p) and "line" in e.field and "YAML" in e.problem
+
+
+def test_missing_file(tmp_path):
+    e = _error(tmp_path / "absent.yaml")
+    assert "not found" in e.problem
+
+
+def test_initial_state_file_overrides_and_validates(tmp_path, scenarios):
+    s = scenarios["task1_box_lid"]
+    good = tmp_path / "start.yaml"
+    good.write_text("robot: {base: [0.1, -0.1, 5.0], torso: 0.1}\nobjects:\n  small_box: {xyz: [0.6, -0.4, 0.72], rpy: [0, 0, 30]}\n")
+    st = load_initial_state(good, s)
+    assert np.allclose(st.pose("small_box").translation(), [0.6, -0.4, 0.72])
+    assert st.base.yaw == pytest.approx(np.radians(5.0))
+    assert np.allclose(st.pose("box").translation(), s.initial().pose("box").translation())  # omitted: kept
+    bad = tmp_path / "bad_start.yaml"
+    bad.write_text("objects:\n  small_box: {xyz: [0.6, -0.4]}\n")
+    with pytest.raises(ScenarioError) as info:
+        load_initial_state(bad, s)
+    assert info.value.field == "initial_state.objects.small_box.xyz"
+    fixed = tmp_path / "move_table.yaml"
+    fixed.write_text("objects:\n  table: {xyz: [0, 0, 0]}\n")
+    with pytest.raises(ScenarioError, match="fixed"):
+        load_initial_state(fixed, s)
+    torso = tmp_path / "torso.yaml"
+    torso.write_text("robot: {base: [0, 0, 0], torso: 0.5}\n")
+    with pytest.raises(ScenarioError) as info:
+        load_initial_state(torso, s)
+    assert info.value.field == "initial_state.robot.torso"
+
+
+def test_cli_bad_input_exits_2_without_traceback(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["planner"].update(iteratons=10))
+    out = subprocess.run([sys.executable, "-m", "tai_drake.run", str(p)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    assert "planner.iteratons" in out.stderr and "Traceback" not in out.stderr
+    out = subprocess.run([sys.executable, "-m", "tai_drake.run", str(SCENARIOS / "missing.yaml")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "not found" in out.stderr and "Traceback" not in out.stderr

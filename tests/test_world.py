@@ -1,0 +1,162 @@
+"""The Drake planning world of each shipped scenario: start states, FK, IK, collisions, tracking."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+
+from tai_drake.poses import planar, rotation_distance
+from tai_drake.state import BasePose
+from tai_drake.world.kinematics import Carried, Kinematics
+
+TASKS = ("task1_box_lid", "task2_cabinet_cereal", "task3_door_cabinet")
+
+TOP_DOWN = RotationMatrix(RollPitchYaw(0.0, np.pi / 2, 0.0))  # tool x (approach) pointing down
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_initial_state_collision_free_and_supported(worlds, task):
+    w = worlds[task]
+    w.set_robot_positions(w.q_nominal)
+    w.set_state(w.scenario.initial())
+    assert w.contacts() == []
+    assert w.robot_min_distance(0.05) > 0.0
+    for name in w.movable:
+        assert w.is_supported(name), name
+
+
+def test_state_round_trip_through_the_plant(worlds):
+    w = worlds["task1_box_lid"]
+    s0 = w.scenario.initial()
+    moved = s0.with_object("small_box", planar(0.6, -0.3, 0.4, 0.72)).with_base(BasePose(0.1, -0.2, 0.3), 0.25)
+    w.set_state(moved)
+    back = w.current_state()
+    for n in moved.names:
+        assert np.allclose(back.pose(n).GetAsMatrix4(), moved.pose(n).GetAsMatrix4(), atol=1e-9)
+    assert np.allclose(back.base.as_array(), [0.1, -0.2, 0.3], atol=1e-12)
+    assert back.torso == pytest.approx(0.25)
+    w.set_state(s0)
+
+
+def test_tool_frame_fk_at_zero_matches_reference(worlds):
+    w = worlds["task1_box_lid"]
+    q = np.zeros_like(w.q_nominal)
+    X = w.tool_pose("r", q)
+    assert np.allclose(X.translation(), [0.951, -0.188, 0.790675], atol=1e-6)
+    q[w.base_indices] = [0.5, -0.25, np.pi / 2]
+    X = w.tool_pose("r", q)  # base moved and turned: tool follows rigidly
+    assert np.allclose(X.translation(), [0.5 + 0.188, -0.25 + 0.951, 0.790675], atol=1e-6)
+    w.set_robot_positions(w.q_nominal)
+
+
+TABLE_TARGETS = [(0.55, -0.30, 0.80), (0.60, -0.22, 0.82), (0.62, -0.45, 0.90), (0.50, 0.05, 0.85)]
+
+
+@pytest.mark.parametrize("xyz", TABLE_TARGETS)
+def test_ik_base_fixed_reaches_table_poses(worlds, xyz):
+    w = worlds["task1_box_lid"]
+    w.set_state(w.scenario.initial())
+    k = Kinematics(w)
+    X = RigidTransform(TOP_DOWN, xyz)
+    res = k.solve(X, base=BasePose(0.0, 0.0, 0.0), torso=0.2, q_seed=w.q_nominal, rng=np.random.default_rng(1))
+    assert res.success, res.reason
+    dp, da = k.pose_error(res.q, X)
+    assert dp < 1e-3 and np.degrees(da) < 1.0
+    assert np.allclose(res.q[w.base_indices], 0.0, atol=1e-9)
+    assert k.collision_reason(res.q) == ""
+    assert k.in_limits(res.q)
+
+
+@pytest.mark.parametrize("xyz", [(0.85, -0.3, 0.80), (0.70, 0.45, 0.85), (0.80, 0.0, 0.95)])
+def test_ik_base_free_reaches_far_side_of_table(worlds, xyz):
+    w = worlds["task1_box_lid"]
+    w.set_state(w.scenario.initial())
+    k = Kinematics(w)
+    X = RigidTransform(TOP_DOWN, xyz)
+    res = k.reachable(X, rng=np.random.default_rng(2))
+    assert res.success, res.reason
+    dp, da = k.pose_error(res.q, X)
+    assert dp < 1e-3 and np.degrees(da) < 1.0
+    assert k.collision_reason(res.q) == ""  # the base does not drive into the table
+
+
+def test_out_of_reach_pose_is_reported_unreachable(worlds):
+    w = worlds["task1_box_lid"]
+    k = Kinematics(w)
+    X = RigidTransform(TOP_DOWN, [2.5, 0.0, 0.85])
+    res = k.solve(X, base=BasePose(0.0, 0.0, 0.0), q_seed=w.q_nominal, rng=np.random.default_rng(0))
+    assert not res.success
+    assert res.reason
+    X_high = RigidTransform(TOP_DOWN, [0.6, -0.2, 2.4])  # above anything the torso can lift to
+    assert not k.reachable(X_high, rng=np.random.default_rng(0)).success
+
+
+def test_object_inside_table_collides_but_not_one_cm_above(worlds):
+    w = worlds["task1_box_lid"]
+    s0 = w.scenario.initial()
+    inside = s0.with_object("small_box", planar(0.9, -0.3, 0.0, 0.66))  # 6 cm into the 4 cm top
+    w.set_state(inside)
+    hits = w.object_contacts(["small_box"])
+    assert any("table" in (c.a, c.b) for c in hits)
+    above = s0.with_object("small_box", planar(0.9, -0.3, 0.0, 0.73))
+    w.set_state(above)
+    assert w.object_contacts(["small_box"]) == []
+    assert w.is_supported("small_box")
+    floating = s0.with_object("small_box", planar(0.9, -0.3, 0.0, 0.80))
+    w.set_state(floating)
+    assert not w.is_supported("small_box")
+    w.set_state(s0)
+
+
+def test_robot_driving_into_table_is_a_collision(worlds):
+    w = worlds["task1_box_lid"]
+    q = w.q_nominal.copy()
+    q[w.base_indices] = [0.4, 0.0, 0.0]  # base front edge at 0.73 m, table edge at 0.45 m
+    w.set_robot_positions(q)
+    contacts = w.robot_contacts()
+    assert any("table" in (c.a, c.b) for c in contacts)
+    w.set_robot_positions(w.q_nominal)
+
+
+def test_tracking_a_dense_line_is_fast_and_accurate(worlds):
+    w = worlds["task1_box_lid"]
+    w.set_state(w.scenario.initial())
+    k = Kinematics(w)
+    start = RigidTransform(TOP_DOWN, [0.55, -0.35, 0.95])
+    res0 = k.solve(start, base=BasePose(), torso=0.2, q_seed=w.q_nominal, rng=np.random.default_rng(3))
+    assert res0.success
+    targets = [RigidTransform(TOP_DOWN, [0.55 + 0.1 * s, -0.35 + 0.2 * s, 0.95 - 0.1 * s]) for s in np.linspace(0, 1, 40)]
+    tr = k.track(targets, [BasePose()] * len(targets), 0.2, res0.q)
+    assert tr.all_feasible, tr.reasons
+    for q, X in zip(tr.q, targets, strict=True):
+        dp, da = k.pose_error(q, X)
+        assert dp < 1e-3 and da < np.deg2rad(1.0)
+    # consecutive joint configurations stay close: the warm start follows the branch
+    assert np.max(np.abs(np.diff(tr.q, axis=0))) < 0.2
+
+
+def test_carried_object_follows_the_gripper_and_is_checked(worlds):
+    w = worlds["task1_box_lid"]
+    s0 = w.scenario.initial()
+    w.set_state(s0)
+    k = Kinematics(w)
+    X_GO = RigidTransform(RotationMatrix(RollPitchYaw(0, -np.pi / 2, 0)), [0.05, 0.0, 0.0])  # object 5 cm ahead
+    carried = Carried("small_box", X_GO)
+    X_free = RigidTransform(TOP_DOWN, [0.6, -0.3, 0.95])
+    res = k.solve(X_free, base=BasePose(), torso=0.2, q_seed=w.q_nominal, carried=carried, rng=np.random.default_rng(4))
+    assert res.success, res.reason
+    X_WO = w.object_pose("small_box")
+    X_expect = w.tool_pose("r", res.q) @ X_GO
+    assert np.allclose(X_WO.GetAsMatrix4(), X_expect.GetAsMatrix4(), atol=1e-9)
+    # lowering the tool pushes the carried box into the table: reported as the object's collision
+    X_low = RigidTransform(TOP_DOWN, [0.6, -0.3, 0.75])
+    low = k.solve(X_low, base=BasePose(), torso=0.2, q_seed=res.q, carried=carried, collision_free=False)
+    assert low.success
+    assert "small_box" in k.collision_reason(low.q, carried) and "table" in k.collision_reason(low.q, carried)
+    w.set_state(s0)
+
+
+def test_rotation_distance_helper_agrees_with_drake():
+    R1 = RotationMatrix(RollPitchYaw(0.1, 0.2, 0.3))
+    R2 = RotationMatrix(RollPitchYaw(-0.2, 0.4, 1.0))
+    expect = R1.InvertAndCompose(R2).ToAngleAxis().angle()
+    assert rotation_distance(R1.matrix(), R2.matrix()) == pytest.approx(expect, abs=1e-12)
