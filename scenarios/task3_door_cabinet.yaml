@@ -31,18 +31,18 @@ objects:
 initial_state:
   robot: {base: [-1.9, 0.0, 0.0], torso: 0.2}
   objects:
-    table: {xyz: [0.85, -1.0, 0.0], rpy: [0, 0, 0]}
-    cabinet: {xyz: [1.1, 0.8, 0.0], rpy: [0, 0, 0]}
-    cabinet_door: {xyz: [0.85, 0.5, 0.02], rpy: [0, 0, 0]}
+    table: {xyz: [0.85, 1.0, 0.0], rpy: [0, 0, 0]}
+    cabinet: {xyz: [1.1, -0.8, 0.0], rpy: [0, 0, 0]}
+    cabinet_door: {xyz: [0.85, -1.1, 0.02], rpy: [0, 0, 0]}
     room: {xyz: [-0.6, 0.0, 0.0], rpy: [0, 0, 0]}
     room_door: {xyz: [-0.64, -0.45, 0.01], rpy: [0, 0, 0]}
-    cereal: {xyz: [0.96, 0.82, 0.75], rpy: [0, 0, 0]}
-    bowl: {xyz: [0.78, -0.95, 0.72], rpy: [0, 0, 0]}
+    cereal: {xyz: [0.99, -0.8, 0.75], rpy: [0, 0, 90]}
+    bowl: {xyz: [0.78, 0.95, 0.72], rpy: [0, 0, 0]}
 sampling:
   robot: {x: [-2.1, -1.8], y: [-0.3, 0.3], yaw_deg: [-20, 20]}
   objects:
-    cereal: {x: [0.94, 1.0], y: [0.7, 0.95], yaw_deg: [-12, 12]}
-    bowl: {x: [0.68, 0.95], y: [-1.2, -0.7], yaw_deg: [-180, 180]}
+    cereal: {x: [0.97, 1.04], y: [-0.92, -0.68], yaw_deg: [78, 102]}
+    bowl: {x: [0.68, 0.95], y: [0.7, 1.2], yaw_deg: [-180, 180]}
 demonstrations:
   # Task 2's demonstrations, plus ten demonstrations of the room-door opening alone (as in the paper).
   task: [demos/task2/task_*.json]
