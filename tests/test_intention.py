@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
@@ -75,7 +75,7 @@ def random_placement(rng: np.random.Generator, like: State) -> State:
     return State(objects)
 
 
-@lru_cache(maxsize=None)
+@cache
 def fitted(n: int = 5) -> tuple[IntentionModel, tuple, tuple]:
     starts, finals = task1_demos(n)
     model = IntentionModel().fit(finals, starts, rng=np.random.default_rng(1))

@@ -4,9 +4,12 @@ a door arc without a hinge model, and storage round trips."""
 from __future__ import annotations
 
 import json
+from itertools import pairwise
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from tai_drake.learning.motion import (
@@ -65,11 +68,11 @@ def traj(times: np.ndarray, gripper: np.ndarray) -> PhaseTrajectory:
 REL_START = pose([-0.45, 0.0, 0.12], yaw=0.0, pitch=0.15)  # mean reach start in the object frame
 
 
-def reach_demo(O: np.ndarray, rng: np.random.Generator) -> PhaseTrajectory:
+def reach_demo(X_WO: np.ndarray, rng: np.random.Generator) -> PhaseTrajectory:
     start_rel = REL_START @ pose(rng.uniform(-0.05, 0.05, 3), yaw=rng.uniform(-0.2, 0.2), pitch=rng.uniform(-0.1, 0.1))
     T = rng.uniform(2.6, 3.4)
     t = np.linspace(0.0, T, 40)
-    return traj(t, O @ interpolate(start_rel, GRASP, min_jerk(t / T)))
+    return traj(t, X_WO @ interpolate(start_rel, GRASP, min_jerk(t / T)))
 
 
 def demo_objects(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -81,22 +84,22 @@ def carry(O_s: np.ndarray, O_g: np.ndarray, T: float, lift: float = 0.1, n: int 
     """Object carried start -> goal with a min-jerk profile and a lift bump; returns (times, object poses)."""
     t = np.linspace(0.0, T, n)
     q = min_jerk(t / T)
-    O = interpolate(O_s, O_g, q)
-    O[:, 2, 3] += lift * np.sin(np.pi * q)
-    return t, O
+    X_WO = interpolate(O_s, O_g, q)
+    X_WO[:, 2, 3] += lift * np.sin(np.pi * q)
+    return t, X_WO
 
 
-def hinge_rotation(O: np.ndarray, angle: float) -> np.ndarray:
-    """Door pose after rotating by ``angle`` about the vertical axis through the hinge at (0, 0.5, 0) in O."""
-    H = O @ pose([0.0, 0.5, 0.0])
-    return H @ pose([0, 0, 0], yaw=angle) @ invert(H) @ O
+def hinge_rotation(X_WO: np.ndarray, angle: float) -> np.ndarray:
+    """Door pose after rotating by ``angle`` about the vertical axis through the hinge at (0, 0.5, 0) in X_WO."""
+    H = X_WO @ pose([0.0, 0.5, 0.0])
+    return H @ pose([0, 0, 0], yaw=angle) @ invert(H) @ X_WO
 
 
 @pytest.fixture(scope="module")
 def reach_model():
     rng = np.random.default_rng(0)
     objs = demo_objects(rng, 5)
-    demos = [reach_demo(O, rng) for O in objs]
+    demos = [reach_demo(X_WO, rng) for X_WO in objs]
     model = PhaseMotionModel().fit(demos, objs, rng=np.random.default_rng(1))
     return model, objs, demos
 
@@ -129,13 +132,13 @@ def _two_component_3d():
 def _reference_gmr(mix: Mixture, x: float):
     """Direct per-sample formula, written independently of the vectorised implementation."""
     h, mus, covs = [], [], []
-    for w, m, S in zip(mix.weights, mix.means, mix.covariances):
+    for w, m, S in zip(mix.weights, mix.means, mix.covariances, strict=True):
         h.append(w * np.exp(-0.5 * (x - m[0]) ** 2 / S[0, 0]) / np.sqrt(2 * np.pi * S[0, 0]))
         mus.append(m[1:] + S[1:, 0] * (x - m[0]) / S[0, 0])
         covs.append(S[1:, 1:] - np.outer(S[1:, 0], S[0, 1:]) / S[0, 0])
     h = np.array(h) / np.sum(h)
-    mean = sum(hk * mk for hk, mk in zip(h, mus))
-    cov = sum(hk * (Ck + np.outer(mk, mk)) for hk, mk, Ck in zip(h, mus, covs)) - np.outer(mean, mean)
+    mean = sum(hk * mk for hk, mk in zip(h, mus, strict=True))
+    cov = sum(hk * (Ck + np.outer(mk, mk)) for hk, mk, Ck in zip(h, mus, covs, strict=True)) - np.outer(mean, mean)
     return mean, cov, h
 
 
@@ -240,7 +243,7 @@ def test_reach_generalises_to_new_object_pose(reach_model):
 
     # shape: the demonstrations' mean in the object frame, re-anchored to the new object, vs the generation
     n = 61
-    rel = np.mean([(invert(O) @ d.resampled(n).gripper)[:, :3, 3] for O, d in zip(objs, demos)], axis=0)
+    rel = np.mean([(invert(X_WO) @ d.resampled(n).gripper)[:, :3, 3] for X_WO, d in zip(objs, demos, strict=True)], axis=0)
     mean_W = rel @ O_new[:3, :3].T + O_new[:3, 3]
     t_nom = np.linspace(0.0, model.duration_, n)
     gen = np.column_stack([np.interp(t_nom, tr.times, tr.positions[:, k]) for k in range(3)])
@@ -264,6 +267,25 @@ def test_reach_from_an_offset_start_still_converges(reach_model):
     assert np.isfinite(model.score([tr], O_new[None]))
 
 
+@settings(max_examples=5, deadline=None)
+@given(st.floats(-3.0, 3.0), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0))
+def test_generation_is_equivariant_under_planar_moves(reach_model, yaw, dx, dy):
+    """Moving object, robot and target rigidly on the floor moves the generated motion the same way."""
+    model, _, _ = reach_model
+    X_WO = pose([1.0, 0.1, 0.8], yaw=0.2)
+    start_g = X_WO @ REL_START @ pose([0.05, 0.05, 0.0])
+    start_b = base_behind(start_g[None])[0]
+    a = model.generate(start_g, start_b, X_WO[None], X_WO @ GRASP)
+    M = pose([dx, dy, 0.0], yaw=yaw)
+    sb = base_behind((M @ start_g)[None])[0]
+    b = model.generate(M @ start_g, sb, (M @ X_WO)[None], M @ X_WO @ GRASP)
+    assert len(a) == len(b)
+    np.testing.assert_allclose(b.gripper, M @ a.gripper, atol=1e-6)
+    moved_xy = a.base[:, :2] @ M[:2, :2].T + M[:2, 3]
+    np.testing.assert_allclose(b.base[:, :2], moved_xy, atol=1e-6)
+    np.testing.assert_allclose(wrap_angle(b.base[:, 2] - a.base[:, 2] - yaw), 0.0, atol=1e-6)
+
+
 # ------------------------------------------------------------------------------ manipulate, TP-GMM
 
 
@@ -274,8 +296,8 @@ def _manipulate_demos(rng: np.random.Generator, n: int):
         d = rng.uniform(0.3, 0.5) * np.array([np.cos(a := rng.uniform(-1.0, 1.0)), np.sin(a), 0.0])
         O_g = pose(O_s[:3, 3] + d + [0, 0, rng.uniform(-0.1, 0.1)], yaw=np.arctan2(O_s[1, 0], O_s[0, 0])
                    + rng.uniform(-0.6, 0.6))
-        t, O = carry(O_s, O_g, rng.uniform(3.0, 4.0))
-        demos.append(traj(t, O @ GRASP))
+        t, X_WO = carry(O_s, O_g, rng.uniform(3.0, 4.0))
+        demos.append(traj(t, X_WO @ GRASP))
         frames.append([O_s, O_g])
     return demos, np.asarray(frames)
 
@@ -316,9 +338,9 @@ def test_door_arc_stays_on_hinge_circle():
         angle = np.deg2rad(rng.uniform(75.0, 85.0))
         T = rng.uniform(6.0, 8.0)
         t = np.linspace(0.0, T, 60)
-        O = np.stack([hinge_rotation(O_s, angle * q) for q in min_jerk(t / T)])
-        demos.append(traj(t, O @ grasp))
-        frames.append([O_s, O[-1]])
+        X_WO = np.stack([hinge_rotation(O_s, angle * q) for q in min_jerk(t / T)])
+        demos.append(traj(t, X_WO @ grasp))
+        frames.append([O_s, X_WO[-1]])
     model = PhaseMotionModel().fit(demos, np.asarray(frames), rng=np.random.default_rng(8))
 
     O_s = pose([-0.7, 1.5, 0.85], yaw=np.deg2rad(137.0))
@@ -344,11 +366,11 @@ def _action_demos(rng: np.random.Generator, n: int):
         O_s = pose([1.0 + rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), 0.8], yaw=rng.uniform(-0.4, 0.4))
         O_g = O_s @ pose([rng.uniform(0.1, 0.3), rng.uniform(0.2, 0.4), 0.0], yaw=rng.uniform(-0.4, 0.4))
         reach = reach_demo(O_s, rng)
-        t, O = carry(O_s, O_g, rng.uniform(3.0, 4.0))
+        t, X_WO = carry(O_s, O_g, rng.uniform(3.0, 4.0))
         Tr = rng.uniform(1.5, 2.0)
         tr = np.linspace(0.0, Tr, 30)
         release = O_g @ interpolate(GRASP, retreat, min_jerk(tr / Tr))
-        demos.append({"reach": reach, "manipulate": traj(t, O @ GRASP), "release": traj(tr, release)})
+        demos.append({"reach": reach, "manipulate": traj(t, X_WO @ GRASP), "release": traj(tr, release)})
         starts.append(O_s)
         goals.append(O_g)
     return demos, np.asarray(starts), np.asarray(goals)
@@ -369,7 +391,7 @@ def test_action_chains_phases(action_model):
     out = action_model.generate_action(O_s, O_g, start_g, start_b)
     assert tuple(out) == PHASES
     np.testing.assert_array_equal(out["reach"].gripper[0], start_g)
-    for a, b in zip(PHASES[:-1], PHASES[1:]):
+    for a, b in pairwise(PHASES):
         np.testing.assert_array_equal(out[b].gripper[0], out[a].gripper[-1])
         np.testing.assert_array_equal(out[b].base[0], out[a].base[-1])
     for phase, target in (("reach", O_s @ GRASP), ("manipulate", O_g @ GRASP)):
@@ -401,7 +423,7 @@ def test_round_trip_gives_identical_generations(action_model):
 def test_fit_is_deterministic_given_the_generator():
     rng = np.random.default_rng(0)
     objs = demo_objects(rng, 4)
-    demos = [reach_demo(O, rng) for O in objs]
+    demos = [reach_demo(X_WO, rng) for X_WO in objs]
     m1 = PhaseMotionModel(n_components=5).fit(demos, objs, rng=np.random.default_rng(3))
     m2 = PhaseMotionModel(n_components=5).fit(demos, objs, rng=np.random.default_rng(3))
     np.testing.assert_array_equal(m1.frame_models_[0].mixture.means, m2.frame_models_[0].mixture.means)

@@ -6,10 +6,9 @@ import sys
 import numpy as np
 import pytest
 import yaml
+from conftest import SCENARIOS, TASKS, scenario_path
 
 from tai_drake.scenario import ScenarioError, load_initial_state, load_scenario
-
-from conftest import SCENARIOS, TASKS, scenario_path
 
 
 @pytest.mark.parametrize("task", TASKS)

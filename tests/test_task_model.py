@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
@@ -48,7 +48,7 @@ def demo(rng):
     return s0, s2, [ActionExample("door", s0, s1), ActionExample("cereal", s1, s2)]
 
 
-@lru_cache(maxsize=None)
+@cache
 def data(n=5, seed=0):
     rng = np.random.default_rng(seed)
     demos = [demo(rng) for _ in range(n)]
@@ -58,7 +58,7 @@ def data(n=5, seed=0):
     return starts, finals, examples
 
 
-@lru_cache(maxsize=None)
+@cache
 def fitted() -> TaskModel:
     starts, finals, examples = data()
     return TaskModel().fit(finals, examples, starts, rng=np.random.default_rng(0))
@@ -70,7 +70,7 @@ def test_actions_templates_and_exclusions():
     assert [t.reference for t in m.templates("door")] == ["door", "table", "cabinet", "cereal", "bowl"]
     assert m.templates(NOOP) == ()
     static = {"table", "cabinet", "bowl"}
-    assert set(m.intention.excluded_) == {(k, l) for k in static for l in static if k != l}
+    assert set(m.intention.excluded_) == {(k, ref) for k in static for ref in static if k != ref}
     assert len(m.intention.relations_) == 20 - 6
 
 

@@ -186,3 +186,21 @@ def test_goals_move_with_the_reference(x, y, yaw, seed):
         Ta, Tb = (X @ ga.pose).GetAsMatrix4(), gb.pose.GetAsMatrix4()
         assert np.allclose(Ta[:3, 3], Tb[:3, 3], atol=1e-9)
         assert rotation_distance(Ta[:3, :3], Tb[:3, :3]) < 1e-7
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**16), n=st.integers(2, 40), threshold=st.floats(0.01, 0.5))
+def test_cluster_cut_matches_scipy_fcluster(seed, n, threshold):
+    from scipy.cluster.hierarchy import fcluster, linkage
+    from scipy.spatial.distance import squareform
+
+    from tai_drake.poses import rotation_angle
+
+    rng = np.random.default_rng(seed)
+    T = matrices_from_pq(rng.normal(0, 0.2, (n, 3)), rng.normal(size=(n, 4)))
+    ours = cluster_poses(T, threshold)
+    D = np.linalg.norm(T[:, None, :3, 3] - T[None, :, :3, 3], axis=-1)
+    D = D + 0.1 * rotation_angle(np.swapaxes(T[:, None, :3, :3], -1, -2) @ T[None, :, :3, :3])
+    ref = fcluster(linkage(squareform(0.5 * (D + D.T), checks=False), "average"), threshold, "distance")
+    # same partition: the pairs that share a label agree
+    np.testing.assert_array_equal(ours[:, None] == ours[None], ref[:, None] == ref[None])

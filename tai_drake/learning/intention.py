@@ -11,7 +11,9 @@ at the end of the demonstrations::
   ``p`` and hence Psi lie in [0, 1].
 * ``w = 1 / (eps_H + H)``, ``eps_H = 0.01 - min(0, H_min)``, ``eta = 1 / sum(w)`` exactly as the paper; ``H`` is the
   Monte-Carlo entropy (nats, metres and radians) of the relation's KDE read as a normalised Gaussian mixture in
-  R^3 x (rotation tangent R^3).
+  R^3 x (rotation tangent R^3). A consequence of the paper's ``eps_H = 0.01``: the minimum-entropy relation gets
+  weight 100 while one 1 nat less consistent gets ~1, so Psi is dominated by the most consistent relation(s)
+  (e.g. small box in box ~0.5-0.8 of the total). Entropy noise therefore matters; see :func:`mixture_entropy`.
 
 Pairs where neither object ever moved (furniture vs furniture) are excluded: their relation is identical in every
 demonstration *because nothing touched them*, so it would get the lowest entropy, the largest weight and a constant,
@@ -84,6 +86,9 @@ class BandwidthRule:
             float(np.clip(h * s_t, self.min_translation, self.max_translation)),
             float(np.clip(h * s_r, self.min_rotation, self.max_rotation)),
         )
+
+
+DEFAULT_BANDWIDTH_RULE = BandwidthRule()
 
 
 def _axis_std(x: np.ndarray) -> float:
@@ -178,7 +183,7 @@ def entropy_weights(entropies: np.ndarray) -> np.ndarray:
 def moved_objects(
     final_states: Sequence[State],
     initial_states: Sequence[State] | None = None,
-    rule: BandwidthRule = BandwidthRule(),
+    rule: BandwidthRule = DEFAULT_BANDWIDTH_RULE,
 ) -> frozenset[str]:
     """Objects that moved by more than tracking noise (the bandwidth floors).
 
@@ -222,7 +227,7 @@ class IntentionModel:
     relation; weights are the paper's w, ``eta_`` = 1 / sum(w)). Scoring is a pure function of the state.
     """
 
-    def __init__(self, bandwidth_rule: BandwidthRule = BandwidthRule(),
+    def __init__(self, bandwidth_rule: BandwidthRule = DEFAULT_BANDWIDTH_RULE,
                  n_entropy_samples: int = DEFAULT_ENTROPY_SAMPLES):
         self.bandwidth_rule = bandwidth_rule
         self.n_entropy_samples = int(n_entropy_samples)
@@ -251,14 +256,14 @@ class IntentionModel:
             found = moved_objects(final_states, initial_states, self.bandwidth_rule)
             moved = found if moved is None else found | frozenset(moved)
         moved = frozenset(moved)
-        pairs = [(k, l) for k in names for l in names if k != l]
-        relations = [(k, l) for k, l in pairs if k in moved or l in moved]
+        pairs = [(k, ref) for k in names for ref in names if k != ref]
+        relations = [(k, ref) for k, ref in pairs if k in moved or ref in moved]
         if not relations:
             raise ValueError("no object moved in any demonstration: no informative relation")
         T = stack_states(final_states, names)  # (N, n_obj, 4, 4)
         idx = {n: i for i, n in enumerate(names)}
         k_idx = np.array([idx[k] for k, _ in relations])
-        l_idx = np.array([idx[l] for _, l in relations])
+        l_idx = np.array([idx[ref] for _, ref in relations])
         demos = np.swapaxes(relative(T[:, l_idx], T[:, k_idx]), 0, 1)  # (R, N, 4, 4)
         bws = [self.bandwidth_rule(d) for d in demos]
         H = np.array([mixture_entropy(d, b, rng, self.n_entropy_samples) for d, b in zip(demos, bws, strict=True)])
@@ -267,12 +272,12 @@ class IntentionModel:
 
     def _set(self, names, relations, excluded, demos, bandwidths, entropies, weights) -> None:
         self.names_ = tuple(names)
-        self.relations_ = tuple((str(k), str(l)) for k, l in relations)
-        self.excluded_ = tuple((str(k), str(l)) for k, l in excluded)
+        self.relations_ = tuple((str(k), str(ref)) for k, ref in relations)
+        self.excluded_ = tuple((str(k), str(ref)) for k, ref in excluded)
         self._demos = np.asarray(demos, float)
         idx = {n: i for i, n in enumerate(self.names_)}
         self._k_idx = np.array([idx[k] for k, _ in self.relations_])
-        self._l_idx = np.array([idx[l] for _, l in self.relations_])
+        self._l_idx = np.array([idx[ref] for _, ref in self.relations_])
         self._s_t = np.array([b.translation for b in bandwidths])
         self._s_r = np.array([b.rotation for b in bandwidths])
         self._H = np.asarray(entropies, float)

@@ -31,9 +31,10 @@ data expressed in that frame; at generation each frame-local GMR prediction is m
 predictions are fused by a product of Gaussians (TP-GMM).  Where a frame's demonstrations agree (small
 variance) it dominates: the start frame near s = 0, the goal frame near s = 1.
 
-Generation: GMR over s gives a moving attractor F(s) (mean and covariance).  Offsets to the robot's actual
-start and to the requested target are blended in with quintic ramps over the first / last 30 % of the phase,
-so the attractor starts exactly at the current pose and ends exactly at the target.  A critically damped
+Generation: GMR over s gives a moving attractor F(s) (mean and covariance).  It is blended convexly (quintic
+weights) from the robot's actual pose over the first 30 % of the phase and into the requested target (or, if
+none, the learned end) over the last 30 %, so the attractor starts exactly at the current pose, ends exactly
+at the target, and is at rest at both ends.  A critically damped
 second-order system ``a = K_p (F* - x) - K_v v`` with ``F* = F + (K_v dF/dt + d2F/dt2) / K_p`` (the
 attractor placed ahead of the regression mean so the pursuit does not lag it; equivalently
 ``a = K_p (F - x) + K_v (dF/dt - v) + d2F/dt2``) drives gripper position, base x, y; orientation and base yaw
@@ -49,9 +50,10 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.special import logsumexp
 from scipy.spatial.transform import Rotation
+from scipy.special import logsumexp
 from sklearn.mixture import GaussianMixture
+from threadpoolctl import threadpool_limits
 
 from tai_drake.learning.trajectory import PHASES, Phase, PhaseTrajectory
 from tai_drake.poses import invert, mean_pose, wrap_angle
@@ -231,7 +233,7 @@ def fit_time_gmm(X: np.ndarray, n_components: int, *, reg_covar: float, seed: in
         w[k] = len(Xk)
         mu[k] = Xk.mean(0)
         prec[k] = np.linalg.inv(np.cov(Xk.T, bias=True) + (reg_covar + 1e-4) * np.eye(d))
-    gm = GaussianMixture(n_components, covariance_type="full", reg_covar=reg_covar, max_iter=300, tol=1e-5,
+    gm = GaussianMixture(n_components, covariance_type="full", reg_covar=reg_covar, max_iter=200, tol=1e-4,
                          weights_init=w / w.sum(), means_init=mu, precisions_init=prec, random_state=seed)
     return gm.fit(X)
 
@@ -336,12 +338,23 @@ def _block(M: np.ndarray) -> np.ndarray:
     return G
 
 
+# gripper position, gripper rotation, base: fused separately (see product_of_frames)
+_BLOCK_MASK = np.zeros((9, 9))
+for _b in (slice(0, 3), slice(3, 6), slice(6, 9)):
+    _BLOCK_MASK[_b, _b] = 1.0
+
+
 def product_of_frames(predictions: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], iterations: int = 3) -> Attractor:
     """Fuse world-frame GMR predictions ``(mean (M,9), cov (M,9,9), R_ref (3,3))`` by a product of Gaussians.
 
     Positions and base are Euclidean; each frame's rotation is a perturbation about its own reference, so the
     rotation parts are moved to a common tangent space at ``R0`` (linearised with SO(3) Jacobians) and the
     product re-linearised a few times about its own result (a Gauss-Newton fixpoint).
+
+    The product is taken per block (gripper position, gripper rotation, base), dropping cross-covariances
+    between blocks: in adapted demonstrations the base is nearly a function of the gripper pose, so each
+    frame's joint covariance is almost singular along those couplings and tiny regression biases there
+    would drag the fused gripper position (measured: 3 cm vs 5 mm end error on the manipulate test).
     """
     R_hat, covs, means = [], [], []
     yaw0 = predictions[0][0][:, 8]
@@ -359,10 +372,11 @@ def product_of_frames(predictions: Sequence[tuple[np.ndarray, np.ndarray, np.nda
     for _ in range(iterations):
         lam = 0.0
         eta = 0.0
-        for m, c, Rj in zip(means, covs, R_hat):
+        for m, c, Rj in zip(means, covs, R_hat, strict=True):
             e = so3_log(Rj @ np.swapaxes(R0, 1, 2))
             H = _block(left_jacobian_inv(e))
             c_t = H @ c @ np.swapaxes(H, 1, 2)
+            c_t = c_t * _BLOCK_MASK
             m_t = m.copy()
             m_t[:, 3:6] = e
             P = np.linalg.inv(c_t + 1e-12 * np.eye(9))
@@ -384,9 +398,9 @@ class GenerationSettings:
     ``kp`` = 100 s^-2 with ``kv`` = 2 sqrt(kp) = 20 s^-1 (critically damped, natural frequency 10 rad/s:
     a perturbation decays to < 1 % in ~0.66 s, no overshoot).  Caps: gripper 0.5 m/s and 1.5 rad/s, base
     0.5 m/s and 1.0 rad/s.  If ``duration`` is not given the learned mean duration is stretched until the
-    attractor needs at most ``speed_margin`` of every cap.  Offsets to the actual start / requested target are
-    blended in over ``blend_in`` / ``blend_out`` of the phase with a quintic (zero velocity and acceleration
-    at both ends).  ``substeps`` semi-implicit Euler steps per output step; settle at most ``settle_max`` s.
+    attractor needs at most ``speed_margin`` of every cap.  The attractor is blended from the actual start
+    over the first ``blend_in`` and into the target over the last ``blend_out`` of the phase with quintic
+    weights (zero velocity and acceleration at both ends).  ``substeps`` semi-implicit Euler steps per output step; settle at most ``settle_max`` s.
     """
 
     kp: float = 100.0
@@ -504,7 +518,7 @@ class PhaseMotionModel:
         self.duration_ = float(np.mean([t.duration for t in trajectories]))
         models = []
         for j in range(F.shape[1]):
-            g, b = zip(*(express_in_frame(d.gripper, d.base, F[i, j]) for i, d in enumerate(demos)))
+            g, b = zip(*(express_in_frame(d.gripper, d.base, F[i, j]) for i, d in enumerate(demos)), strict=True)
             R_ref = mean_pose(np.concatenate(g))[:3, :3]
             yaws = np.concatenate(b)[:, 2]
             yaw_ref = float(np.arctan2(np.sin(yaws).mean(), np.cos(yaws).mean()))
@@ -519,18 +533,19 @@ class PhaseMotionModel:
         ks = [self.n_components] if self.n_components else range(lo, hi + 1)
         ks = [k for k in ks if k * 2 <= len(X)] or [1]
         best, best_bic = None, np.inf
-        for k in ks:
-            gm = fit_time_gmm(X, k, reg_covar=self.reg_covar, seed=seed)
-            bic = gm.bic(X)
-            if bic < best_bic:
-                best, best_bic = gm, bic
+        with threadpool_limits(1, user_api="blas"):  # 10x10 linear algebra: threads only add contention
+            for k in ks:
+                gm = fit_time_gmm(X, k, reg_covar=self.reg_covar, seed=seed)
+                bic = gm.bic(X)
+                if bic < best_bic:
+                    best, best_bic = gm, bic
         order = np.argsort(best.means_[:, 0])  # components sorted by time
         return Mixture(best.weights_[order].copy(), best.means_[order].copy(), best.covariances_[order].copy())
 
     def encode(self, trajectory: PhaseTrajectory, frames: Any) -> list[np.ndarray]:
         """Per frame, the (F, 10) features of a trajectory."""
         F = _as_frames(frames, self.n_frames)
-        return [fm.encode(trajectory, T) for fm, T in zip(self.frame_models_, F)]
+        return [fm.encode(trajectory, T) for fm, T in zip(self.frame_models_, F, strict=True)]
 
     def score(self, trajectories: Sequence[PhaseTrajectory], frames: Any) -> float:
         """Mean per-node log-likelihood, averaged over the frame-local mixtures (higher is better)."""
@@ -554,7 +569,7 @@ class PhaseMotionModel:
         F = _as_frames(frames, self.n_frames)
         s = np.atleast_1d(np.asarray(s, float))
         preds = []
-        for fm, T in zip(self.frame_models_, F):
+        for fm, T in zip(self.frame_models_, F, strict=True):
             mix_w, R_ref_w = fm.reanchored(T)
             reg = gmr(mix_w, s[:, None], [0], OUTPUTS)
             preds.append((reg.mean, reg.covariance, R_ref_w))
@@ -562,29 +577,33 @@ class PhaseMotionModel:
         return Attractor(s, a.position, a.rotation, a.base, a.covariance)
 
     def _reference(self, frames, s, start_g, start_b, goal_g, goal_b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Attractor at ``s`` with start / target offsets blended in (exact at s = 0 and s = 1)."""
+        """Attractor at ``s`` blended from the actual start and into the target (exact at s = 0 and s = 1).
+
+        Convex quintic blends, ``x0 + w_in (F - x0)`` then ``+ w_out (target - .)``: besides hitting both end
+        poses exactly they make the reference's velocity and acceleration vanish at both ends, so the phase
+        starts and ends at rest however the regression's slope looks there.  Rotations blend along geodesics.
+        """
         cfg = self.settings
-        ends = self.attractor(frames, np.array([0.0, 1.0]))
         a = self.attractor(frames, s)
-        w_in = 1.0 - _quintic(s / cfg.blend_in)
-        w_out = _quintic((s - (1.0 - cfg.blend_out)) / cfg.blend_out)
+        w_in = _quintic(s / cfg.blend_in)[:, None]
+        w_out = _quintic((s - (1.0 - cfg.blend_out)) / cfg.blend_out)[:, None]
+        pos = start_g[:3, 3] + w_in * (a.position - start_g[:3, 3])
+        rot = so3_exp(w_in * so3_log(a.rotation @ start_g[:3, :3].T)) @ start_g[:3, :3]
         base = a.base.copy()
-        k = np.round((start_b[2] - ends.base[0, 2]) / (2.0 * np.pi))  # attractor yaw on the start's branch
-        base[:, 2] += 2.0 * np.pi * k
-        end_base = ends.base.copy()
-        end_base[:, 2] += 2.0 * np.pi * k
-        pos = a.position + w_in[:, None] * (start_g[:3, 3] - ends.position[0])
-        base += w_in[:, None] * (start_b - end_base[0])
-        e0 = so3_log(start_g[:3, :3] @ ends.rotation[0].T)
-        rot = so3_exp(w_in[:, None] * e0) @ a.rotation
-        if goal_g is not None:
-            pos += w_out[:, None] * (goal_g[:3, 3] - ends.position[1])
-            e1 = so3_log(goal_g[:3, :3] @ ends.rotation[1].T)
-            rot = so3_exp(w_out[:, None] * e1) @ rot
-        if goal_b is not None:
-            d = np.asarray(goal_b, float) - end_base[1]
-            d[2] = wrap_angle(d[2])
-            base += w_out[:, None] * d
+        base[:, 2] += 2.0 * np.pi * np.round((start_b[2] - base[0, 2]) / (2.0 * np.pi))  # start's yaw branch
+        base = start_b + w_in * (base - start_b)
+        if goal_g is None or goal_b is None:  # no target given: the learned end, still reached at rest
+            end = self.attractor(frames, np.array([1.0]))
+            if goal_g is None:
+                goal_g = np.eye(4)
+                goal_g[:3, :3], goal_g[:3, 3] = end.rotation[0], end.position[0]
+            if goal_b is None:
+                goal_b = end.base[0]  # yaw branch fixed below
+        pos = pos + w_out * (goal_g[:3, 3] - pos)
+        rot = so3_exp(w_out * so3_log(goal_g[:3, :3] @ np.swapaxes(rot, 1, 2))) @ rot
+        g_b = np.asarray(goal_b, float).copy()
+        g_b[2] = base[-1, 2] + wrap_angle(g_b[2] - base[-1, 2])
+        base = base + w_out * (g_b - base)
         return pos, rot, base
 
     def _duration(self, ref_at) -> float:
@@ -761,7 +780,7 @@ class ActionMotionModel:
         """``demonstrations[i][phase]`` adapted trajectories; ``object_starts/goals`` (D, 4, 4) world poses."""
         O_s, O_g = np.asarray(object_starts, float), np.asarray(object_goals, float)
         for p in PHASES:
-            frames = np.stack([phase_frames(p, s, g) for s, g in zip(O_s, O_g)])
+            frames = np.stack([phase_frames(p, s, g) for s, g in zip(O_s, O_g, strict=True)])
             self.phases[p].fit([d[p] for d in demonstrations], frames, rng=rng)
         self.grasp_ = np.asarray(grasp, float).copy()
         return self

@@ -14,8 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from tai_drake.learning.intention import DEFAULT_ENTROPY_SAMPLES, BandwidthRule, IntentionModel
+from tai_drake.learning.intention import (
+    DEFAULT_BANDWIDTH_RULE,
+    DEFAULT_ENTROPY_SAMPLES,
+    BandwidthRule,
+    IntentionModel,
+)
 from tai_drake.learning.templates import (
+    DEFAULT_CLUSTERING,
     DEFAULT_N_GOAL_SAMPLES,
     NOOP,
     ActionExampleLike,
@@ -33,8 +39,8 @@ FORMAT_VERSION = 1
 class TaskModel:
     """Psi plus the action library, fitted from the demonstrations' final states and their segmented actions."""
 
-    def __init__(self, bandwidth_rule: BandwidthRule = BandwidthRule(),
-                 n_entropy_samples: int = DEFAULT_ENTROPY_SAMPLES, clustering: GoalClustering = GoalClustering()):
+    def __init__(self, bandwidth_rule: BandwidthRule = DEFAULT_BANDWIDTH_RULE,
+                 n_entropy_samples: int = DEFAULT_ENTROPY_SAMPLES, clustering: GoalClustering = DEFAULT_CLUSTERING):
         self.bandwidth_rule = bandwidth_rule
         self.n_entropy_samples = int(n_entropy_samples)
         self.clustering = clustering

@@ -17,12 +17,12 @@ from dataclasses import asdict, dataclass
 from typing import Protocol
 
 import numpy as np
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from scipy.cluster.hierarchy import linkage
 from scipy.spatial.distance import squareform
 
-from tai_drake.learning.intention import Bandwidth, BandwidthRule, sample_kernel
-from tai_drake.poses import as_matrices, mean_pose, relative, rotation_angle, to_rigid_transform
+from tai_drake.learning.intention import DEFAULT_BANDWIDTH_RULE, Bandwidth, BandwidthRule, sample_kernel
+from tai_drake.poses import as_matrices, mean_pose, relative
 from tai_drake.state import State
 
 #: The no-op action: the state stays as it is and the node is terminal.
@@ -118,11 +118,14 @@ class GoalClustering:
                    self.bandwidth_factor * (bandwidth.translation + self.length_scale * bandwidth.rotation))
 
 
+DEFAULT_CLUSTERING = GoalClustering()
+
+
 # ---------------------------------------------------------------- learning templates
 
 
 def fit_templates(
-    examples: Sequence[ActionExampleLike], rule: BandwidthRule = BandwidthRule()
+    examples: Sequence[ActionExampleLike], rule: BandwidthRule = DEFAULT_BANDWIDTH_RULE
 ) -> dict[str, tuple[Template, ...]]:
     """Templates of every demonstrated action: the self template first, then one per other object (in the
     examples' object order) present in all of that action's examples."""
@@ -148,13 +151,14 @@ def fit_templates(
 # ---------------------------------------------------------------- sampling goals
 
 
-def cluster_poses(T: np.ndarray, threshold: float, clustering: GoalClustering = GoalClustering()) -> np.ndarray:
+def cluster_poses(T: np.ndarray, threshold: float, clustering: GoalClustering = DEFAULT_CLUSTERING) -> np.ndarray:
     """Cluster labels ``0..C-1`` of poses ``(S, 4, 4)``, numbered by decreasing size (ties: first member)."""
     T = np.asarray(T, float)
     if len(T) == 1:
         return np.zeros(1, int)
     D = np.linalg.norm(T[:, None, :3, 3] - T[None, :, :3, 3], axis=-1)
-    D = D + clustering.length_scale * rotation_angle(np.swapaxes(T[:, None, :3, :3], -1, -2) @ T[None, :, :3, :3])
+    tr = np.einsum("aij,bij->ab", T[:, :3, :3], T[:, :3, :3])  # trace(R_a^T R_b)
+    D = D + clustering.length_scale * np.arccos(np.clip((tr - 1.0) * 0.5, -1.0, 1.0))
     Z = linkage(squareform(0.5 * (D + D.T), checks=False), method=clustering.method)
     raw = _cut(Z, threshold)
     ids, first, counts = np.unique(raw, return_index=True, return_counts=True)
@@ -188,7 +192,7 @@ def sample_goals(
     n_samples: int = DEFAULT_N_GOAL_SAMPLES,
     *,
     rng: np.random.Generator,
-    clustering: GoalClustering = GoalClustering(),
+    clustering: GoalClustering = DEFAULT_CLUSTERING,
 ) -> list[Goal]:
     """Clustered goal states of ``action`` under ``template`` from ``state``, most probable first.
 
@@ -207,7 +211,9 @@ def sample_goals(
     goals = []
     for c in range(labels.max() + 1):
         members = T_goal[labels == c]
-        X = to_rigid_transform(mean_pose(members))
+        # scipy's rotation mean is orthonormal to rounding: no re-projection needed; a singleton is its own mean
+        M = members[0] if len(members) == 1 else mean_pose(members)
+        X = RigidTransform(RotationMatrix(M[:3, :3]), M[:3, 3])
         goals.append(Goal(action, template.reference, X, state.with_object(action, X),
                           len(members) / len(T_goal), len(members)))
     return goals
@@ -219,13 +225,13 @@ def sample_goals(
 class ActionLibrary:
     """The actions of a task and their templates; ``actions`` lists the manipulated objects, then :data:`NOOP`."""
 
-    def __init__(self, templates: Mapping[str, Sequence[Template]], clustering: GoalClustering = GoalClustering()):
+    def __init__(self, templates: Mapping[str, Sequence[Template]], clustering: GoalClustering = DEFAULT_CLUSTERING):
         self._templates = {k: tuple(v) for k, v in templates.items()}
         self.clustering = clustering
 
     @classmethod
-    def fit(cls, examples: Sequence[ActionExampleLike], rule: BandwidthRule = BandwidthRule(),
-            clustering: GoalClustering = GoalClustering()) -> ActionLibrary:
+    def fit(cls, examples: Sequence[ActionExampleLike], rule: BandwidthRule = DEFAULT_BANDWIDTH_RULE,
+            clustering: GoalClustering = DEFAULT_CLUSTERING) -> ActionLibrary:
         return cls(fit_templates(examples, rule), clustering)
 
     @property

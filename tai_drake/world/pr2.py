@@ -6,7 +6,6 @@ Everything that needs to know the robot's names imports them from here, so the U
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from tai_drake.model_paths import PACKAGE_NAME, add_tai_drake_package, models_root  # noqa: F401  (re-exported)

@@ -1,0 +1,598 @@
+"""Adapting a human demonstration to the PR2: the paper's graph optimisation ("Learning the Action Trajectory").
+
+The teacher's hand and torso trajectories are turned into a gripper and base trajectory the robot can execute,
+following the human as closely as possible and deviating only as far as the robot's capabilities demand.
+
+Graph. Each phase (reach, manipulate, release) is subsampled to nodes ``node_spacing`` apart (at most
+``max_nodes_per_phase`` per phase; phase boundaries are shared nodes). Per node the decision variables are the
+gripper position ``p_i`` (3) and the base pose ``x_i, y_i, yaw_i`` (bounded), plus one torso height per
+action. The gripper ORIENTATION is not a variable: it is fixed per node to the mapped human orientation
+(``R_WH_i R_HG``), blended toward the grasp (reach) or release (release phase) orientation where the node
+checks demand it. Fixed orientations keep the heading constraint linear and the program small.
+
+Grasp. The robot grasp ``X_OG`` is discrete: the ``k_grasps`` candidates of ``grasps.grasp_candidates``
+nearest to the human grasp (``grasps.rank_grasps``) are each solved; they are checked in the order of
+(solver success, objective + ``w_grasp_choice`` * human distance^2) and the first that passes the node checks
+at every node wins; otherwise the one with the highest feasible share.
+
+Terms (weights in ``AdaptationConfig``):
+- follow: ``w_follow * |p_i - p_target_i|^2`` at the free nodes, ``X_WG_target = X_WH (X_OH^-1 X_OG)``;
+- base: ``w_base * |b_i - b_nom_i|^2 + w_yaw * (yaw_i - yaw_nom_i)^2``; ``b_nom`` is the teacher's torso moved by
+  one constant offset (in the torso frame) that puts the manipulate-phase gripper at the robot's nominal reach
+  (``RingModel.nominal_reach`` ahead of the shoulder), ``yaw_nom`` the torso heading;
+- smoothness: ``w_smooth_gripper`` and ``w_smooth_base`` times ``dt * |a_i|^2`` with ``a_i`` the finite-difference
+  acceleration at node ``i`` (second differences of unequal spacing);
+- torso: ``w_torso * (torso - torso_nominal)^2``;
+- grasp (hard): the reach ends and the release starts at ``X_WO X_OG``; during manipulation every gripper node is
+  ``X_WO_i X_OG`` exactly (bounding-box equalities), so the object moves as demonstrated (doors: the arc);
+- base speed (hard, linear): per segment an octagon circumscribing the ``v_base * dt`` disc shrunk by
+  ``cos(pi/8)`` (so the true speed is <= v_base), and ``|dyaw| <= yaw_rate * dt``;
+- reachable ring (hard, ``RingModel``): horizontal shoulder-gripper distance in ``[r_min, r_max]`` (interpolated
+  between the side- and top-approach bands by the approach's downward component), the gripper's bearing from
+  the shoulder within ``[bearing_min, bearing_max]`` of the base heading, gripper height above the shoulder pan
+  axis in ``[dz_min, dz_max]`` (the torso variable moves the shoulder), and for horizontal-ish approaches the
+  approach heading within ``heading_max`` of the base yaw.
+
+Checks and tightening. Every node is checked on the real PR2 model with ``Kinematics.track`` (base fixed at the
+node's pose, joint limits, collisions with the scene; objects from ``state_before`` while reaching, the object
+carried during manipulation, ``state_after`` while releasing). Failing nodes (and ``tighten_neighbours`` around
+them) get a narrower ring (``tighten_r_max`` / ``tighten_r_min`` per round) and their orientation blended further
+toward the grasp/release orientation; then the program is solved again, at most ``rounds`` rounds.
+
+Frames of the output: ``PhaseTrajectory.gripper`` is the PR2 tool frame (``r_gripper_tool_frame``: x = approach,
+fingers close along y) in the WORLD frame; ``base`` is ``(x, y, yaw)`` of ``base_footprint`` in the world,
+yaw unwrapped; ``X_OG`` is the tool frame in the object frame; ``torso`` the torso lift (m) for the action.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver
+from pydrake.symbolic import cos, sin
+from scipy.spatial.transform import Rotation, Slerp
+
+from tai_drake.learning.grasps import (
+    GraspCandidate,
+    HandModel,
+    grasp_candidates,
+    rank_grasps,
+)
+from tai_drake.learning.trajectory import PHASES, PhaseTrajectory
+from tai_drake.poses import invert, slerp_matrices, to_rigid_transform, wrap_angle
+from tai_drake.state import BasePose, State
+from tai_drake.world.kinematics import Carried, Kinematics
+
+# ---------------------------------------------------------------------------------------------- inputs
+
+
+class PhaseDataLike(Protocol):
+    times: np.ndarray  # (F,)
+    hand: np.ndarray  # (F, 4, 4) world pose of the human hand
+    torso: np.ndarray  # (F, 4, 4) world pose of the human torso (yaw only)
+    object: np.ndarray  # (F, 4, 4) world pose of the object
+
+
+class SegmentedActionLike(Protocol):
+    object: str
+    reach_start: float
+    grasp: float
+    release: float
+    retreat_end: float
+    state_before: State
+    state_after: State
+    phases: Mapping[str, PhaseDataLike]
+
+
+# ---------------------------------------------------------------------------------------------- config
+
+
+@dataclass(frozen=True)
+class RingModel:
+    """Reachable ring of the PR2 right arm, measured by an IK sweep on our model.
+
+    Sweep (base fixed, torso 0.15, collision free, bearings -60..30 deg from the shoulder, SNOPT IK with 2
+    restarts): horizontal approaches along the bearing were reached at horizontal shoulder distances
+    0.50-0.90 m for heights -0.30..+0.30 m about the shoulder pan axis (0.60-0.80 at -0.45 m); top-down
+    approaches at 0.35-0.70 m for heights -0.30..+0.15 m. The bands below keep ~5 cm inside those edges.
+    """
+
+    shoulder_xy: tuple[float, float] = (-0.05, -0.188)  # shoulder pan axis in base_footprint (right arm)
+    shoulder_z0: float = 0.79  # pan-axis height at torso 0
+    r_min_side: float = 0.52
+    r_max_side: float = 0.84
+    r_min_top: float = 0.42
+    r_max_top: float = 0.66
+    nominal_reach_side: float = 0.68
+    nominal_reach_top: float = 0.55
+    dz_min: float = -0.35
+    dz_max: float = 0.22
+    bearing_min: float = np.deg2rad(-60.0)
+    bearing_max: float = np.deg2rad(30.0)
+    heading_max: float = np.deg2rad(70.0)
+    torso_min: float = 0.0
+    torso_max: float = 0.31
+
+    def bands(self, approach: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per node ``(r_min, r_max, r_nominal)`` from the approach axes ``(N, 3)`` (world)."""
+        down = np.clip((-np.asarray(approach)[:, 2] - 0.3) / 0.5, 0.0, 1.0)
+        r_min = self.r_min_side + down * (self.r_min_top - self.r_min_side)
+        r_max = self.r_max_side + down * (self.r_max_top - self.r_max_side)
+        r_nom = self.nominal_reach_side + down * (self.nominal_reach_top - self.nominal_reach_side)
+        return r_min, r_max, r_nom
+
+
+@dataclass(frozen=True)
+class AdaptationConfig:
+    """Every weight and limit of the adaptation (see the module docstring for the terms)."""
+
+    node_spacing: float = 0.15  # s between nodes
+    max_nodes_per_phase: int = 25
+    min_nodes_per_phase: int = 3
+    w_follow: float = 100.0  # per m^2 of gripper-vs-mapped-hand deviation per node
+    w_base: float = 2.0  # per m^2 of base-vs-nominal deviation per node
+    w_yaw: float = 0.5  # per rad^2 of base heading deviation per node
+    w_smooth_gripper: float = 0.02  # per (m/s^2)^2 s
+    w_smooth_base: float = 0.5  # per (m/s^2)^2 s (yaw: rad/s^2)
+    w_torso: float = 1.0  # per m^2 from torso_nominal
+    torso_nominal: float = 0.15
+    w_grasp_choice: float = 100.0  # per m^2 of human-grasp distance, when ranking solved candidates
+    v_base: float = 0.5  # m/s
+    yaw_rate: float = 1.0  # rad/s
+    k_grasps: int = 3
+    rounds: int = 3  # re-solves after failed node checks
+    tighten_r_max: float = 0.05  # m per round at failing nodes
+    tighten_r_min: float = 0.03
+    tighten_blend: float = 0.5  # orientation blend toward the grasp per round at failing free nodes
+    tighten_neighbours: int = 2
+    heading_min_horizontal: float = 0.5  # heading constraint only where |approach_xy| >= this
+    solver: str = "snopt"  # or "ipopt"
+    check_nodes: bool = True
+    ring: RingModel = field(default_factory=RingModel)
+    hand: HandModel = field(default_factory=HandModel)
+
+
+# ---------------------------------------------------------------------------------------------- outputs
+
+
+@dataclass(frozen=True)
+class NodeReport:
+    phase: str
+    index: int  # within the phase
+    time: float
+    feasible: bool
+    reason: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class AdaptedAction:
+    """The robot-suited version of one demonstrated action (frames: see the module docstring)."""
+
+    object: str
+    X_OG: np.ndarray  # (4, 4) tool frame in the object frame
+    phases: Mapping[str, PhaseTrajectory]
+    feasible_share: float
+    node_reports: tuple[NodeReport, ...]
+    solve_time: float  # s, all programs and node checks
+    torso: float = 0.15
+    rounds: int = 0
+    grasp_distance: float = 0.0  # to the mapped human grasp (grasps.grasp_distance, m)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "object": self.object, "X_OG": np.asarray(self.X_OG).tolist(),
+            "phases": {p: t.to_dict() for p, t in self.phases.items()},
+            "feasible_share": self.feasible_share,
+            "node_reports": [r.__dict__.copy() for r in self.node_reports],
+            "solve_time": self.solve_time, "torso": self.torso, "rounds": self.rounds,
+            "grasp_distance": self.grasp_distance,
+        }
+
+    @staticmethod
+    def from_dict(d: Mapping[str, Any]) -> AdaptedAction:
+        return AdaptedAction(
+            object=d["object"], X_OG=np.asarray(d["X_OG"], float),
+            phases={p: PhaseTrajectory.from_dict(t) for p, t in d["phases"].items()},
+            feasible_share=float(d["feasible_share"]),
+            node_reports=tuple(NodeReport(**r) for r in d["node_reports"]),
+            solve_time=float(d["solve_time"]), torso=float(d.get("torso", 0.15)),
+            rounds=int(d.get("rounds", 0)), grasp_distance=float(d.get("grasp_distance", 0.0)))
+
+
+# ---------------------------------------------------------------------------------------------- nodes
+
+
+@dataclass(frozen=True, eq=False)
+class _Nodes:
+    """The graph's nodes over the whole action; phase boundaries are shared nodes."""
+
+    times: np.ndarray  # (N,)
+    phase_slices: Mapping[str, slice]
+    hand: np.ndarray  # (N, 4, 4)
+    torso_xy: np.ndarray  # (N, 2)
+    torso_yaw: np.ndarray  # (N,) unwrapped
+    object: np.ndarray  # (N, 4, 4)
+    phase_of: np.ndarray  # (N,) index into PHASES (boundary nodes: the later phase)
+
+
+def _interp_poses(t_src: np.ndarray, T: np.ndarray, t: np.ndarray) -> np.ndarray:
+    t_src = np.asarray(t_src, float)
+    T = np.asarray(T, float)
+    out = np.tile(np.eye(4), (len(t), 1, 1))
+    if len(t_src) == 1:
+        out[:] = T[0]
+        return out
+    tc = np.clip(t, t_src[0], t_src[-1])
+    for k in range(3):
+        out[:, k, 3] = np.interp(tc, t_src, T[:, k, 3])
+    out[:, :3, :3] = Slerp(t_src, Rotation.from_matrix(T[:, :3, :3]))(tc).as_matrix()
+    return out
+
+
+def _phase_times(times: np.ndarray, cfg: AdaptationConfig) -> np.ndarray:
+    t0, t1 = float(times[0]), float(times[-1])
+    n = int(np.clip(round((t1 - t0) / cfg.node_spacing) + 1, cfg.min_nodes_per_phase, cfg.max_nodes_per_phase))
+    return np.linspace(t0, t1, n)
+
+
+def build_nodes(action: SegmentedActionLike, cfg: AdaptationConfig) -> _Nodes:
+    """Subsample the three phases to nodes and interpolate the human streams onto them."""
+    times, hands, torsos, objects, phase_of, slices = [], [], [], [], [], {}
+    start = 0
+    for k, name in enumerate(PHASES):
+        ph = action.phases[name]
+        t = _phase_times(ph.times, cfg)
+        if k > 0:  # the first node is the previous phase's last: shared
+            t = t[1:]
+            start -= 1
+        n_new = len(t)
+        times.append(t)
+        hands.append(_interp_poses(ph.times, ph.hand, t))
+        torsos.append(_interp_poses(ph.times, ph.torso, t))
+        objects.append(_interp_poses(ph.times, ph.object, t))
+        phase_of.append(np.full(n_new, k))
+        end = start + n_new + (1 if k > 0 else 0)
+        slices[name] = slice(start, end)
+        start = end
+    torso = np.concatenate(torsos)
+    yaw = np.unwrap(np.arctan2(torso[:, 1, 0], torso[:, 0, 0]))
+    return _Nodes(np.concatenate(times), slices, np.concatenate(hands), torso[:, :2, 3].copy(), yaw,
+                  np.concatenate(objects), np.concatenate(phase_of))
+
+
+# ---------------------------------------------------------------------------------------------- targets
+
+
+@dataclass(frozen=True, eq=False)
+class _Targets:
+    """Per node: gripper target pose, which nodes are fixed, orientation, ring bands and the base nominal."""
+
+    gripper: np.ndarray  # (N, 4, 4) position target + the (fixed) orientation used
+    fixed: np.ndarray  # (N,) bool: position fixed (grasp, manipulation, release start)
+    r_min: np.ndarray
+    r_max: np.ndarray
+    base_nom: np.ndarray  # (N, 3)
+    heading: np.ndarray  # (N,) gripper approach heading (unwrapped near base_nom yaw), nan = unconstrained
+    X_HG_reach: np.ndarray
+    X_HG_release: np.ndarray
+
+
+def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, blend: np.ndarray,
+             dr_min: np.ndarray, dr_max: np.ndarray) -> _Targets:
+    sl = nodes.phase_slices
+    i_grasp = sl["reach"].stop - 1
+    i_release = sl["release"].start
+    # the human's grasp offsets at grasp and at release (the hand may shift on the object meanwhile)
+    X_OH_grasp = invert(nodes.object[i_grasp]) @ nodes.hand[i_grasp]
+    X_OH_release = invert(nodes.object[i_release]) @ nodes.hand[i_release]
+    X_HG_reach = invert(X_OH_grasp) @ X_OG
+    X_HG_release = invert(X_OH_release) @ X_OG
+    N = len(nodes.times)
+    G = np.empty((N, 4, 4))
+    fixed = np.zeros(N, bool)
+    G_grasp = nodes.object[i_grasp] @ X_OG
+    G_release = nodes.object[i_release] @ X_OG
+    for i in range(N):
+        if i < i_grasp:
+            G[i] = nodes.hand[i] @ X_HG_reach
+            G[i, :3, :3] = slerp_matrices(G[i, :3, :3], G_grasp[:3, :3], float(np.clip(blend[i], 0, 1)))
+        elif i <= i_release:
+            G[i] = nodes.object[i] @ X_OG
+            fixed[i] = True
+        else:
+            G[i] = nodes.hand[i] @ X_HG_release
+            G[i, :3, :3] = slerp_matrices(G[i, :3, :3], G_release[:3, :3], float(np.clip(blend[i], 0, 1)))
+    ring = cfg.ring
+    approach = G[:, :3, 0]
+    r_min, r_max, r_nom = ring.bands(approach)
+    r_min = r_min + dr_min
+    r_max = np.maximum(r_max - dr_max, r_min + 0.02)
+    # base nominal: the torso moved by one constant offset (torso frame) so that on average over the manipulate
+    # phase the gripper sits at the nominal reach straight ahead of the shoulder
+    man = np.arange(sl["manipulate"].start, sl["manipulate"].stop)
+    c, s = np.cos(nodes.torso_yaw), np.sin(nodes.torso_yaw)
+    d = G[:, :2, 3] - nodes.torso_xy
+    g_T = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)  # gripper in torso frame
+    g_nom = np.stack([ring.shoulder_xy[0] + r_nom, np.full(N, ring.shoulder_xy[1])], axis=1)
+    delta = np.mean(g_T[man] - g_nom[man], axis=0)
+    base_xy = nodes.torso_xy + np.stack([c * delta[0] - s * delta[1], s * delta[0] + c * delta[1]], axis=1)
+    base_nom = np.column_stack([base_xy, nodes.torso_yaw])
+    horiz = np.linalg.norm(approach[:, :2], axis=1)
+    head = np.arctan2(approach[:, 1], approach[:, 0])
+    head = nodes.torso_yaw + wrap_angle(head - nodes.torso_yaw)
+    head = np.where(horiz >= cfg.heading_min_horizontal, head, np.nan)
+    return _Targets(G, fixed, r_min, r_max, base_nom, head, X_HG_reach, X_HG_release)
+
+
+# ---------------------------------------------------------------------------------------------- program
+
+
+@dataclass(frozen=True, eq=False)
+class _Solution:
+    success: bool
+    cost: float
+    P: np.ndarray  # (N, 3)
+    B: np.ndarray  # (N, 3)
+    torso: float
+    time: float
+
+
+def _accel_rows(times: np.ndarray) -> list[tuple[int, float, float, float, float]]:
+    """(i, c_prev, c_mid, c_next, weight dt) of the finite-difference acceleration at interior nodes."""
+    rows = []
+    for i in range(1, len(times) - 1):
+        h0, h1 = times[i] - times[i - 1], times[i + 1] - times[i]
+        a, c = 2.0 / (h0 * (h0 + h1)), 2.0 / (h1 * (h0 + h1))
+        rows.append((i, a, -(a + c), c, 0.5 * (h0 + h1)))
+    return rows
+
+
+def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
+                  initial: _Solution | None = None) -> _Solution:
+    """One graph optimisation (SNOPT or IPOPT) for fixed grasp, orientations and ring bands."""
+    t0 = time.perf_counter()
+    ring = cfg.ring
+    N = len(nodes.times)
+    prog = MathematicalProgram()
+    P = prog.NewContinuousVariables(N, 3, "p")
+    B = prog.NewContinuousVariables(N, 3, "b")
+    tau = prog.NewContinuousVariables(1, "torso")[0]
+    p_t = tg.gripper[:, :3, 3]
+    # bounds (IPOPT needs them; SNOPT converges faster with them)
+    for i in range(N):
+        if tg.fixed[i]:
+            prog.AddBoundingBoxConstraint(p_t[i], p_t[i], P[i])
+        else:
+            prog.AddBoundingBoxConstraint(p_t[i] - 1.0, p_t[i] + 1.0, P[i])
+    lo_xy = p_t[:, :2].min(axis=0) - 2.5
+    hi_xy = p_t[:, :2].max(axis=0) + 2.5
+    yaw_n = tg.base_nom[:, 2]
+    prog.AddBoundingBoxConstraint(np.tile(lo_xy, (N, 1)).ravel(), np.tile(hi_xy, (N, 1)).ravel(),
+                                  B[:, :2].ravel())
+    prog.AddBoundingBoxConstraint(yaw_n - np.pi, yaw_n + np.pi, B[:, 2])
+    prog.AddBoundingBoxConstraint(ring.torso_min, ring.torso_max, tau)
+    # follow the human
+    for i in np.flatnonzero(~tg.fixed):
+        prog.AddQuadraticErrorCost(cfg.w_follow * np.eye(3), p_t[i], P[i])
+    # base near its nominal
+    Wb = np.diag([cfg.w_base, cfg.w_base, cfg.w_yaw])
+    for i in range(N):
+        prog.AddQuadraticErrorCost(Wb, tg.base_nom[i], B[i])
+    prog.AddQuadraticErrorCost(cfg.w_torso * np.eye(1), [cfg.torso_nominal], [tau])
+    # smoothness: finite-difference accelerations
+    for i, a, b, c, w in _accel_rows(nodes.times):
+        for k in range(3):
+            if not (tg.fixed[i - 1] and tg.fixed[i] and tg.fixed[i + 1]):
+                e = a * P[i - 1, k] + b * P[i, k] + c * P[i + 1, k]
+                prog.AddQuadraticCost(cfg.w_smooth_gripper * w * e * e, is_convex=True)
+            e = a * B[i - 1, k] + b * B[i, k] + c * B[i + 1, k]
+            prog.AddQuadraticCost(cfg.w_smooth_base * w * e * e, is_convex=True)
+    # base speed limits
+    dirs = [(np.cos(a), np.sin(a)) for a in np.arange(8) * np.pi / 4]
+    for i in range(N - 1):
+        dt = nodes.times[i + 1] - nodes.times[i]
+        lim = cfg.v_base * dt * np.cos(np.pi / 8)
+        dx, dy = B[i + 1, 0] - B[i, 0], B[i + 1, 1] - B[i, 1]
+        for ux, uy in dirs:
+            prog.AddLinearConstraint(ux * dx + uy * dy <= lim)
+        prog.AddLinearConstraint(B[i + 1, 2] - B[i, 2] <= cfg.yaw_rate * dt)
+        prog.AddLinearConstraint(B[i, 2] - B[i + 1, 2] <= cfg.yaw_rate * dt)
+    # reachable ring
+    sx, sy = ring.shoulder_xy
+    sb_max, cb_max = np.sin(ring.bearing_max), np.cos(ring.bearing_max)
+    sb_min, cb_min = np.sin(ring.bearing_min), np.cos(ring.bearing_min)
+    for i in range(N):
+        c, s = cos(B[i, 2]), sin(B[i, 2])
+        ex, ey = P[i, 0] - B[i, 0], P[i, 1] - B[i, 1]
+        dx = c * ex + s * ey - sx
+        dy = -s * ex + c * ey - sy
+        prog.AddConstraint(dx * dx + dy * dy, tg.r_min[i] ** 2, tg.r_max[i] ** 2)
+        prog.AddConstraint(-sb_max * dx + cb_max * dy, -np.inf, 0.0)
+        prog.AddConstraint(sb_min * dx - cb_min * dy, -np.inf, 0.0)
+        prog.AddLinearConstraint(P[i, 2] - tau, ring.shoulder_z0 + ring.dz_min, ring.shoulder_z0 + ring.dz_max)
+        if np.isfinite(tg.heading[i]):
+            prog.AddBoundingBoxConstraint(tg.heading[i] - ring.heading_max, tg.heading[i] + ring.heading_max,
+                                          B[i, 2])
+    # initial guess
+    if initial is not None:
+        P0, B0, tau0 = initial.P.copy(), initial.B.copy(), initial.torso
+        P0[tg.fixed] = p_t[tg.fixed]
+    else:
+        P0, B0 = p_t.copy(), tg.base_nom.copy()
+        tau0 = float(np.clip(np.median(p_t[:, 2]) - ring.shoulder_z0 + 0.05, ring.torso_min, ring.torso_max))
+    guess = np.zeros(prog.num_vars())
+    prog.SetDecisionVariableValueInVector(P, P0, guess)
+    prog.SetDecisionVariableValueInVector(B, B0, guess)
+    prog.SetDecisionVariableValueInVector(np.array([tau]), np.array([tau0]), guess)
+    solver = IpoptSolver() if cfg.solver == "ipopt" else SnoptSolver()
+    result = solver.Solve(prog, guess)
+    return _Solution(bool(result.is_success()), float(result.get_optimal_cost()), result.GetSolution(P),
+                     result.GetSolution(B), float(result.GetSolution(tau)), time.perf_counter() - t0)
+
+
+# ---------------------------------------------------------------------------------------------- checks
+
+
+def _phase_trajectories(nodes: _Nodes, tg: _Targets, sol: _Solution) -> dict[str, PhaseTrajectory]:
+    G = tg.gripper.copy()
+    G[:, :3, 3] = sol.P
+    G[tg.fixed, :3, 3] = tg.gripper[tg.fixed, :3, 3]  # exact: solver tolerance never leaks into the grasp
+    return {name: PhaseTrajectory(nodes.times[sl], G[sl], sol.B[sl]) for name, sl in nodes.phase_slices.items()}
+
+
+def check_nodes(world, kin: Kinematics, action: SegmentedActionLike, phases: Mapping[str, PhaseTrajectory],
+                X_OG: np.ndarray, torso: float) -> list[NodeReport]:
+    """Every node on the real robot model (see the module docstring); the world's state is restored."""
+    saved_state = world.current_state()
+    saved_q = world.robot_positions()
+    reports: list[NodeReport] = []
+    carried = Carried(action.object, to_rigid_transform(invert(X_OG)))
+    try:
+        traj0 = phases[PHASES[0]]
+        q = world.robot_q(BasePose.from_array(traj0.base[0]), torso)
+        for name in PHASES:
+            traj = phases[name]
+            if name == "reach":
+                world.set_state(action.state_before, robot_base=False)
+            elif name == "release":
+                world.set_state(action.state_after, robot_base=False)
+            X = [to_rigid_transform(T) for T in traj.gripper]
+            bases = [BasePose(float(b[0]), float(b[1]), float(b[2])) for b in traj.base]
+            res = kin.track(X, bases, torso, q, carried=carried if name == "manipulate" else None)
+            q = res.q[-1].copy()
+            for j in range(len(traj)):
+                reports.append(NodeReport(name, j, float(traj.times[j]), bool(res.feasible[j]), res.reasons[j]))
+    finally:
+        world.set_state(saved_state)
+        world.set_robot_positions(saved_q)
+    return reports
+
+
+def _failing_global(nodes: _Nodes, reports: Sequence[NodeReport]) -> list[tuple[int, str]]:
+    out = []
+    for r in reports:
+        if not r.feasible:
+            out.append((nodes.phase_slices[r.phase].start + r.index, r.reason))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- main
+
+
+def human_grasp(action: SegmentedActionLike) -> np.ndarray:
+    """``X_OH`` (4x4): the teacher's hand in the object frame at the grasp (end of the reach)."""
+    reach = action.phases["reach"]
+    return invert(np.asarray(reach.object[-1])) @ np.asarray(reach.hand[-1])
+
+
+@dataclass(frozen=True, eq=False)
+class _Attempt:
+    X_OG: np.ndarray
+    grasp_distance: float
+    phases: dict[str, PhaseTrajectory]
+    reports: list[NodeReport]
+    share: float
+    torso: float
+    rounds: int
+
+
+def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig | None = None,
+                 candidates: Sequence[GraspCandidate] | None = None,
+                 kinematics: Kinematics | None = None) -> AdaptedAction:
+    """Robot-suited gripper + base trajectories of one demonstrated action (see the module docstring)."""
+    cfg = config or AdaptationConfig()
+    t_start = time.perf_counter()
+    kin = kinematics or Kinematics(world)
+    cands = list(candidates) if candidates is not None else grasp_candidates(world, action.object)
+    if not cands:
+        raise ValueError(f"no grasp candidates for {action.object!r}")
+    order, dist = rank_grasps(cands, human_grasp(action), hand=cfg.hand)
+    nodes = build_nodes(action, cfg)
+    N = len(nodes.times)
+    zero = np.zeros(N)
+    # round 0 for each of the k nearest grasps
+    solved = []
+    for idx, d in zip(order[:cfg.k_grasps], dist[:cfg.k_grasps], strict=True):
+        X_OG = cands[int(idx)].matrix()
+        tg = _targets(nodes, X_OG, cfg, zero, zero, zero)
+        sol = solve_program(nodes, tg, cfg)
+        solved.append((not sol.success, sol.cost + cfg.w_grasp_choice * d * d, X_OG, float(d), tg, sol))
+    solved.sort(key=lambda s: (s[0], s[1]))
+    best: _Attempt | None = None
+    for _, _, X_OG, d, tg, sol in solved:
+        blend, dr_min, dr_max = zero.copy(), zero.copy(), zero.copy()
+        for rnd in range(cfg.rounds + 1):
+            if rnd > 0:
+                tg = _targets(nodes, X_OG, cfg, blend, dr_min, dr_max)
+                sol = solve_program(nodes, tg, cfg, initial=sol)
+            phases = _phase_trajectories(nodes, tg, sol)
+            if cfg.check_nodes:
+                reports = check_nodes(world, kin, action, phases, X_OG, sol.torso)
+            else:
+                reports = [NodeReport(n, j, float(t), sol.success) for n, p in phases.items()
+                           for j, t in enumerate(p.times)]
+            share = float(np.mean([r.feasible for r in reports]))
+            attempt = _Attempt(X_OG, d, phases, reports, share, sol.torso, rnd)
+            if best is None or share > best.share + 1e-9:
+                best = attempt
+            if share >= 1.0:
+                break
+            for i, reason in _failing_global(nodes, reports):
+                nb = slice(max(0, i - cfg.tighten_neighbours), min(N, i + cfg.tighten_neighbours + 1))
+                if "collision" in reason:
+                    dr_min[nb] += cfg.tighten_r_max
+                else:
+                    dr_max[nb] += cfg.tighten_r_max
+                    dr_min[nb] += cfg.tighten_r_min
+                blend[nb] += cfg.tighten_blend
+        if best is not None and best.share >= 1.0:
+            break
+    assert best is not None
+    return AdaptedAction(action.object, best.X_OG, best.phases, best.share, tuple(best.reports),
+                         time.perf_counter() - t_start, best.torso, best.rounds, best.grasp_distance)
+
+
+def adapted_follow_error(action: SegmentedActionLike, adapted: AdaptedAction, *,
+                         hand: HandModel | None = None) -> dict[str, np.ndarray]:
+    """Per phase: distance (m) of each adapted gripper node from the mapped human hand at that time."""
+    X_OH = human_grasp(action)
+    out = {}
+    for name in PHASES:
+        ph = action.phases[name]
+        traj = adapted.phases[name]
+        H = _interp_poses(ph.times, ph.hand, traj.times)
+        if name == "release":
+            rel = action.phases["release"]
+            X_OH_r = invert(np.asarray(rel.object[0])) @ np.asarray(rel.hand[0])
+            target = H @ (invert(X_OH_r) @ adapted.X_OG)
+        else:
+            target = H @ (invert(X_OH) @ adapted.X_OG)
+        out[name] = np.linalg.norm(traj.positions - target[:, :3, 3], axis=1)
+    return out
+
+
+def ring_values(traj: PhaseTrajectory, torso: float, ring: RingModel | None = None) -> dict[str, np.ndarray]:
+    """Per node: horizontal shoulder distance, bearing, height above the shoulder, approach heading vs base."""
+    ring = ring or RingModel()
+    b = traj.base
+    c, s = np.cos(b[:, 2]), np.sin(b[:, 2])
+    e = traj.positions[:, :2] - b[:, :2]
+    dx = c * e[:, 0] + s * e[:, 1] - ring.shoulder_xy[0]
+    dy = -s * e[:, 0] + c * e[:, 1] - ring.shoulder_xy[1]
+    a = traj.gripper[:, :3, 0]
+    head = wrap_angle(np.arctan2(a[:, 1], a[:, 0]) - b[:, 2])
+    return {"r": np.hypot(dx, dy), "bearing": np.arctan2(dy, dx),
+            "dz": traj.positions[:, 2] - ring.shoulder_z0 - torso, "heading": np.asarray(head),
+            "horizontal": np.linalg.norm(a[:, :2], axis=1)}
+
+
+__all__ = [
+    "AdaptationConfig", "AdaptedAction", "NodeReport", "RingModel", "SegmentedActionLike", "PhaseDataLike",
+    "adapt_action", "build_nodes", "check_nodes", "human_grasp", "adapted_follow_error", "ring_values",
+    "solve_program", "RigidTransform", "replace",
+]

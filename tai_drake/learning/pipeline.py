@@ -1,0 +1,134 @@
+"""Learning a task from a scenario's demonstrations, with a content-keyed model cache.
+
+demonstration files -> segmentation -> (final states, action examples) -> task model (Psi, templates)
+segmented actions -> adaptation to the PR2 (graph optimisation) -> motion models per action (skills)
+
+The cache key is a hash of every demonstration file's bytes (and the learner's format version), so a model
+is relearned exactly when a demonstration changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from tai_drake.demos.format import DemonstrationError, load_demonstration
+from tai_drake.demos.segmentation import segment_demonstration
+from tai_drake.learning.adaptation import adapt_action
+from tai_drake.learning.learned import ActionSkill, LearnedTask, base_in_object
+from tai_drake.learning.motion import ActionMotionModel
+from tai_drake.learning.task_model import TaskModel
+from tai_drake.scenario import Scenario, ScenarioError
+from tai_drake.world.planning_world import PlanningWorld
+
+LEARNER_VERSION = "tai_drake.learner/1"
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class LearningInputs:
+    task_files: tuple[Path, ...]
+    action_files: tuple[Path, ...]
+
+    def digest(self) -> str:
+        h = hashlib.sha256(LEARNER_VERSION.encode())
+        for group in (self.task_files, self.action_files):
+            h.update(b"|group|")
+            for f in group:
+                h.update(f.name.encode())
+                h.update(f.read_bytes())
+        return h.hexdigest()[:16]
+
+
+def learning_inputs(scenario: Scenario) -> LearningInputs:
+    task = tuple(scenario.demonstration_files("task"))
+    actions = tuple(scenario.demonstration_files("actions"))
+    if not task:
+        raise ScenarioError(scenario.source, "demonstrations.task",
+                            f"no demonstration files match {scenario.demonstrations.task}")
+    if not actions:
+        raise ScenarioError(scenario.source, "demonstrations.actions",
+                            f"no demonstration files match {scenario.demonstrations.actions}")
+    return LearningInputs(task, actions)
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("TAI_DRAKE_CACHE", Path.home() / ".cache" / "tai_drake"))
+
+
+def _segment_files(files, progress: Progress | None):
+    out = []
+    for f in files:
+        try:
+            demo, _report = load_demonstration(f)
+        except DemonstrationError as e:
+            raise ScenarioError(f, "", str(e)) from None
+        out.append(segment_demonstration(demo))
+        if progress:
+            progress(f"segmented {f.name}: {len(out[-1].actions)} actions")
+    return out
+
+
+def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Generator,
+               progress: Progress | None = None) -> LearnedTask:
+    """Learn Psi, templates and the action skills from the scenario's demonstrations."""
+    t0 = time.perf_counter()
+    inputs = learning_inputs(scenario)
+    task_demos = _segment_files(inputs.task_files, progress)
+    action_demos = task_demos if inputs.action_files == inputs.task_files else _segment_files(
+        inputs.action_files, progress)
+    examples = [a for d in action_demos for a in d.actions]
+    task = TaskModel().fit([d.final_state for d in task_demos], examples,
+                           initial_states=[d.initial_state for d in task_demos], rng=rng)
+    t_task = time.perf_counter() - t0
+    skills: dict[str, ActionSkill] = {}
+    adaptation_report: dict[str, dict] = {}
+    for obj in task.actions:
+        demos = [a for a in examples if a.object == obj]
+        if not demos:
+            continue
+        adapted = []
+        grasp = None
+        for a in demos:
+            res = adapt_action(world, a) if grasp is None else adapt_action(world, a, grasp=grasp)
+            grasp = res.X_OG if grasp is None else grasp
+            adapted.append(res)
+            if progress:
+                progress(f"adapted {obj}: {res.feasible_share:.0%} of nodes feasible ({res.solve_time:.1f} s)")
+        starts = np.stack([a.state_before.pose(obj).GetAsMatrix4() for a in demos])
+        goals = np.stack([a.state_after.pose(obj).GetAsMatrix4() for a in demos])
+        motion = ActionMotionModel().fit([r.phases for r in adapted], starts, goals, grasp, rng=rng)
+        approach = np.mean([base_in_object(r.phases["reach"].base[0], s) for r, s in zip(adapted, starts,
+                                                                                           strict=True)], axis=0)
+        share = float(np.mean([r.feasible_share for r in adapted]))
+        skills[obj] = ActionSkill(obj, motion, approach, share, len(demos))
+        adaptation_report[obj] = {"demonstrations": len(demos), "feasible_share": share,
+                                  "solve_time_s": float(sum(r.solve_time for r in adapted))}
+    report = {"task_demonstrations": len(task_demos), "action_demonstrations": len(examples),
+              "time_task_model_s": t_task, "time_total_s": time.perf_counter() - t0,
+              "adaptation": adaptation_report, "digest": inputs.digest()}
+    return LearnedTask(task, skills, report)
+
+
+def learn_or_load(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Generator,
+                  progress: Progress | None = None, cache: bool = True) -> tuple[LearnedTask, bool]:
+    """The learned task for a scenario, from the cache when the demonstrations are unchanged."""
+    inputs = learning_inputs(scenario)
+    path = cache_dir() / f"{scenario.name}-{inputs.digest()}.json"
+    if cache and path.is_file():
+        try:
+            return LearnedTask.load(path), True
+        except (ValueError, KeyError, OSError):
+            pass  # a stale or corrupt cache entry is relearned, never trusted
+    learned = learn_task(scenario, world, rng=rng, progress=progress)
+    if cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        learned.save(path)
+    return learned, False

@@ -1,0 +1,296 @@
+"""The teach-and-improvise problem on a real Drake world: the ``TaskProblem`` the search solves.
+
+The learned task model proposes actions, templates and goals and scores states (Psi); this module answers
+the search's geometric questions with Drake:
+
+- ``check_goal`` (lazy, when a leaf is selected for expansion): the moved object is collision free and every
+  movable object supported in the new state; the robot can reach the object's grasp in the parent state and
+  the place pose in the new state (base-free IK, collision free).
+- ``realize_step`` (plan retrieval): retract the arm, drive the base collision free to where the skill starts
+  (A* over Drake collision checks; this is what takes the robot through the room door in Task 3), generate the
+  reach / manipulate / release trajectories with the skill's motion models, and track every waypoint with IK
+  on the real robot model (joint limits, collisions, the carried object attached).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from tai_drake.learning.learned import LearnedTask, base_in_world
+from tai_drake.learning.templates import NOOP
+from tai_drake.planning.base_motion import plan_base_path
+from tai_drake.planning.motion_plan import RobotContext, StepMotion
+from tai_drake.planning.plan import PlanStep
+from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization
+from tai_drake.poses import invert, to_rigid_transform, wrap_angle
+from tai_drake.state import BasePose, State
+from tai_drake.world.kinematics import Carried, Kinematics
+from tai_drake.world.planning_world import PlanningWorld
+
+
+@dataclass(frozen=True)
+class ProblemConfig:
+    """Knobs of the geometric checks (documented defaults)."""
+
+    goal_samples: int = 30  # S: relative poses drawn per goal expansion
+    action_cost: float = 0.02  # constant cost per action (Psi is in [0, 1])
+    complete_fraction: float = 0.5  # complete plan: Psi(s_T) >= this x the demonstrations' own median Psi
+    object_tolerance: float = 3e-3  # m: object-object penetration still counted as resting contact
+    carried_tolerance: float = 8e-3  # m: carried object vs scenery (doors sit 5 mm from their frames)
+    contact_fraction: float = 0.25  # share of reach end / release start where gripper-object contact is the grasp
+    dt: float = 0.05  # s between generated waypoints
+    drive_dt: float = 0.1  # s between base-path waypoints
+    retract_steps: int = 10
+
+
+@dataclass
+class ProblemCounts:
+    check_goal: int = 0
+    goal_infeasible: dict[str, int] = field(default_factory=dict)
+    realize: int = 0
+    realize_failed: dict[str, int] = field(default_factory=dict)
+    time_check_s: float = 0.0
+    time_realize_s: float = 0.0
+
+    def note(self, table: dict[str, int], reason: str) -> None:
+        key = reason.split(" (")[0]
+        table[key] = table.get(key, 0) + 1
+
+
+class DrakeTaskProblem:
+    """A learned task + a Drake planning world + a start state: what ``planning.search.solve`` needs."""
+
+    def __init__(self, learned: LearnedTask, world: PlanningWorld, start: State, *,
+                 config: ProblemConfig | None = None, side: str | None = None,
+                 q_start: np.ndarray | None = None):
+        self.learned = learned
+        self.world = world
+        self.config = config or ProblemConfig()
+        self.side = side or world.arm
+        self.kin = Kinematics(world, self.side)
+        self._start = start
+        self.q_start = world.robot_q(start.base, start.torso) if q_start is None else np.asarray(q_start, float)
+        self.counts = ProblemCounts()
+        self._threshold = self.config.complete_fraction * learned.task.reference_score()
+        self._excluded: set[str] = set()
+
+    # ----------------------------------------------------------------------------- description
+
+    @property
+    def initial_state(self) -> State:
+        return self._start
+
+    @property
+    def action_cost(self) -> float:
+        return self.config.action_cost
+
+    @property
+    def noop(self) -> str:
+        return NOOP
+
+    @property
+    def complete_threshold(self) -> float:
+        return self._threshold
+
+    def exclude_action(self, name: str) -> None:
+        """Make an action unavailable (e.g. an object the robot cannot grasp), for what-if studies."""
+        self._excluded.add(name)
+
+    def actions(self, state: State) -> Sequence[str]:
+        return [a for a in self.learned.task.actions if a != NOOP and a in self.learned.skills
+                and a not in self._excluded]
+
+    def templates(self, action: str) -> Sequence[str]:
+        return [t.reference for t in self.learned.task.templates(action)]
+
+    def sample_goals(self, state: State, action: str, template: str, rng: np.random.Generator
+                     ) -> Sequence[GoalOption]:
+        goals = self.learned.task.sample_goals(state, action, template, self.config.goal_samples, rng=rng)
+        return [GoalOption(g.state, g.probability, g.pose) for g in goals]
+
+    def score(self, state: State) -> float:
+        return float(self.learned.task.score(state))
+
+    # ----------------------------------------------------------------------------- lazy check
+
+    def grasp_pose(self, action: str, state: State) -> RigidTransform:
+        X_OG = self.learned.skills[action].grasp
+        return to_rigid_transform(state.pose(action).GetAsMatrix4() @ X_OG)
+
+    def check_goal(self, parent_state: State, action: str, template: str, child_state: State
+                   ) -> FeasibilityVerdict:
+        t0 = time.perf_counter()
+        self.counts.check_goal += 1
+        before = self.world.counts.as_dict()
+        verdict = self._check_goal(parent_state, action, child_state)
+        after = self.world.counts.as_dict()
+        counts = {k: after[k] - before[k] for k in after}
+        if not verdict[0]:
+            self.counts.note(self.counts.goal_infeasible, verdict[1])
+        self.counts.time_check_s += time.perf_counter() - t0
+        return FeasibilityVerdict(verdict[0], verdict[1], counts)
+
+    def _check_goal(self, parent: State, action: str, child: State) -> tuple[bool, str]:
+        w = self.world
+        w.set_robot_positions(self.q_start)
+        w.set_state(child, robot_base=False)
+        hits = w.object_contacts([action], tolerance=self.config.object_tolerance)
+        if hits:
+            c = hits[0]
+            return False, f"goal in collision ({c.a} - {c.b})"
+        for name in w.movable:
+            if not w.is_supported(name):
+                return False, f"unsupported ({name})"
+        skill = self.learned.skills[action]
+        X_GO = RigidTransform(invert(skill.grasp))
+        w.set_state(parent, robot_base=False)
+        with w.carrying(action, self.side):
+            res = self.kin.reachable(self.grasp_pose(action, parent), rng=np.random.default_rng(0))
+        if not res.success:
+            return False, f"grasp unreachable ({res.reason})"
+        w.set_state(child, robot_base=False)
+        res = self.kin.reachable(self.grasp_pose(action, child), carried=Carried(action, X_GO),
+                                 rng=np.random.default_rng(0))
+        if not res.success:
+            return False, f"place unreachable ({res.reason})"
+        return True, ""
+
+    # ----------------------------------------------------------------------------- realisation
+
+    def realize_step(self, context: RobotContext | None, step: PlanStep) -> StepRealization:
+        t0 = time.perf_counter()
+        self.counts.realize += 1
+        try:
+            ok, reason, motion = self._realize(context, step)
+        finally:
+            self.counts.time_realize_s += time.perf_counter() - t0
+        if not ok:
+            self.counts.note(self.counts.realize_failed, reason)
+            return StepRealization(False, reason)
+        return StepRealization(True, "", motion, RobotContext(motion.q[-1].copy()))
+
+    def _realize(self, context: RobotContext | None, step: PlanStep) -> tuple[bool, str, StepMotion | None]:
+        w, kin, cfg = self.world, self.kin, self.config
+        obj = step.action
+        skill = self.learned.skills[obj]
+        before, after = step.state_before, step.state_after
+        q = (self.q_start if context is None else context.q).copy()
+        torso = float(q[w.torso_index])
+        X_OG = skill.grasp
+        X_GO = invert(X_OG)
+        O_start = before.pose(obj).GetAsMatrix4()
+        O_goal = after.pose(obj).GetAsMatrix4()
+        times: list[float] = []
+        path: list[np.ndarray] = []
+        segments: dict[str, tuple[int, int]] = {}
+
+        def append(name: str, qs: np.ndarray, dts: np.ndarray) -> None:
+            start = len(path)
+            t = times[-1] if times else 0.0
+            for qi, dti in zip(qs, dts, strict=True):
+                t += dti
+                times.append(t)
+                path.append(qi)
+            segments[name] = (start, len(path))
+
+        w.set_state(before, robot_base=False)
+        times.append(0.0)
+        path.append(q.copy())
+        # 1. retract the arm to the nominal carry configuration (joint interpolation, checked)
+        q_ready = q.copy()
+        q_ready[w.arm_indices[self.side]] = w.q_nominal[w.arm_indices[self.side]]
+        if np.max(np.abs(q_ready - q)) > 1e-3:
+            s = np.linspace(0, 1, cfg.retract_steps + 1)[1:]
+            qs = q[None] + s[:, None] * (q_ready - q)[None]
+            for qi in qs:
+                reason = kin.collision_reason(qi)
+                if reason:
+                    return False, f"retract: {reason}", None
+            append("retract", qs, np.full(len(qs), 0.15))
+        # 2. drive to where the skill starts
+        approach = base_in_world(skill.approach_base, O_start)
+        start_base = BasePose.from_array(q_ready[w.base_indices])
+        goal_base = BasePose.from_array(approach)
+        if (np.hypot(approach[0] - start_base.x, approach[1] - start_base.y) > 0.02
+                or abs(wrap_angle(approach[2] - start_base.yaw)) > np.deg2rad(2)):
+            bp = plan_base_path(w, before, start_base, goal_base, q_ready)
+            if not bp.feasible:
+                return False, f"drive: {bp.reason}", None
+            poses = bp.sample(cfg.drive_dt)
+            qs = np.array([w.robot_q(b, torso, template=q_ready) for b in poses[1:]])
+            if len(qs):
+                append("drive", qs, np.full(len(qs), cfg.drive_dt))
+        q_here = path[-1].copy()
+        # 3. generate the action's motion from here
+        start_gripper = w.tool_pose(self.side, q_here).GetAsMatrix4()
+        phases = skill.motion.generate_action(O_start, O_goal, start_gripper, q_here[w.base_indices], dt=cfg.dt)
+        carried = Carried(obj, RigidTransform(X_GO))
+        t_grasp = t_release = 0.0
+        for name in ("reach", "manipulate", "release"):
+            traj = phases[name]
+            X = [to_rigid_transform(T) for T in traj.gripper[1:]]
+            bases = [BasePose.from_array(b) for b in traj.base[1:]]
+            if name == "reach":
+                w.set_state(before, robot_base=False)
+                res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=True)
+            elif name == "manipulate":
+                res = kin.track(X, bases, torso, q_here, carried=carried)
+                res = self._relax_carried(res, X, carried)
+            else:
+                w.set_state(after, robot_base=False)
+                res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
+            if not res.all_feasible:
+                i = res.first_failure
+                return False, f"{name} waypoint {i + 1}/{len(X)}: {res.reasons[i]}", None
+            if name == "manipulate":
+                t_grasp = times[-1]
+            append(name, res.q, np.full(len(res.q), cfg.dt))
+            if name == "manipulate":
+                t_release = times[-1]
+            q_here = res.q[-1].copy()
+        w.set_state(after, robot_base=False)
+        qarr = np.array(path)
+        grip = np.array([w.tool_pose(self.side, qi).translation() for qi in qarr])
+        w.set_robot_positions(qarr[-1])
+        motion = StepMotion(obj, self.side, np.asarray(times), qarr, t_grasp, t_release, X_GO, segments,
+                            grip, qarr[:, w.base_indices], {})
+        return True, "", motion
+
+    def _track_with_contact_window(self, X, bases, torso, q0, obj, *, at_end: bool):
+        """Track, letting the gripper touch its own object near the grasp (reach end / release start)."""
+        n = len(X)
+        k = max(1, int(round(self.config.contact_fraction * n)))
+        split = n - k if at_end else k
+        first = self.kin.track(X[:split], bases[:split], torso, q0,
+                               ignore_collisions_with=() if at_end else (obj,))
+        if not first.all_feasible or split == n:
+            return first
+        q_mid = first.q[-1] if split > 0 else q0
+        second = self.kin.track(X[split:], bases[split:], torso, q_mid,
+                                ignore_collisions_with=(obj,) if at_end else ())
+        first.q = np.vstack([first.q, second.q]) if split > 0 else second.q
+        first.feasible = np.concatenate([first.feasible, second.feasible])
+        first.reasons = first.reasons + second.reasons
+        return first
+
+    def _relax_carried(self, res, X, carried: Carried):
+        """Forgive carried-object touches shallower than ``carried_tolerance`` (a door brushing its frame)."""
+        w = self.world
+        tol = self.config.carried_tolerance
+        for i, ok in enumerate(res.feasible):
+            if ok or not res.reasons[i].startswith("collision"):
+                continue
+            w.set_robot_positions(res.q[i])
+            w.set_object_pose(carried.name, self.kin.tool.CalcPoseInWorld(w.plant_context) @ carried.X_GO)
+            with w.carrying(carried.name, self.side):
+                robot_bad = w.robot_contacts()
+                obj_bad = w.object_contacts([carried.name], tolerance=tol)
+            if not robot_bad and not obj_bad:
+                res.feasible[i] = True
+                res.reasons[i] = ""
+        return res
