@@ -1,16 +1,39 @@
-"""``python -m tai_drake.run SCENARIO.yaml``: the main job.
+"""``python -m tai_drake.run SCENARIO.yaml``: learn from the demonstrations, improvise a plan, execute it.
 
-Loads and validates the scenario, builds the Drake planning world and checks the start state
-(robot and objects collision free, objects supported). Learning, planning and simulation stages
-are added by their own modules as they land; the command line stays the same.
+Stages: load and validate the scenario -> learn the task and action models (or load them from the cache,
+keyed by the demonstration files' content) -> teach-and-improvise search with Drake feasibility -> execution
+in Drake's simulator -> results (plan JSON, result JSON, HTML replay) and a short human summary.
+Exit codes: 0 a plan was produced (complete or partial), 1 no plan, 2 bad input.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import time
+from pathlib import Path
 
-from tai_drake.scenario import ScenarioError, load_initial_state, load_scenario
+import numpy as np
+
+from tai_drake.scenario import Scenario, ScenarioError, load_initial_state, load_scenario
+from tai_drake.state import State
+
+
+class Reporter:
+    """Progress lines on stderr (long stages), the summary on stdout."""
+
+    def __init__(self, quiet: bool, verbose: bool):
+        self.quiet, self.verbose = quiet, verbose
+        self.t0 = time.perf_counter()
+
+    def stage(self, msg: str) -> None:
+        if not self.quiet:
+            print(f"[{time.perf_counter() - self.t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    def detail(self, msg: str) -> None:
+        if self.verbose and not self.quiet:
+            print(f"           {msg}", file=sys.stderr, flush=True)
 
 
 def build_arg_parser() -> argparse.ArgumentParser:
@@ -18,36 +41,201 @@ def build_arg_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="scenario YAML file (see scenarios/)")
     p.add_argument("--initial-state", metavar="FILE.yaml", help="start state overriding the scenario's initial_state")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's planner.seed)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--iterations", type=int, default=None, help="search iterations K (default: planner.iterations)")
+    p.add_argument("--time-budget", type=float, default=None, metavar="S", help="search wall-clock budget in s")
+    p.add_argument("--no-simulate", action="store_true", help="plan only; do not execute in the simulator")
+    p.add_argument("--html", metavar="PATH", help="write the Meshcat replay here (default: OUT/replay.html)")
+    p.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view and print its URL")
+    p.add_argument("--out", metavar="DIR", default=None, help="output directory (default: out/<scenario name>)")
+    p.add_argument("--json", metavar="PATH", help="machine-readable result (default: OUT/result.json)")
+    p.add_argument("--no-cache", action="store_true", help="relearn even if a cached model matches")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quiet", action="store_true", help="print only errors")
+    g.add_argument("--verbose", action="store_true", help="print details of every stage")
     return p
 
 
+def _fail(msg: str) -> int:
+    print(f"error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _positive(value, name: str) -> None:
+    if value is not None and (not math.isfinite(value) or value <= 0):
+        raise ScenarioError("<command line>", name, f"must be positive, got {value}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_arg_parser()
     try:
         args = parser.parse_args(argv)
-    except SystemExit as e:  # argparse already printed its one-line message; bad usage is exit code 2
+    except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
         return int(e.code or 0)
     try:
+        _positive(args.iterations, "--iterations")
+        _positive(args.time_budget, "--time-budget")
         scenario = load_scenario(args.scenario)
-        from tai_drake.world.planning_world import PlanningWorld
-
-        world = PlanningWorld(scenario)
-        state = scenario.initial()
-        if args.initial_state:
-            state = load_initial_state(args.initial_state, scenario)
-        world.set_state(state)
+        start = load_initial_state(args.initial_state, scenario) if args.initial_state else scenario.initial()
+        return run(scenario, start, args)
     except ScenarioError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    problems = [f"{c.a} touches {c.b} ({c.depth * 1000:.1f} mm)" for c in world.contacts()]
-    problems += [f"{n} is not supported" for n in world.movable if not world.is_supported(n)]
+        return _fail(str(e))
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+def _check_start(world, state: State, source: str) -> None:
+    from tai_drake.world.kinematics import Kinematics
+
+    world.set_robot_positions(world.robot_q(state.base, state.torso))
+    world.set_state(state)
+    bad = [f"{c.a} touches {c.b} ({c.depth * 1000:.1f} mm)" for c in world.contacts()]
+    bad += [f"{n} is not supported" for n in world.movable if not world.is_supported(n)]
+    if Kinematics(world).collision_reason(world.robot_positions()):
+        bad.append("the robot collides in its start pose")
+    if bad:
+        raise ScenarioError(source, "initial_state", "start state is not valid: " + "; ".join(bad))
+
+
+def run(scenario: Scenario, start: State, args) -> int:
+    from tai_drake.learning.pipeline import learn_or_load
+    from tai_drake.planning.search import SearchConfig, solve
+    from tai_drake.planning.task_problem import DrakeTaskProblem, ProblemConfig
+    from tai_drake.world.planning_world import PlanningWorld
+
+    rep = Reporter(args.quiet, args.verbose)
+    seed = scenario.planner.seed if args.seed is None else args.seed
+    out = Path(args.out or Path("out") / scenario.name)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+
+    t = time.perf_counter()
+    rep.stage(f"building the Drake world of {scenario.name}")
+    world = PlanningWorld(scenario)
+    _check_start(world, start, args.initial_state or scenario.source)
+    timings["world_s"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    rep.stage("learning the task and action models")
+    learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), progress=rep.detail,
+                                    cache=not args.no_cache)
+    timings["learn_s"] = time.perf_counter() - t
+    rep.stage(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}")
+
+    p = scenario.planner
+    problem = DrakeTaskProblem(learned, world, start, config=ProblemConfig(
+        goal_samples=p.goal_samples, action_cost=p.action_cost))
+    iterations = args.iterations or p.iterations
+    budget = args.time_budget or p.time_budget_s
+    t = time.perf_counter()
+    rep.stage(f"searching ({iterations} iterations, {budget:.0f} s budget)")
+    last = [0.0]
+
+    def progress(it: int, best: float) -> None:
+        if time.perf_counter() - last[0] > 2.0:
+            last[0] = time.perf_counter()
+            rep.stage(f"  iteration {it}/{iterations}, best value {best:.3f}")
+
+    result = solve(problem, iterations=iterations, time_budget=budget, rng=np.random.default_rng(seed),
+                   config=SearchConfig(max_depth=p.max_depth), progress=progress)
+    plan = result.plan
+    timings["plan_s"] = time.perf_counter() - t
+    plan_path = plan.save(out / "plan.json")
+    rep.stage(f"plan: {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f}"
+              f" ({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'})")
+
+    execution = None
+    html = Path(args.html) if args.html else out / "replay.html"
+    meshcat = None
+    if args.meshcat or not args.no_simulate or args.html:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+        if args.meshcat:
+            print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    success_relations: dict[str, bool] = {}
+    if not args.no_simulate and plan.steps:
+        from tai_drake.execution.plan_conversion import execution_plan_from
+        from tai_drake.execution.simulate import execute
+
+        t = time.perf_counter()
+        rep.stage("executing the plan in Drake's simulator")
+        execution = execute(scenario, execution_plan_from(plan, world), meshcat=meshcat, record=True)
+        timings["simulate_s"] = time.perf_counter() - t
+    final_sim = execution.final_state if execution is not None else None
+    from tai_drake.success import check_success
+
+    success_relations = check_success(scenario, final_sim if final_sim is not None else
+                                      (plan.steps[-1].state_after if plan.steps else start), start)
+    html_written = None
+    if meshcat is not None:
+        from tai_drake.visualization.plan_drawing import draw_plan, write_replay
+
+        draw_plan(meshcat, world, plan, learned)
+        html_written = write_replay(meshcat, html, world=world, plan=plan, recorded=execution is not None)
+        rep.stage(f"replay written to {html_written}")
+
+    psi_sim = None if final_sim is None else problem.score(final_sim)
+    result_doc = {
+        "scenario": scenario.name,
+        "scenario_file": str(scenario.source),
+        "seed": seed,
+        "feasible": bool(plan.feasible),
+        "complete": bool(plan.complete),
+        "partial": bool(plan.partial),
+        "steps": [{"object": s.action, "reference": s.template,
+                   "goal_pose": {"xyz": s.goal_pose.translation().round(4).tolist(),
+                                 "rpy_deg": np.degrees(s.goal_pose.rotation().ToRollPitchYaw().vector()).round(2).tolist()}}
+                  for s in plan.steps],
+        "psi_start": plan.psi_start,
+        "psi_final_planned": plan.psi_final,
+        "psi_final_simulated": psi_sim,
+        "success_relations": success_relations,
+        "execution": None if execution is None else {
+            "succeeded": bool(execution.succeeded), "diverged": bool(execution.diverged),
+            "reason": execution.reason, "unplanned_contacts": len(execution.contacts),
+            "object_errors": execution.object_errors_summary() if hasattr(execution, "object_errors_summary")
+            else None},
+        "search": plan.stats,
+        "queries": {**world.counts.as_dict(), "check_goal": problem.counts.check_goal,
+                    "realize_step": problem.counts.realize,
+                    "goal_infeasible": problem.counts.goal_infeasible,
+                    "realize_failed": problem.counts.realize_failed},
+        "timings": timings,
+        "model_cached": cached,
+        "plan_file": str(plan_path),
+        "html": None if html_written is None else str(html_written),
+    }
+    json_path = Path(args.json) if args.json else out / "result.json"
+    from tai_drake.demos.format import write_json_atomic
+
+    write_json_atomic(json_path, result_doc)
     if not args.quiet:
-        print(world.summary())
-        print("start state: " + ("collision free, objects supported" if not problems else "; ".join(problems)))
-    return 0 if not problems else 1
+        print(summary_text(result_doc))
+        print(f"result: {json_path}")
+    produced = bool(plan.steps) or plan.complete
+    return 0 if produced else 1
+
+
+def summary_text(doc: dict) -> str:
+    lines = [f"{doc['scenario']} (seed {doc['seed']}): "
+             + ("complete plan" if doc["complete"] else "partial plan" if doc["partial"] else "no plan")]
+    for i, s in enumerate(doc["steps"], 1):
+        xyz = ", ".join(f"{v:+.2f}" for v in s["goal_pose"]["xyz"])
+        lines.append(f"  {i}. move {s['object']} relative to {s['reference']} -> ({xyz})")
+    sim = doc["psi_final_simulated"]
+    lines.append(f"  Psi start {doc['psi_start']:.3f}, planned final {doc['psi_final_planned']:.3f}"
+                 + (f", simulated final {sim:.3f}" if sim is not None else ""))
+    if doc["execution"] is not None:
+        e = doc["execution"]
+        lines.append("  execution: " + ("ok" if e["succeeded"] else f"failed ({e['reason']})"))
+    rel = doc["success_relations"]
+    if rel:
+        lines.append("  success relations: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in rel.items()))
+    lines.append("  timings: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in doc["timings"].items()))
+    if doc["html"]:
+        lines.append(f"  replay: {doc['html']}")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,65 @@
+"""Success relations on hand-made states (pure core) and on the scenario's own initial state (Drake geometry)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
+
+from tai_drake.poses import from_xyz_rpy_deg  # noqa: E402
+from tai_drake.scenario import RelationSpec, load_scenario  # noqa: E402
+from tai_drake.state import State  # noqa: E402
+from tai_drake.success import all_hold, check_relations, check_success  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+BOUNDS = {"table": (np.array([-0.4, -0.7, 0.0]), np.array([0.4, 0.7, 0.72])),
+          "box": (np.array([-0.15, -0.11, 0.0]), np.array([0.15, 0.11, 0.15])),
+          "lid": (np.array([-0.16, -0.12, 0.0]), np.array([0.16, 0.12, 0.072])),
+          "small_box": (np.array([-0.06, -0.04, 0.0]), np.array([0.06, 0.04, 0.1]))}
+RELS = [RelationSpec(kind="inside", object="small_box", reference="box"),
+        RelationSpec(kind="beside", object="lid", reference="box", min_distance=0.22, max_distance=0.5),
+        RelationSpec(kind="resting_on", object="lid", reference="table"),
+        RelationSpec(kind="rotated", object="box", min_angle_deg=60)]
+
+
+def _state(lid_xyz, small_xyz, box_yaw=0.0):
+    return State({"table": from_xyz_rpy_deg([0.85, 0, 0], [0, 0, 0]),
+                  "box": from_xyz_rpy_deg([0.72, 0.08, 0.72], [0, 0, box_yaw]),
+                  "lid": from_xyz_rpy_deg(lid_xyz, [0, 0, 10]),
+                  "small_box": from_xyz_rpy_deg(small_xyz, [0, 0, 0])})
+
+
+def test_goal_state_holds_and_start_fails():
+    start = _state([0.72, 0.08, 0.87], [0.68, -0.42, 0.72])
+    goal = _state([0.72, 0.45, 0.72], [0.72, 0.08, 0.73], box_yaw=75)
+    ok = check_relations(RELS, goal, start, BOUNDS)
+    assert ok == {"inside(small_box, box)": True, "beside(lid, box)": True, "resting_on(lid, table)": True,
+                  "rotated(box)": True}
+    bad = check_relations(RELS, start, start, BOUNDS)
+    assert not any(bad.values())
+
+
+def test_beside_needs_distance_and_no_overlap():
+    start = _state([0.72, 0.08, 0.87], [0.68, -0.42, 0.72])
+    too_close = _state([0.72, 0.20, 0.72], [0.72, 0.08, 0.73])  # 12 cm: footprints overlap
+    too_far = _state([0.72, 0.70, 0.72], [0.72, 0.08, 0.73])
+    assert not check_relations(RELS[1:2], too_close, start, BOUNDS)["beside(lid, box)"]
+    assert not check_relations(RELS[1:2], too_far, start, BOUNDS)["beside(lid, box)"]
+
+
+def test_inside_rejects_small_box_on_the_rim():
+    start = _state([0.72, 0.08, 0.87], [0.68, -0.42, 0.72])
+    on_rim = _state([0.72, 0.38, 0.72], [0.72, 0.08, 0.87])
+    assert not check_relations(RELS[:1], on_rim, start, BOUNDS)["inside(small_box, box)"]
+
+
+def test_scenario_initial_state_with_drake_geometry():
+    scenario = load_scenario(ROOT / "scenarios" / "task1_box_lid.yaml")
+    init = scenario.initial()
+    res = check_success(scenario, init, init)
+    assert set(res) == {"inside(small_box, box)", "beside(lid, box)", "resting_on(lid, table)"}
+    assert not all_hold(scenario, init, init)
+    assert not res["inside(small_box, box)"] and not res["resting_on(lid, table)"]
