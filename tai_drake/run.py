@@ -99,8 +99,6 @@ def _check_start(world, state: State, source: str) -> None:
 
 def run(scenario: Scenario, start: State, args) -> int:
     from tai_drake.learning.pipeline import learn_or_load
-    from tai_drake.planning.search import SearchConfig, solve
-    from tai_drake.planning.task_problem import DrakeTaskProblem, ProblemConfig
     from tai_drake.world.planning_world import PlanningWorld
 
     rep = Reporter(args.quiet, args.verbose)
@@ -122,13 +120,18 @@ def run(scenario: Scenario, start: State, args) -> int:
     timings["learn_s"] = time.perf_counter() - t
     rep.stage(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}")
 
-    p = scenario.planner
-    problem = DrakeTaskProblem(learned, world, start, config=ProblemConfig(
-        goal_samples=p.goal_samples, action_cost=p.action_cost))
-    iterations = args.iterations or p.iterations
-    budget = args.time_budget or p.time_budget_s
-    t = time.perf_counter()
-    rep.stage(f"searching ({iterations} iterations, {budget:.0f} s budget)")
+    from pydrake.geometry import Meshcat
+
+    from tai_drake.improvise import improvise
+    from tai_drake.visualization.plan_drawing import draw_plan, kinematic_playback, write_replay
+
+    meshcat = Meshcat()
+    if args.meshcat:
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    iterations = args.iterations or scenario.planner.iterations
+    budget = args.time_budget or scenario.planner.time_budget_s
+    rep.stage(f"searching ({iterations} iterations, {budget:.0f} s budget)"
+              + ("" if args.no_simulate else ", then executing in Drake's simulator"))
     last = [0.0]
 
     def progress(it: int, best: float) -> None:
@@ -136,45 +139,23 @@ def run(scenario: Scenario, start: State, args) -> int:
             last[0] = time.perf_counter()
             rep.stage(f"  iteration {it}/{iterations}, best value {best:.3f}")
 
-    result = solve(problem, iterations=iterations, time_budget=budget, rng=np.random.default_rng(seed),
-                   config=SearchConfig(max_depth=p.max_depth), progress=progress)
-    plan = result.plan
-    timings["plan_s"] = time.perf_counter() - t
+    outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations, time_budget=budget,
+                        simulate=not args.no_simulate, meshcat=meshcat, progress=progress)
+    plan, problem, execution = outcome.plan, outcome.problem, outcome.execution
+    timings.update(outcome.timings)
     plan_path = plan.save(out / "plan.json")
     rep.stage(f"plan: {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f}"
               f" ({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'})")
-
-    execution = None
+    if execution is not None:
+        rep.detail(execution.summary())
+    else:
+        kinematic_playback(scenario, plan, meshcat)
+    draw_plan(meshcat, world, plan, learned)
     html = Path(args.html) if args.html else out / "replay.html"
-    meshcat = None
-    if args.meshcat or not args.no_simulate or args.html:
-        from pydrake.geometry import Meshcat
-
-        meshcat = Meshcat()
-        if args.meshcat:
-            print(f"Meshcat: {meshcat.web_url()}", flush=True)
-    success_relations: dict[str, bool] = {}
-    if not args.no_simulate and plan.steps:
-        from tai_drake.execution.plan_conversion import execution_plan_from
-        from tai_drake.execution.simulate import execute
-
-        t = time.perf_counter()
-        rep.stage("executing the plan in Drake's simulator")
-        execution = execute(scenario, execution_plan_from(plan, world), meshcat=meshcat, record=True)
-        timings["simulate_s"] = time.perf_counter() - t
+    html_written = write_replay(meshcat, html)
+    rep.stage(f"replay written to {html_written}")
     final_sim = execution.final_state if execution is not None else None
-    from tai_drake.success import check_success
-
-    success_relations = check_success(scenario, final_sim if final_sim is not None else
-                                      (plan.steps[-1].state_after if plan.steps else start), start)
-    html_written = None
-    if meshcat is not None:
-        from tai_drake.visualization.plan_drawing import draw_plan, write_replay
-
-        draw_plan(meshcat, world, plan, learned)
-        html_written = write_replay(meshcat, html, world=world, plan=plan, recorded=execution is not None)
-        rep.stage(f"replay written to {html_written}")
-
+    success_relations = outcome.success_relations
     psi_sim = None if final_sim is None else problem.score(final_sim)
     result_doc = {
         "scenario": scenario.name,
@@ -193,18 +174,17 @@ def run(scenario: Scenario, start: State, args) -> int:
         "success_relations": success_relations,
         "execution": None if execution is None else {
             "succeeded": bool(execution.succeeded), "diverged": bool(execution.diverged),
-            "reason": execution.reason, "unplanned_contacts": len(execution.contacts),
-            "object_errors": execution.object_errors_summary() if hasattr(execution, "object_errors_summary")
-            else None},
+            "reason": execution.reason,
+            "unplanned_contacts": [f"{c.robot_body} - {c.other}" for c in execution.contacts],
+            "object_errors": {k: {"position_m": e.position, "angle_deg": e.angle_deg}
+                              for k, e in execution.object_errors.items()},
+            "knocked_over": list(execution.knocked_over), "wall_time_s": execution.wall_time},
         "search": plan.stats,
-        "queries": {**world.counts.as_dict(), "check_goal": problem.counts.check_goal,
-                    "realize_step": problem.counts.realize,
-                    "goal_infeasible": problem.counts.goal_infeasible,
-                    "realize_failed": problem.counts.realize_failed},
+        "queries": outcome.queries(world),
         "timings": timings,
         "model_cached": cached,
         "plan_file": str(plan_path),
-        "html": None if html_written is None else str(html_written),
+        "html": str(html_written),
     }
     json_path = Path(args.json) if args.json else out / "result.json"
     from tai_drake.demos.format import write_json_atomic

@@ -21,6 +21,7 @@ import numpy as np
 from tai_drake.demos.format import DemonstrationError, load_demonstration
 from tai_drake.demos.segmentation import segment_demonstration
 from tai_drake.learning.adaptation import adapt_action
+from tai_drake.learning.grasps import grasp_candidates
 from tai_drake.learning.learned import ActionSkill, LearnedTask, base_in_object
 from tai_drake.learning.motion import ActionMotionModel
 from tai_drake.learning.task_model import TaskModel
@@ -95,16 +96,19 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
         if not demos:
             continue
         adapted = []
-        grasp = None
+        candidates = grasp_candidates(world, obj)
+        chosen = None  # every demonstration of an action shares the robot grasp its first one chose
         for a in demos:
-            res = adapt_action(world, a) if grasp is None else adapt_action(world, a, grasp=grasp)
-            grasp = res.X_OG if grasp is None else grasp
+            res = adapt_action(world, a, candidates=candidates if chosen is None else [chosen])
+            if chosen is None:
+                chosen = min(candidates, key=lambda c: float(np.abs(c.X_OG.GetAsMatrix4() - res.X_OG).max())
+                             if hasattr(c.X_OG, "GetAsMatrix4") else float(np.abs(np.asarray(c.X_OG) - res.X_OG).max()))
             adapted.append(res)
             if progress:
                 progress(f"adapted {obj}: {res.feasible_share:.0%} of nodes feasible ({res.solve_time:.1f} s)")
         starts = np.stack([a.state_before.pose(obj).GetAsMatrix4() for a in demos])
         goals = np.stack([a.state_after.pose(obj).GetAsMatrix4() for a in demos])
-        motion = ActionMotionModel().fit([r.phases for r in adapted], starts, goals, grasp, rng=rng)
+        motion = ActionMotionModel().fit([r.phases for r in adapted], starts, goals, adapted[0].X_OG, rng=rng)
         approach = np.mean([base_in_object(r.phases["reach"].base[0], s) for r, s in zip(adapted, starts,
                                                                                            strict=True)], axis=0)
         share = float(np.mean([r.feasible_share for r in adapted]))

@@ -1,0 +1,82 @@
+"""One teach-and-improvise episode: plan from a start state with the learned models, optionally execute.
+
+The CLIs (``run``, ``evaluate``) and the tutorials share this: it keeps planning, execution and the
+measurement of the outcome (Psi, the scenario's success relations, read here and only here) in one place.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tai_drake.execution.simulate import ExecutionResult
+from tai_drake.learning.learned import LearnedTask
+from tai_drake.planning.plan import Plan
+from tai_drake.planning.search import SearchConfig, SearchResult, solve
+from tai_drake.planning.task_problem import DrakeTaskProblem, ProblemConfig
+from tai_drake.scenario import Scenario
+from tai_drake.state import State
+from tai_drake.success import check_success
+from tai_drake.world.planning_world import PlanningWorld
+
+
+@dataclass
+class Outcome:
+    plan: Plan
+    search: SearchResult
+    problem: DrakeTaskProblem
+    execution: ExecutionResult | None = None
+    success_relations: dict[str, bool] = field(default_factory=dict)
+    psi_simulated: float | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def final_state(self) -> State:
+        if self.execution is not None:
+            return self.execution.final_state
+        return self.plan.steps[-1].state_after if self.plan.steps else self.problem.initial_state
+
+    def queries(self, world: PlanningWorld) -> dict[str, Any]:
+        c = self.problem.counts
+        return {**world.counts.as_dict(), "check_goal": c.check_goal, "realize_step": c.realize,
+                "goal_infeasible": dict(c.goal_infeasible), "realize_failed": dict(c.realize_failed),
+                "time_check_s": c.time_check_s, "time_realize_s": c.time_realize_s}
+
+
+def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld, start: State) -> DrakeTaskProblem:
+    p = scenario.planner
+    return DrakeTaskProblem(learned, world, start,
+                            config=ProblemConfig(goal_samples=p.goal_samples, action_cost=p.action_cost), side=p.arm)
+
+
+def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, start: State, *, seed: int,
+              iterations: int | None = None, time_budget: float | None = None, simulate: bool = False,
+              meshcat=None, progress: Callable[[int, float], None] | None = None,
+              problem: DrakeTaskProblem | None = None) -> Outcome:
+    """Search, retrieve the best feasible plan, execute it if asked, and measure the result."""
+    p = scenario.planner
+    problem = problem or make_problem(scenario, learned, world, start)
+    t = time.perf_counter()
+    result = solve(problem, iterations=iterations or p.iterations, time_budget=time_budget or p.time_budget_s,
+                   rng=np.random.default_rng(seed), config=SearchConfig(max_depth=p.max_depth), progress=progress)
+    out = Outcome(result.plan, result, problem, timings={"plan_s": time.perf_counter() - t})
+    if simulate and out.plan.steps:
+        from tai_drake.execution.plan_conversion import execution_plan_from
+        from tai_drake.visualization.replay import record_execution
+
+        t = time.perf_counter()
+        exec_plan = execution_plan_from(out.plan, world)
+        if meshcat is not None:
+            out.execution = record_execution(scenario, exec_plan, meshcat, overlays=False)
+        else:
+            from tai_drake.execution.simulate import execute
+
+            out.execution = execute(scenario, exec_plan, record=False)
+        out.timings["simulate_s"] = time.perf_counter() - t
+        out.psi_simulated = problem.score(out.execution.final_state)
+    out.success_relations = check_success(scenario, out.final_state, start, world=world)
+    return out

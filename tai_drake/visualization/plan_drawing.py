@@ -1,0 +1,107 @@
+"""A plan drawn into Meshcat: goal ghosts, gripper and base paths, the motion models' mixture centres,
+and (without a simulation) a kinematic playback of the planned joint trajectory."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Rgba, Role
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+
+from tai_drake.learning.learned import LearnedTask
+from tai_drake.learning.motion import phase_frames
+from tai_drake.planning.motion_plan import StepMotion, concatenate_motions
+from tai_drake.planning.plan import Plan
+from tai_drake.scenario import Scenario
+from tai_drake.visualization.replay import draw_ghost, draw_path, draw_spheres, object_shapes, write_html
+from tai_drake.world.assembly import add_scenario_models
+
+GRIPPER_RGBA = Rgba(0.85, 0.1, 0.75, 1.0)  # magenta, as in the paper's figures
+BASE_RGBA = Rgba(0.1, 0.45, 0.95, 1.0)
+PHASE_RGBA = {"reach": Rgba(0.95, 0.75, 0.1, 0.55), "manipulate": Rgba(0.9, 0.2, 0.2, 0.55),
+              "release": Rgba(0.2, 0.75, 0.3, 0.55)}
+
+
+def mixture_centres(learned: LearnedTask, step) -> dict[str, np.ndarray]:
+    """World positions of the gripper means of each phase's mixture, re-anchored to the step's frames."""
+    skill = learned.skills.get(step.action)
+    if skill is None:
+        return {}
+    O_s = step.state_before.pose(step.action).GetAsMatrix4()
+    O_g = step.state_after.pose(step.action).GetAsMatrix4()
+    out = {}
+    for phase, model in skill.motion.phases.items():
+        frames = np.asarray(phase_frames(phase, O_s, O_g)).reshape(-1, 4, 4)
+        centres = []
+        for fm, T in zip(model.frame_models_, frames, strict=False):
+            mix = fm.reanchored(T)[0]
+            centres.append(np.asarray(mix.means)[:, 1:4])
+        if centres:
+            out[phase] = np.vstack(centres)
+    return out
+
+
+def draw_plan(meshcat: Meshcat, world, plan: Plan, learned: LearnedTask | None = None) -> None:
+    """Overlay a plan on a Meshcat scene (under ``/plan``)."""
+    meshcat.Delete("/plan")
+    for i, step in enumerate(plan.steps):
+        root = f"/plan/step{i + 1}_{step.action}"
+        draw_ghost(meshcat, f"{root}/goal", object_shapes(world, step.action, Role.kProximity), step.goal_pose)
+        m = step.payload
+        if isinstance(m, StepMotion) and len(m.gripper_path) > 1:
+            draw_path(meshcat, f"{root}/gripper_path", m.gripper_path.T, GRIPPER_RGBA, 4.0)
+            base = np.column_stack([m.base_path[:, :2], np.full(len(m.base_path), 0.02)])
+            draw_path(meshcat, f"{root}/base_path", base.T, BASE_RGBA, 4.0)
+        if learned is not None:
+            for phase, c in mixture_centres(learned, step).items():
+                draw_spheres(meshcat, f"{root}/gmm_{phase}", c, 0.012, PHASE_RGBA.get(phase, PHASE_RGBA["reach"]))
+
+
+def kinematic_playback(scenario: Scenario, plan: Plan, meshcat: Meshcat, *, dt: float = 0.1) -> None:
+    """Record the planned motion (no physics): robot joints from the plan, carried objects on the tool."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    models = add_scenario_models(plant, scenario, hinged=False)
+    plant.Finalize()
+    vis = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                         MeshcatVisualizerParams(role=Role.kIllustration))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    pc = plant.GetMyMutableContextFromRoot(context)
+    motions = [s.payload for s in plan.steps if isinstance(s.payload, StepMotion)]
+    times, q, starts = concatenate_motions(motions)
+    if len(times) == 0:
+        vis.ForcedPublish(vis.GetMyContextFromRoot(context))
+        return
+    state = plan.steps[0].state_before
+    movable = set(scenario.movable_objects)
+
+    def put(name, X):
+        if name in movable:
+            plant.SetFreeBodyPose(pc, models.object_bodies[name], X)
+
+    for name in movable:
+        put(name, state.pose(name))
+    vis.StartRecording()
+    tool_frames = {}
+    for t in np.arange(0.0, times[-1] + 1e-9, dt):
+        i = min(int(np.searchsorted(times, t)), len(times) - 1)
+        plant.SetPositions(pc, models.robot, q[i])
+        for (m, t0), step in zip(starts, [s for s in plan.steps if isinstance(s.payload, StepMotion)], strict=True):
+            frame = tool_frames.setdefault(m.side, plant.GetFrameByName(f"{m.side}_gripper_tool_frame", models.robot))
+            if t0 + m.t_grasp <= t < t0 + m.t_release:
+                put(m.object, frame.CalcPoseInWorld(pc) @ RigidTransform(m.X_GO))
+            elif t >= t0 + m.t_release:
+                put(m.object, step.state_after.pose(m.object))
+        context.SetTime(t)
+        vis.ForcedPublish(vis.GetMyContextFromRoot(context))
+    vis.StopRecording()
+    vis.PublishRecording()
+
+
+def write_replay(meshcat: Meshcat, path: str | os.PathLike) -> Path:
+    return write_html(meshcat, path)
