@@ -24,7 +24,7 @@ objects:
 - {name: cereal, model: package://tai_drake/models/objects/cereal.sdf}
 - {name: bowl, model: package://tai_drake/models/objects/bowl.sdf}
 initial_state:
-  robot: {base: [0.0, 0.0, 0.0], torso: 0.15}
+  robot: {base: [0.0, 0.0, 0.0], torso: 0.2}
   objects:
     table: {xyz: [0.85, 1.0, 0.0], rpy: [0, 0, 0]}
     cabinet: {xyz: [1.1, -0.8, 0.0], rpy: [0, 0, 0]}

@@ -52,6 +52,7 @@ class ActionSkill:
     approach_base: np.ndarray  # (3,) base pose at the start of the reach, in the object's planar start frame
     feasible_share: float = 1.0  # share of adapted demonstration nodes the PR2 could reach
     n_demonstrations: int = 0
+    torso: float = 0.15  # torso lift (m) the adaptation chose for this action
 
     @property
     def grasp(self) -> np.ndarray:
@@ -61,13 +62,13 @@ class ActionSkill:
     def to_dict(self) -> dict[str, Any]:
         return {"object": self.object, "motion": self.motion.to_dict(),
                 "approach_base": self.approach_base.tolist(), "feasible_share": self.feasible_share,
-                "n_demonstrations": self.n_demonstrations}
+                "n_demonstrations": self.n_demonstrations, "torso": self.torso}
 
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> ActionSkill:
         return ActionSkill(d["object"], ActionMotionModel.from_dict(d["motion"]),
                            np.asarray(d["approach_base"], float), float(d["feasible_share"]),
-                           int(d["n_demonstrations"]))
+                           int(d["n_demonstrations"]), float(d.get("torso", 0.15)))
 
 
 @dataclass

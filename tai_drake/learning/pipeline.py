@@ -112,7 +112,8 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
         approach = np.mean([base_in_object(r.phases["reach"].base[0], s) for r, s in zip(adapted, starts,
                                                                                            strict=True)], axis=0)
         share = float(np.mean([r.feasible_share for r in adapted]))
-        skills[obj] = ActionSkill(obj, motion, approach, share, len(demos))
+        torso = float(np.median([r.torso for r in adapted]))
+        skills[obj] = ActionSkill(obj, motion, approach, share, len(demos), torso)
         adaptation_report[obj] = {"demonstrations": len(demos), "feasible_share": share,
                                   "solve_time_s": float(sum(r.solve_time for r in adapted))}
     report = {"task_demonstrations": len(task_demos), "action_demonstrations": len(examples),

@@ -180,7 +180,7 @@ class DrakeTaskProblem:
         skill = self.learned.skills[obj]
         before, after = step.state_before, step.state_after
         q = (self.q_start if context is None else context.q).copy()
-        torso = float(q[w.torso_index])
+        torso = skill.torso  # the torso height the skill was adapted for
         X_OG = skill.grasp
         X_GO = invert(X_OG)
         O_start = before.pose(obj).GetAsMatrix4()
@@ -201,9 +201,10 @@ class DrakeTaskProblem:
         w.set_state(before, robot_base=False)
         times.append(0.0)
         path.append(q.copy())
-        # 1. retract the arm to the nominal carry configuration (joint interpolation, checked)
+        # 1. retract the arm to the nominal carry configuration and set the skill's torso (checked)
         q_ready = q.copy()
         q_ready[w.arm_indices[self.side]] = w.q_nominal[w.arm_indices[self.side]]
+        q_ready[w.torso_index] = torso
         if np.max(np.abs(q_ready - q)) > 1e-3:
             s = np.linspace(0, 1, cfg.retract_steps + 1)[1:]
             qs = q[None] + s[:, None] * (q_ready - q)[None]
