@@ -1,0 +1,123 @@
+"""``python -m tai_drake.evaluate SCENARIO.yaml --trials 50``: the paper's evaluation protocol, in parallel.
+
+Learn once (or load the cached model) and save it to OUT/model.json; draw trial i's start state from
+``default_rng([seed, i])`` within the scenario's sampling ranges; improvise (and with --simulate execute)
+in worker processes or on Ray; classify each final state against the success relations (success, partial,
+failure, no_plan, error). Writes OUT/trials.jsonl as trials finish, then results.json, results.md and
+results.png. Exit codes: 0 done, 2 bad input, 130 interrupted (continue with --resume).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from tai_drake.run import Reporter
+from tai_drake.scenario import ScenarioError, load_scenario
+
+
+def build_arg_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m tai_drake.evaluate", description=__doc__.splitlines()[0])
+    p.add_argument("scenario", help="scenario YAML file (see scenarios/)")
+    p.add_argument("--trials", type=int, default=50, help="number of trials (default 50)")
+    p.add_argument("--seed", type=int, default=None, help="evaluation seed (default: the scenario's planner.seed)")
+    p.add_argument("--simulate", action="store_true", help="execute each plan in Drake's simulator and judge "
+                   "the simulated final state (default: the planned final state)")
+    p.add_argument("--out", metavar="DIR", default=None, help="output directory (default: out/<scenario>-eval)")
+    p.add_argument("--workers", type=int, default=None, help="parallel workers (default: os.cpu_count())")
+    p.add_argument("--backend", choices=("process", "ray"), default="process",
+                   help="process: spawned local processes; ray: Ray actors (pip install -e \".[ray]\")")
+    p.add_argument("--ray-address", metavar="ADDR", default=None,
+                   help="connect to this Ray cluster (e.g. auto, ray://head:10001); default: start a local Ray")
+    p.add_argument("--resume", action="store_true", help="keep the finished trials in OUT/trials.jsonl, run the rest")
+    p.add_argument("--iterations", type=int, default=None, help="search iterations K per trial (default: planner.iterations)")
+    p.add_argument("--time-budget", type=float, default=None, metavar="S",
+                   help="search wall-clock budget per trial in s (default: planner.time_budget_s)")
+    p.add_argument("--no-cache", action="store_true", help="relearn even if a cached model matches")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+def _fail(msg: str) -> int:
+    print(f"error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _positive(value, name: str) -> None:
+    if value is not None and (not math.isfinite(value) or value <= 0):
+        raise ScenarioError("<command line>", name, f"must be positive, got {value}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_arg_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
+        return int(e.code or 0)
+    from tai_drake.evaluation import BackendError, ResumeError
+
+    try:
+        for name in ("trials", "workers", "iterations", "time_budget"):
+            _positive(getattr(args, name), "--" + name.replace("_", "-"))
+        if args.ray_address and args.backend != "ray":
+            raise ScenarioError("<command line>", "--ray-address", "only with --backend ray")
+        scenario = load_scenario(args.scenario)
+        return evaluate_cli(scenario, args)
+    except (ScenarioError, BackendError, ResumeError) as e:
+        return _fail(str(e))
+    except KeyboardInterrupt:
+        print("\ninterrupted; finished trials are in trials.jsonl (continue with --resume)", file=sys.stderr)
+        return 130
+
+
+def evaluate_cli(scenario, args) -> int:
+    from tai_drake.evaluation import MODEL_FILE, RunInfo, WorkerSetup, default_workers, evaluate, make_backend
+    from tai_drake.evaluation.backends import import_ray
+    from tai_drake.learning.learned import LearnedTask
+    from tai_drake.learning.pipeline import learn_or_load
+    from tai_drake.world.planning_world import PlanningWorld
+
+    if args.backend == "ray":
+        import_ray()  # fail before learning, not after
+    rep = Reporter(args.quiet, verbose=False)
+    seed = scenario.planner.seed if args.seed is None else args.seed
+    out = Path(args.out or Path("out") / f"{scenario.name}-eval")
+    out.mkdir(parents=True, exist_ok=True)
+    model_path = out / MODEL_FILE
+
+    if args.resume and model_path.is_file():
+        rep.stage(f"resuming: the model of the interrupted run, {model_path}")
+        LearnedTask.load(model_path)  # readable, or fail here rather than in every worker
+    else:
+        rep.stage(f"building the Drake world of {scenario.name} and learning (once, for all trials)")
+        world = PlanningWorld(scenario)
+        learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), cache=not args.no_cache)
+        learned.save(model_path)
+        rep.stage(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}"
+                  f" -> {model_path}")
+
+    workers = args.workers or (default_workers() if args.backend == "process" else None)
+    info = RunInfo(scenario=scenario.name, scenario_file=str(Path(scenario.source).resolve()), seed=seed,
+                   simulate=args.simulate, iterations=args.iterations or scenario.planner.iterations,
+                   time_budget_s=float(args.time_budget or scenario.planner.time_budget_s), trials=args.trials,
+                   backend=args.backend, workers=workers or 0, model=str(model_path.resolve()))
+    setup = WorkerSetup(info.scenario_file, info.model)
+    backend = make_backend(args.backend, setup, workers=workers, address=args.ray_address)
+    rep.stage(f"{args.trials} trials on the {args.backend} backend"
+              + (f" ({workers} workers)" if workers else "") + f", seed {seed}, "
+              f"{info.iterations} iterations / {info.time_budget_s:g} s per search"
+              + (", simulated" if args.simulate else ""))
+    result = evaluate(out, info, backend, resume=args.resume, progress=not args.quiet)
+    from tai_drake.evaluation import summary_text
+
+    print(summary_text(scenario.name, result.summary))
+    print(f"results: {result.files.results_json}, {result.files.results_md}, {result.files.figure}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

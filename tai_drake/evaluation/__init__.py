@@ -1,0 +1,123 @@
+"""The paper's evaluation protocol (Section V-A): many trials from sampled start states, classified and tabulated.
+
+Learning happens once, in the caller; :func:`evaluate` then farms trials out to a backend (inline, spawned
+processes, Ray), logs each finished trial to ``trials.jsonl`` as it arrives, and derives ``results.json``,
+``results.md`` and ``results.png`` from the rows sorted by trial index -- so an interrupted and resumed
+run, or a run on another backend, yields the same table.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tai_drake.evaluation.backends import (
+    BackendError,
+    InlineBackend,
+    ProcessBackend,
+    RayBackend,
+    default_workers,
+    make_backend,
+)
+from tai_drake.evaluation.report import (
+    TRIALS_FILE,
+    ProgressBar,
+    ReportFiles,
+    RunInfo,
+    TrialLog,
+    summarize,
+    summary_text,
+    write_report,
+)
+from tai_drake.evaluation.sampling import draw_trial_start, planning_seed, trial_rng
+from tai_drake.evaluation.trials import (
+    OUTCOMES,
+    TrialResult,
+    TrialSpec,
+    WorkerContext,
+    WorkerSetup,
+    classify,
+    improvise_trial,
+    run_trial,
+)
+
+RUN_FILE = "run.json"
+MODEL_FILE = "model.json"
+
+__all__ = [
+    "OUTCOMES", "BackendError", "EvaluationResult", "InlineBackend", "ProcessBackend", "RayBackend",
+    "ResumeError", "RunInfo", "TrialLog", "TrialResult", "TrialSpec", "WorkerContext", "WorkerSetup",
+    "classify", "default_workers", "draw_trial_start", "evaluate", "improvise_trial", "make_backend",
+    "planning_seed", "run_trial", "summarize", "summary_text", "trial_rng", "trial_specs",
+]
+
+
+class ResumeError(ValueError):
+    """``--resume`` on an output directory made with other settings (seed, budgets, scenario)."""
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    rows: tuple[TrialResult, ...]  # sorted by trial index
+    summary: dict[str, Any]
+    files: ReportFiles
+    ran: int  # trials run by this call (the rest came from the log)
+
+
+def trial_specs(info: RunInfo, indices: Iterable[int] | None = None) -> list[TrialSpec]:
+    """The specs of trials ``indices`` (default: all of ``info.trials``)."""
+    idx = range(info.trials) if indices is None else indices
+    return [TrialSpec(i, info.seed, info.simulate, info.iterations, info.time_budget_s) for i in idx]
+
+
+def _check_resumable(out_dir: Path, info: RunInfo) -> None:
+    path = out_dir / RUN_FILE
+    if not path.is_file():
+        return
+    old = RunInfo(**{k: v for k, v in json.loads(path.read_text()).items()
+                     if k in RunInfo.__dataclass_fields__ and k != "extra"})
+    if old.resume_key() != info.resume_key():
+        diff = ", ".join(f"{k} {old.resume_key()[k]!r} -> {v!r}" for k, v in info.resume_key().items()
+                         if old.resume_key()[k] != v)
+        raise ResumeError(f"{out_dir} holds trials of another evaluation ({diff}); use another --out "
+                          "or drop --resume")
+
+
+def evaluate(out_dir: str | Path, info: RunInfo, backend, *, resume: bool = False,
+             indices: Iterable[int] | None = None, progress: bool = True,
+             on_result: Callable[[TrialResult], None] | None = None) -> EvaluationResult:
+    """Run the trials not yet in ``out_dir/trials.jsonl`` (all of them unless ``resume``) and write the report.
+
+    ``indices`` restricts this call to some trials (the others stay missing until a resumed run).
+    """
+    from tai_drake.demos.format import write_json_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    log = TrialLog(out / TRIALS_FILE)
+    done: dict[int, TrialResult] = {}
+    if resume:
+        _check_resumable(out, info)
+        done = {i: r for i, r in log.read().items() if 0 <= i < info.trials}
+    write_json_atomic(out / RUN_FILE, info.to_dict())
+    log.start(done.values())
+    specs = [s for s in trial_specs(info, indices) if s.index not in done]
+    bar = ProgressBar(info.trials if indices is None else len(done) + len(specs), done.values(),
+                      enabled=progress)
+    bar.update()
+    rows = dict(done)
+    try:
+        for r in backend.run(specs):
+            log.append(r)
+            rows[r.index] = r
+            bar.update(r)
+            if on_result is not None:
+                on_result(r)
+    finally:
+        bar.close()
+    ordered = tuple(sorted(rows.values(), key=lambda r: r.index))
+    files = write_report(out, info, ordered)
+    return EvaluationResult(ordered, summarize(ordered), files, len(rows) - len(done))
