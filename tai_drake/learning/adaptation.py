@@ -35,7 +35,10 @@ Terms (weights in ``AdaptationConfig``):
 
 Checks and tightening. Every node is checked on the real PR2 model with ``Kinematics.track`` (base fixed at the
 node's pose, joint limits, collisions with the scene; objects from ``state_before`` while reaching, the object
-carried during manipulation, ``state_after`` while releasing). Failing nodes (and ``tighten_neighbours`` around
+carried during manipulation, ``state_after`` while releasing). A contact of the carried object with the scene
+that does not involve the robot is the demonstration's own object pose (tracking noise, a lid sliding off its
+box): it is reported ("demonstrated object contact: ...") but counted feasible, since the adaptation keeps the
+demonstrated object path by construction. Failing nodes (and ``tighten_neighbours`` around
 them) get a narrower ring (``tighten_r_max`` / ``tighten_r_min`` per round) and their orientation blended further
 toward the grasp/release orientation; then the program is solved again, at most ``rounds`` rounds.
 
@@ -48,12 +51,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from pydrake.math import RigidTransform
-from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver
+from pydrake.solvers import ClarabelSolver, IpoptSolver, MathematicalProgram, SnoptSolver
 from pydrake.symbolic import cos, sin
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -141,17 +143,24 @@ class AdaptationConfig:
     w_smooth_base: float = 0.5  # per (m/s^2)^2 s (yaw: rad/s^2)
     w_torso: float = 1.0  # per m^2 from torso_nominal
     torso_nominal: float = 0.15
+    tighten_push: float = 0.03  # m beyond the penetration depth the base backs off per round on such hits
     w_grasp_choice: float = 100.0  # per m^2 of human-grasp distance, when ranking solved candidates
     v_base: float = 0.5  # m/s
     yaw_rate: float = 1.0  # rad/s
-    k_grasps: int = 3
+    k_grasps: int = 3  # nearest candidates whose programs are solved
+    k_checked: int = 2  # of those, how many (best first) may go through node checks and tightening
     rounds: int = 3  # re-solves after failed node checks
     tighten_r_max: float = 0.05  # m per round at failing nodes
     tighten_r_min: float = 0.03
     tighten_blend: float = 0.5  # orientation blend toward the grasp per round at failing free nodes
     tighten_neighbours: int = 2
     heading_min_horizontal: float = 0.5  # heading constraint only where |approach_xy| >= this
-    solver: str = "snopt"  # or "ipopt"
+    solver: str = "scp"  # "scp" (Clarabel SOCPs, ~ms each), or the full NLP with "snopt" / "ipopt" (seconds)
+    scp_iterations: int = 30
+    scp_tolerance: float = 1e-5  # m / rad: step and ring violation at convergence
+    scp_trust: float = 0.3  # m / rad: largest base step per iterate
+    scp_slack_weight: float = 1e4  # per m of ring violation in an iterate
+    symbolic_ring: bool = False  # ring as symbolic expressions instead of small Python bindings
     check_nodes: bool = True
     ring: RingModel = field(default_factory=RingModel)
     hand: HandModel = field(default_factory=HandModel)
@@ -217,7 +226,7 @@ class _Nodes:
     torso_xy: np.ndarray  # (N, 2)
     torso_yaw: np.ndarray  # (N,) unwrapped
     object: np.ndarray  # (N, 4, 4)
-    phase_of: np.ndarray  # (N,) index into PHASES (boundary nodes: the later phase)
+    phase_of: np.ndarray  # (N,) index into PHASES (boundary nodes: manipulate)
 
 
 def _interp_poses(t_src: np.ndarray, T: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -241,28 +250,27 @@ def _phase_times(times: np.ndarray, cfg: AdaptationConfig) -> np.ndarray:
 
 
 def build_nodes(action: SegmentedActionLike, cfg: AdaptationConfig) -> _Nodes:
-    """Subsample the three phases to nodes and interpolate the human streams onto them."""
-    times, hands, torsos, objects, phase_of, slices = [], [], [], [], [], {}
-    start = 0
-    for k, name in enumerate(PHASES):
-        ph = action.phases[name]
-        t = _phase_times(ph.times, cfg)
-        if k > 0:  # the first node is the previous phase's last: shared
-            t = t[1:]
-            start -= 1
-        n_new = len(t)
-        times.append(t)
-        hands.append(_interp_poses(ph.times, ph.hand, t))
-        torsos.append(_interp_poses(ph.times, ph.torso, t))
-        objects.append(_interp_poses(ph.times, ph.object, t))
-        phase_of.append(np.full(n_new, k))
-        end = start + n_new + (1 if k > 0 else 0)
-        slices[name] = slice(start, end)
-        start = end
-    torso = np.concatenate(torsos)
+    """Subsample the three phases to nodes and interpolate the human streams onto them.
+
+    The two boundary nodes (grasp, release) belong to the manipulate phase and take its data and times; the
+    reach ends and the release starts there.
+    """
+    man = action.phases["manipulate"]
+    t_man = _phase_times(man.times, cfg)
+    reach, rel = action.phases["reach"], action.phases["release"]
+    t_reach = _phase_times(np.array([reach.times[0], t_man[0]]), cfg)[:-1]
+    t_rel = _phase_times(np.array([t_man[-1], rel.times[-1]]), cfg)[1:]
+    parts = [(reach, t_reach), (man, t_man), (rel, t_rel)]
+    times = np.concatenate([t for _, t in parts])
+    hand = np.concatenate([_interp_poses(ph.times, ph.hand, t) for ph, t in parts])
+    torso = np.concatenate([_interp_poses(ph.times, ph.torso, t) for ph, t in parts])
+    obj = np.concatenate([_interp_poses(ph.times, ph.object, t) for ph, t in parts])
+    n_r, n_m = len(t_reach), len(t_man)
+    slices = {"reach": slice(0, n_r + 1), "manipulate": slice(n_r, n_r + n_m),
+              "release": slice(n_r + n_m - 1, len(times))}
+    phase_of = np.concatenate([np.zeros(n_r, int), np.ones(n_m, int), np.full(len(t_rel), 2)])
     yaw = np.unwrap(np.arctan2(torso[:, 1, 0], torso[:, 0, 0]))
-    return _Nodes(np.concatenate(times), slices, np.concatenate(hands), torso[:, :2, 3].copy(), yaw,
-                  np.concatenate(objects), np.concatenate(phase_of))
+    return _Nodes(times, slices, hand, torso[:, :2, 3].copy(), yaw, obj, phase_of)
 
 
 # ---------------------------------------------------------------------------------------------- targets
@@ -280,10 +288,37 @@ class _Targets:
     heading: np.ndarray  # (N,) gripper approach heading (unwrapped near base_nom yaw), nan = unconstrained
     X_HG_reach: np.ndarray
     X_HG_release: np.ndarray
+    torso_floor: float = 0.0
+    cuts: tuple[tuple[int, np.ndarray, float], ...] = ()
 
 
-def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, blend: np.ndarray,
-             dr_min: np.ndarray, dr_max: np.ndarray) -> _Targets:
+@dataclass
+class _Tightening:
+    """What the node checks have taught one grasp's program so far (mutable, per grasp, across rounds)."""
+
+    blend: np.ndarray  # (N,) orientation (and approach-line) blend toward the grasp / release pose, 0..1
+    dr_min: np.ndarray  # (N,) m added to r_min
+    dr_max: np.ndarray  # (N,) m taken off r_max
+    torso_floor: float = 0.0  # lower bound of the torso
+    cuts: list[tuple[int, np.ndarray, float]] = field(default_factory=list)  # node, u, bound: u . b_xy <= bound
+
+    @staticmethod
+    def zero(n: int) -> _Tightening:
+        return _Tightening(np.zeros(n), np.zeros(n), np.zeros(n))
+
+
+_APPROACH_ZONE = 0.2  # m around the grasp / release pose where the approach line may replace the human path
+
+
+def _toward_line(p: np.ndarray, g: np.ndarray, a: np.ndarray, beta: float) -> np.ndarray:
+    """``p`` moved a share ``beta`` toward the approach line through ``g`` (along ``a``), on its outer side."""
+    if np.linalg.norm(p - g) > _APPROACH_ZONE:  # far from the grasp the human's path stays
+        return p
+    s = min(float(a @ (p - g)), 0.0)
+    return p + beta * (g + s * a - p)
+
+
+def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tightening) -> _Targets:
     sl = nodes.phase_slices
     i_grasp = sl["reach"].stop - 1
     i_release = sl["release"].start
@@ -298,20 +333,20 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, blend: np.n
     G_grasp = nodes.object[i_grasp] @ X_OG
     G_release = nodes.object[i_release] @ X_OG
     for i in range(N):
-        if i < i_grasp:
-            G[i] = nodes.hand[i] @ X_HG_reach
-            G[i, :3, :3] = slerp_matrices(G[i, :3, :3], G_grasp[:3, :3], float(np.clip(blend[i], 0, 1)))
-        elif i <= i_release:
+        beta = float(np.clip(tight.blend[i], 0.0, 1.0))
+        if i <= i_grasp or i >= i_release:
+            X_G, X_HG = (G_grasp, X_HG_reach) if i <= i_grasp else (G_release, X_HG_release)
+            G[i] = nodes.hand[i] @ X_HG
+            G[i, :3, :3] = slerp_matrices(G[i, :3, :3], X_G[:3, :3], beta)
+            G[i, :3, 3] = _toward_line(G[i, :3, 3], X_G[:3, 3], X_G[:3, 0], beta)
+        if i_grasp <= i <= i_release:
             G[i] = nodes.object[i] @ X_OG
             fixed[i] = True
-        else:
-            G[i] = nodes.hand[i] @ X_HG_release
-            G[i, :3, :3] = slerp_matrices(G[i, :3, :3], G_release[:3, :3], float(np.clip(blend[i], 0, 1)))
     ring = cfg.ring
     approach = G[:, :3, 0]
     r_min, r_max, r_nom = ring.bands(approach)
-    r_min = r_min + dr_min
-    r_max = np.maximum(r_max - dr_max, r_min + 0.02)
+    r_min = r_min + tight.dr_min
+    r_max = np.maximum(r_max - tight.dr_max, r_min + 0.02)
     # base nominal: the torso moved by one constant offset (torso frame) so that on average over the manipulate
     # phase the gripper sits at the nominal reach straight ahead of the shoulder
     man = np.arange(sl["manipulate"].start, sl["manipulate"].stop)
@@ -326,7 +361,8 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, blend: np.n
     head = np.arctan2(approach[:, 1], approach[:, 0])
     head = nodes.torso_yaw + wrap_angle(head - nodes.torso_yaw)
     head = np.where(horiz >= cfg.heading_min_horizontal, head, np.nan)
-    return _Targets(G, fixed, r_min, r_max, base_nom, head, X_HG_reach, X_HG_release)
+    return _Targets(G, fixed, r_min, r_max, base_nom, head, X_HG_reach, X_HG_release, tight.torso_floor,
+                    tuple(tight.cuts))
 
 
 # ---------------------------------------------------------------------------------------------- program
@@ -352,9 +388,34 @@ def _accel_rows(times: np.ndarray) -> list[tuple[int, float, float, float, float
     return rows
 
 
+def _ring_linearisation(ring: RingModel, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``d = R(-yaw)(p - b) - s_B`` and its Jacobian wrt ``(px, py, bx, by, yaw)`` at ``v`` (N, 5)."""
+    sx, sy = ring.shoulder_xy
+    c, s = np.cos(v[:, 4]), np.sin(v[:, 4])
+    ex, ey = v[:, 0] - v[:, 2], v[:, 1] - v[:, 3]
+    dx = c * ex + s * ey - sx
+    dy = -s * ex + c * ey - sy
+    J = np.zeros((len(v), 2, 5))
+    J[:, 0, :4] = np.stack([c, s, -c, -s], axis=1)
+    J[:, 1, :4] = np.stack([-s, c, s, -c], axis=1)
+    J[:, 0, 4] = dy + sy
+    J[:, 1, 4] = -(dx + sx)
+    return np.stack([dx, dy], axis=1), J
+
+
+def ring_violation(ring: RingModel, tg: _Targets, P: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Per node: how far (m) the ring band and bearing wedge are violated (0 = satisfied)."""
+    d, _ = _ring_linearisation(ring, np.column_stack([P[:, :2], B]))
+    r = np.linalg.norm(d, axis=1)
+    bearing = np.arctan2(d[:, 1], d[:, 0])
+    out = np.maximum.reduce([tg.r_min - r, r - tg.r_max, np.zeros(len(r))])
+    over = np.maximum(bearing - ring.bearing_max, 0) + np.maximum(ring.bearing_min - bearing, 0)
+    return out + r * np.sin(np.minimum(over, np.pi / 2))
+
+
 def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
                   initial: _Solution | None = None) -> _Solution:
-    """One graph optimisation (SNOPT or IPOPT) for fixed grasp, orientations and ring bands."""
+    """One graph optimisation for fixed grasp, orientations and ring bands (``cfg.solver``: scp/snopt/ipopt)."""
     t0 = time.perf_counter()
     ring = cfg.ring
     N = len(nodes.times)
@@ -363,7 +424,7 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
     B = prog.NewContinuousVariables(N, 3, "b")
     tau = prog.NewContinuousVariables(1, "torso")[0]
     p_t = tg.gripper[:, :3, 3]
-    # bounds (IPOPT needs them; SNOPT converges faster with them)
+    # bounds (IPOPT needs them; the others converge faster with them)
     for i in range(N):
         if tg.fixed[i]:
             prog.AddBoundingBoxConstraint(p_t[i], p_t[i], P[i])
@@ -375,7 +436,10 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
     prog.AddBoundingBoxConstraint(np.tile(lo_xy, (N, 1)).ravel(), np.tile(hi_xy, (N, 1)).ravel(),
                                   B[:, :2].ravel())
     prog.AddBoundingBoxConstraint(yaw_n - np.pi, yaw_n + np.pi, B[:, 2])
-    prog.AddBoundingBoxConstraint(ring.torso_min, ring.torso_max, tau)
+    torso_lo = min(max(ring.torso_min, tg.torso_floor), ring.torso_max)
+    prog.AddBoundingBoxConstraint(torso_lo, ring.torso_max, tau)
+    for i, u, bound in tg.cuts:  # base push-backs learned from collisions
+        prog.AddLinearConstraint(u[0] * B[i, 0] + u[1] * B[i, 1] <= bound)
     # follow the human
     for i in np.flatnonzero(~tg.fixed):
         prog.AddQuadraticErrorCost(cfg.w_follow * np.eye(3), p_t[i], P[i])
@@ -402,18 +466,8 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
             prog.AddLinearConstraint(ux * dx + uy * dy <= lim)
         prog.AddLinearConstraint(B[i + 1, 2] - B[i, 2] <= cfg.yaw_rate * dt)
         prog.AddLinearConstraint(B[i, 2] - B[i + 1, 2] <= cfg.yaw_rate * dt)
-    # reachable ring
-    sx, sy = ring.shoulder_xy
-    sb_max, cb_max = np.sin(ring.bearing_max), np.cos(ring.bearing_max)
-    sb_min, cb_min = np.sin(ring.bearing_min), np.cos(ring.bearing_min)
+    # height band and heading: linear
     for i in range(N):
-        c, s = cos(B[i, 2]), sin(B[i, 2])
-        ex, ey = P[i, 0] - B[i, 0], P[i, 1] - B[i, 1]
-        dx = c * ex + s * ey - sx
-        dy = -s * ex + c * ey - sy
-        prog.AddConstraint(dx * dx + dy * dy, tg.r_min[i] ** 2, tg.r_max[i] ** 2)
-        prog.AddConstraint(-sb_max * dx + cb_max * dy, -np.inf, 0.0)
-        prog.AddConstraint(sb_min * dx - cb_min * dy, -np.inf, 0.0)
         prog.AddLinearConstraint(P[i, 2] - tau, ring.shoulder_z0 + ring.dz_min, ring.shoulder_z0 + ring.dz_max)
         if np.isfinite(tg.heading[i]):
             prog.AddBoundingBoxConstraint(tg.heading[i] - ring.heading_max, tg.heading[i] + ring.heading_max,
@@ -424,7 +478,10 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
         P0[tg.fixed] = p_t[tg.fixed]
     else:
         P0, B0 = p_t.copy(), tg.base_nom.copy()
-        tau0 = float(np.clip(np.median(p_t[:, 2]) - ring.shoulder_z0 + 0.05, ring.torso_min, ring.torso_max))
+        tau0 = float(np.clip(np.median(p_t[:, 2]) - ring.shoulder_z0 + 0.05, torso_lo, ring.torso_max))
+    if cfg.solver == "scp":
+        return _solve_scp(prog, P, B, tau, tg, cfg, P0, B0, tau0, t0)
+    _add_ring_nonlinear(prog, P, B, tg, cfg)
     guess = np.zeros(prog.num_vars())
     prog.SetDecisionVariableValueInVector(P, P0, guess)
     prog.SetDecisionVariableValueInVector(B, B0, guess)
@@ -433,6 +490,86 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
     result = solver.Solve(prog, guess)
     return _Solution(bool(result.is_success()), float(result.get_optimal_cost()), result.GetSolution(P),
                      result.GetSolution(B), float(result.GetSolution(tau)), time.perf_counter() - t0)
+
+
+def _add_ring_nonlinear(prog, P, B, tg: _Targets, cfg: AdaptationConfig) -> None:
+    """The exact ring constraints for SNOPT/IPOPT: symbolic expressions or small Python bindings."""
+    ring = cfg.ring
+    sx, sy = ring.shoulder_xy
+    sb_max, cb_max = np.sin(ring.bearing_max), np.cos(ring.bearing_max)
+    sb_min, cb_min = np.sin(ring.bearing_min), np.cos(ring.bearing_min)
+
+    def ring_fn(v):  # v = (px, py, bx, by, yaw): floats or AutoDiffXd
+        c, s = np.cos(v[4]), np.sin(v[4])
+        ex, ey = v[0] - v[2], v[1] - v[3]
+        dx = c * ex + s * ey - sx
+        dy = -s * ex + c * ey - sy
+        return np.array([dx * dx + dy * dy, -sb_max * dx + cb_max * dy, sb_min * dx - cb_min * dy])
+
+    for i in range(len(P)):
+        if cfg.symbolic_ring:
+            c, s = cos(B[i, 2]), sin(B[i, 2])
+            ex, ey = P[i, 0] - B[i, 0], P[i, 1] - B[i, 1]
+            dx = c * ex + s * ey - sx
+            dy = -s * ex + c * ey - sy
+            prog.AddConstraint(dx * dx + dy * dy, tg.r_min[i] ** 2, tg.r_max[i] ** 2)
+            prog.AddConstraint(-sb_max * dx + cb_max * dy, -np.inf, 0.0)
+            prog.AddConstraint(sb_min * dx - cb_min * dy, -np.inf, 0.0)
+        else:
+            prog.AddConstraint(ring_fn, [tg.r_min[i] ** 2, -np.inf, -np.inf], [tg.r_max[i] ** 2, 0.0, 0.0],
+                               np.array([P[i, 0], P[i, 1], B[i, 0], B[i, 1], B[i, 2]]))
+
+
+def _solve_scp(prog, P, B, tau, tg: _Targets, cfg: AdaptationConfig, P0, B0, tau0, t0) -> _Solution:
+    """Sequential convex programming: the ring linearised about the last iterate, each iterate one SOCP.
+
+    Per node, with ``d = R(-yaw)(p - b) - s_B`` linearised to ``d_lin``: ``|d_lin| <= r_max`` (Lorentz cone),
+    ``n . d_lin >= r_min`` with ``n`` the last iterate's direction of ``d`` (a half-plane outside the inner
+    circle: conservative), the bearing wedge as two half-planes, all softened by a slack ``sigma_i >= 0``
+    (cost ``scp_slack_weight * sigma``) so every iterate is solvable; a trust region bounds each step. At a
+    fixed point the linearisation is exact, so the converged iterate satisfies the true ring.
+    """
+    ring = cfg.ring
+    N = len(P)
+    sb_max, cb_max = np.sin(ring.bearing_max), np.cos(ring.bearing_max)
+    sb_min, cb_min = np.sin(ring.bearing_min), np.cos(ring.bearing_min)
+    sigma = prog.NewContinuousVariables(N, "sigma")
+    prog.AddBoundingBoxConstraint(0.0, np.inf, sigma)
+    prog.AddLinearCost(cfg.scp_slack_weight * np.ones(N), 0.0, sigma)
+    solver = ClarabelSolver()
+    Pk, Bk, tk = P0.copy(), B0.copy(), tau0
+    success, cost = False, np.inf
+    trust = cfg.scp_trust
+    for _ in range(cfg.scp_iterations):
+        v = np.column_stack([Pk[:, :2], Bk])
+        d, J = _ring_linearisation(ring, v)
+        n = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
+        added = []
+        for i in range(N):
+            x = np.array([P[i, 0], P[i, 1], B[i, 0], B[i, 1], B[i, 2]])
+            off = d[i] - J[i] @ v[i]
+            dl = [sum(J[i, r, k] * x[k] for k in range(5)) + off[r] for r in range(2)]  # linear expressions
+            added.append(prog.AddLorentzConeConstraint(np.array([tg.r_max[i] + sigma[i], dl[0], dl[1]])))
+            added.append(prog.AddLinearConstraint(n[i, 0] * dl[0] + n[i, 1] * dl[1] + sigma[i] >= tg.r_min[i]))
+            added.append(prog.AddLinearConstraint(-sb_max * dl[0] + cb_max * dl[1] - sigma[i] <= 0.0))
+            added.append(prog.AddLinearConstraint(sb_min * dl[0] - cb_min * dl[1] - sigma[i] <= 0.0))
+        added.append(prog.AddBoundingBoxConstraint((Bk - trust).ravel(), (Bk + trust).ravel(), B.ravel()))
+        result = solver.Solve(prog)
+        for b in added:
+            prog.RemoveConstraint(b)
+        if not result.is_success():
+            trust *= 2.0
+            continue
+        Pn, Bn, tn = result.GetSolution(P), result.GetSolution(B), float(result.GetSolution(tau))
+        step = max(np.max(np.abs(Pn - Pk)), np.max(np.abs(Bn - Bk)), abs(tn - tk))
+        Pk, Bk, tk = Pn, Bn, tn
+        slack = float(np.max(result.GetSolution(sigma)))
+        cost = float(result.get_optimal_cost()) - cfg.scp_slack_weight * float(np.sum(result.GetSolution(sigma)))
+        viol = float(np.max(ring_violation(ring, tg, Pk, Bk)))
+        if step < cfg.scp_tolerance and viol < cfg.scp_tolerance:
+            success = slack < cfg.scp_tolerance
+            break
+    return _Solution(success, cost, Pk, Bk, tk, time.perf_counter() - t0)
 
 
 # ---------------------------------------------------------------------------------------------- checks
@@ -466,11 +603,24 @@ def check_nodes(world, kin: Kinematics, action: SegmentedActionLike, phases: Map
             res = kin.track(X, bases, torso, q, carried=carried if name == "manipulate" else None)
             q = res.q[-1].copy()
             for j in range(len(traj)):
-                reports.append(NodeReport(name, j, float(traj.times[j]), bool(res.feasible[j]), res.reasons[j]))
+                ok, reason = bool(res.feasible[j]), res.reasons[j]
+                if not ok and name == "manipulate" and _demonstrated_contact(reason, action.object):
+                    # the carried object touches the scene at its DEMONSTRATED pose (tracking noise, a lid slid
+                    # off its box): no choice of gripper or base changes that, so it does not count against them
+                    ok, reason = True, "demonstrated object contact: " + reason
+                reports.append(NodeReport(name, j, float(traj.times[j]), ok, reason))
     finally:
         world.set_state(saved_state)
         world.set_robot_positions(saved_q)
     return reports
+
+
+def _demonstrated_contact(reason: str, obj: str) -> bool:
+    """A collision between the carried object and the scene/other objects, not involving the robot."""
+    if not reason.startswith("collision ") or "pr2/" in reason:
+        return False
+    pair = reason[len("collision "):].rsplit(" (", 1)[0].split(" - ")
+    return obj in pair
 
 
 def _failing_global(nodes: _Nodes, reports: Sequence[NodeReport]) -> list[tuple[int, str]]:
@@ -482,6 +632,38 @@ def _failing_global(nodes: _Nodes, reports: Sequence[NodeReport]) -> list[tuple[
 
 
 # ---------------------------------------------------------------------------------------------- main
+
+
+_BODY_LINKS = ("base", "torso", "l_", "head", "laser")  # the right arm's links start with r_
+
+
+def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], sol: _Solution,
+             cfg: AdaptationConfig) -> None:
+    """Learn from the failing nodes (rules by the reason ``Kinematics.track`` gives):
+
+    - the robot's body (base, torso, left arm, head) hits something: the base backs off along its heading by the
+      depth + ``tighten_push`` at those nodes (a linear cut ``u . b_xy <= u . b_xy_now - step``);
+    - a right-arm link (not the fingers) hits something: the ring's outer radius shrinks (base closer, arm steeper);
+    - a finger hits something: the orientation and approach-line blend grows (come in along the approach axis);
+    - unreachable / joint limits: both ring radii move inward and the blend grows.
+    """
+    N = len(nodes.times)
+    for i, reason in _failing_global(nodes, reports):
+        nb = slice(max(0, i - cfg.tighten_neighbours), min(N, i + cfg.tighten_neighbours + 1))
+        link = reason.split("pr2/")[1].split(" ")[0] if "pr2/" in reason else ""
+        if "collision" in reason and link.startswith(_BODY_LINKS):
+            depth = float(reason.rsplit("(", 1)[1].split(" ")[0]) / 1000.0 if "(" in reason else 0.0
+            for j in range(nb.start, nb.stop):
+                u = np.array([np.cos(sol.B[j, 2]), np.sin(sol.B[j, 2])])
+                tight.cuts.append((j, u, float(u @ sol.B[j, :2]) - depth - cfg.tighten_push))
+        elif "collision" in reason and "finger" not in link:
+            tight.dr_max[nb] += cfg.tighten_r_max
+        elif "collision" in reason:
+            tight.blend[nb] += cfg.tighten_blend
+        else:
+            tight.dr_max[nb] += cfg.tighten_r_max
+            tight.dr_min[nb] += cfg.tighten_r_min
+            tight.blend[nb] += cfg.tighten_blend
 
 
 def human_grasp(action: SegmentedActionLike) -> np.ndarray:
@@ -514,21 +696,20 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
     order, dist = rank_grasps(cands, human_grasp(action), hand=cfg.hand)
     nodes = build_nodes(action, cfg)
     N = len(nodes.times)
-    zero = np.zeros(N)
     # round 0 for each of the k nearest grasps
     solved = []
     for idx, d in zip(order[:cfg.k_grasps], dist[:cfg.k_grasps], strict=True):
         X_OG = cands[int(idx)].matrix()
-        tg = _targets(nodes, X_OG, cfg, zero, zero, zero)
+        tg = _targets(nodes, X_OG, cfg, _Tightening.zero(N))
         sol = solve_program(nodes, tg, cfg)
         solved.append((not sol.success, sol.cost + cfg.w_grasp_choice * d * d, X_OG, float(d), tg, sol))
     solved.sort(key=lambda s: (s[0], s[1]))
     best: _Attempt | None = None
-    for _, _, X_OG, d, tg, sol in solved:
-        blend, dr_min, dr_max = zero.copy(), zero.copy(), zero.copy()
+    for _, _, X_OG, d, tg, sol in solved[:cfg.k_checked]:
+        tight = _Tightening.zero(N)
         for rnd in range(cfg.rounds + 1):
             if rnd > 0:
-                tg = _targets(nodes, X_OG, cfg, blend, dr_min, dr_max)
+                tg = _targets(nodes, X_OG, cfg, tight)
                 sol = solve_program(nodes, tg, cfg, initial=sol)
             phases = _phase_trajectories(nodes, tg, sol)
             if cfg.check_nodes:
@@ -542,14 +723,7 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
                 best = attempt
             if share >= 1.0:
                 break
-            for i, reason in _failing_global(nodes, reports):
-                nb = slice(max(0, i - cfg.tighten_neighbours), min(N, i + cfg.tighten_neighbours + 1))
-                if "collision" in reason:
-                    dr_min[nb] += cfg.tighten_r_max
-                else:
-                    dr_max[nb] += cfg.tighten_r_max
-                    dr_min[nb] += cfg.tighten_r_min
-                blend[nb] += cfg.tighten_blend
+            _tighten(tight, nodes, reports, sol, cfg)
         if best is not None and best.share >= 1.0:
             break
     assert best is not None
@@ -594,5 +768,5 @@ def ring_values(traj: PhaseTrajectory, torso: float, ring: RingModel | None = No
 __all__ = [
     "AdaptationConfig", "AdaptedAction", "NodeReport", "RingModel", "SegmentedActionLike", "PhaseDataLike",
     "adapt_action", "build_nodes", "check_nodes", "human_grasp", "adapted_follow_error", "ring_values",
-    "solve_program", "RigidTransform", "replace",
+    "solve_program",
 ]

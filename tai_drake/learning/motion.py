@@ -108,6 +108,24 @@ def _log1(R: np.ndarray) -> np.ndarray:
     return (th / (2.0 * np.sin(th))) * w
 
 
+def continuous_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors of a sequence of rotations, continuous along the sequence.
+
+    Near a half turn ``so3_log`` flips between ``v`` and the equivalent ``v (1 - 2 pi / |v|)``; a blend
+    ``exp(w log R)`` then jumps from one way round to the other. Keeping the branch closest to the previous
+    sample makes the blended path continuous (it may then turn more than half a turn, as the regression did).
+    """
+    v = so3_log(R).reshape(-1, 3)
+    for i in range(1, len(v)):
+        n = np.linalg.norm(v[i])
+        if n < 1e-9:
+            continue
+        alt = v[i] * (1.0 - 2.0 * np.pi / n)
+        if np.linalg.norm(alt - v[i - 1]) < np.linalg.norm(v[i] - v[i - 1]):
+            v[i] = alt
+    return v.reshape(np.shape(R)[:-2] + (3,))
+
+
 def left_jacobian(v: np.ndarray) -> np.ndarray:
     """SO(3) left Jacobian: ``exp(v + d) ~= exp(J_l(v) d) exp(v)``."""
     v = np.asarray(v, float)
@@ -588,7 +606,7 @@ class PhaseMotionModel:
         w_in = _quintic(s / cfg.blend_in)[:, None]
         w_out = _quintic((s - (1.0 - cfg.blend_out)) / cfg.blend_out)[:, None]
         pos = start_g[:3, 3] + w_in * (a.position - start_g[:3, 3])
-        rot = so3_exp(w_in * so3_log(a.rotation @ start_g[:3, :3].T)) @ start_g[:3, :3]
+        rot = so3_exp(w_in * continuous_log(a.rotation @ start_g[:3, :3].T)) @ start_g[:3, :3]
         base = a.base.copy()
         base[:, 2] += 2.0 * np.pi * np.round((start_b[2] - base[0, 2]) / (2.0 * np.pi))  # start's yaw branch
         base = start_b + w_in * (base - start_b)
@@ -600,7 +618,7 @@ class PhaseMotionModel:
             if goal_b is None:
                 goal_b = end.base[0]  # yaw branch fixed below
         pos = pos + w_out * (goal_g[:3, 3] - pos)
-        rot = so3_exp(w_out * so3_log(goal_g[:3, :3] @ np.swapaxes(rot, 1, 2))) @ rot
+        rot = so3_exp(w_out * continuous_log(goal_g[:3, :3] @ np.swapaxes(rot, 1, 2))) @ rot
         g_b = np.asarray(goal_b, float).copy()
         g_b[2] = base[-1, 2] + wrap_angle(g_b[2] - base[-1, 2])
         base = base + w_out * (g_b - base)

@@ -33,6 +33,16 @@ LEARNER_VERSION = "tai_drake.learner/1"
 Progress = Callable[[str], None]
 
 
+def _learning_modules():
+    from tai_drake.demos import segmentation
+    from tai_drake.learning import adaptation, grasps, intention, motion, task_model, templates, trajectory
+
+    return (segmentation, adaptation, grasps, intention, motion, task_model, templates, trajectory)
+
+
+_LEARNING_CODE = _learning_modules()
+
+
 @dataclass(frozen=True)
 class LearningInputs:
     task_files: tuple[Path, ...]
@@ -40,6 +50,8 @@ class LearningInputs:
 
     def digest(self) -> str:
         h = hashlib.sha256(LEARNER_VERSION.encode())
+        for module in _LEARNING_CODE:  # a change to the learner's code invalidates cached models too
+            h.update(Path(module.__file__).read_bytes())
         for group in (self.task_files, self.action_files):
             h.update(b"|group|")
             for f in group:

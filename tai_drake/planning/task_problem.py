@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 
 from tai_drake.learning.learned import LearnedTask, base_in_world
 from tai_drake.learning.templates import NOOP
@@ -111,7 +111,50 @@ class DrakeTaskProblem:
     def sample_goals(self, state: State, action: str, template: str, rng: np.random.Generator
                      ) -> Sequence[GoalOption]:
         goals = self.learned.task.sample_goals(state, action, template, self.config.goal_samples, rng=rng)
-        return [GoalOption(g.state, g.probability, g.pose) for g in goals]
+        out = []
+        for g in goals:
+            X = self.settle(state, action, g.pose, self_template=(template == action))
+            out.append(GoalOption(state.with_object(action, X), g.probability, X))
+        return out
+
+    def settle(self, state: State, action: str, X_goal: RigidTransform, *, self_template: bool) -> RigidTransform:
+        """Put a sampled goal where a robot would actually leave the object.
+
+        Goal samples carry kernel noise in every dimension, also in those the demonstrations never varied:
+        an upright object stays upright (roll and pitch of the sample dropped), an object moved relative to
+        itself keeps its height (a door turns, it does not rise), and an object put down rests on what is
+        under it (its height settled by bisection over collision queries, within +-3 cm).
+        """
+        X_now = state.pose(action)
+        R_now = X_now.rotation().matrix()
+        p = X_goal.translation().copy()
+        R = X_goal.rotation().matrix()
+        if R_now[2, 2] > np.cos(np.deg2rad(5.0)):  # upright now: keep it upright, keep the heading
+            R = RotationMatrix.MakeZRotation(float(np.arctan2(R[1, 0], R[0, 0]))).matrix()
+        if self_template:
+            p[2] = X_now.translation()[2]
+            return RigidTransform(RotationMatrix(R), p)
+        return self._rest_on_support(state, action, RigidTransform(RotationMatrix(R), p))
+
+    def _rest_on_support(self, state: State, action: str, X: RigidTransform) -> RigidTransform:
+        w = self.world
+        w.set_state(state, robot_base=False)
+        w.set_robot_positions(self.q_start)
+        tol = 5e-4
+
+        def penetrates(dz: float) -> bool:
+            w.set_object_pose(action, RigidTransform(X.rotation(), X.translation() + [0, 0, dz]))
+            return bool(w.object_contacts([action], tolerance=tol))
+
+        lo, hi = -0.03, 0.03
+        if penetrates(hi):
+            return X  # blocked even when raised: leave it, check_goal will reject it
+        if not penetrates(lo):
+            return X  # nothing under it within reach of the settle: leave it, check_goal decides
+        for _ in range(12):  # 60 mm / 2^12 ~ 0.015 mm
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if penetrates(mid) else (lo, mid)
+        return RigidTransform(X.rotation(), X.translation() + [0, 0, hi + 1e-4])
 
     def score(self, state: State) -> float:
         return float(self.learned.task.score(state))
@@ -180,7 +223,7 @@ class DrakeTaskProblem:
         skill = self.learned.skills[obj]
         before, after = step.state_before, step.state_after
         q = (self.q_start if context is None else context.q).copy()
-        torso = skill.torso  # the torso height the skill was adapted for
+        torso = float(q[w.torso_index])
         X_OG = skill.grasp
         X_GO = invert(X_OG)
         O_start = before.pose(obj).GetAsMatrix4()
@@ -201,10 +244,9 @@ class DrakeTaskProblem:
         w.set_state(before, robot_base=False)
         times.append(0.0)
         path.append(q.copy())
-        # 1. retract the arm to the nominal carry configuration and set the skill's torso (checked)
+        # 1. retract the arm to the nominal carry configuration (joint interpolation, checked)
         q_ready = q.copy()
         q_ready[w.arm_indices[self.side]] = w.q_nominal[w.arm_indices[self.side]]
-        q_ready[w.torso_index] = torso
         if np.max(np.abs(q_ready - q)) > 1e-3:
             s = np.linspace(0, 1, cfg.retract_steps + 1)[1:]
             qs = q[None] + s[:, None] * (q_ready - q)[None]

@@ -259,18 +259,25 @@ class Kinematics:
 
     def reachable(self, X_WG: RigidTransform, *, carried: Carried | None = None,
                   rng: np.random.Generator | None = None, q_seed: np.ndarray | None = None,
-                  yaw_offsets: Sequence[float] = (0.0, 0.5, -0.5)) -> IkResult:
-        """Is there a collision-free base pose and arm configuration with the tool at ``X_WG``?"""
+                  yaw_offsets: Sequence[float] = (0.0, 0.5, -0.5),
+                  back_offs: Sequence[float] = (0.0, 0.2)) -> IkResult:
+        """Is there a collision-free base pose and arm configuration with the tool at ``X_WG``?
+
+        Seeds: the base that puts the nominal tool pose on the target, turned by ``yaw_offsets`` and backed
+        off along its heading by ``back_offs`` (a seed inside furniture rarely converges out of it).
+        """
         w = self.world
         last = IkResult(False, w.robot_positions(), "unreachable")
-        for dyaw in yaw_offsets:
-            b = self.base_seed(X_WG)
-            seed = (w.q_nominal if q_seed is None else q_seed).copy()
-            seed[w.base_indices] = [b.x, b.y, b.yaw + dyaw]
-            res = self.solve(X_WG, q_seed=seed, carried=carried, rng=rng, restarts=1)
-            if res.success:
-                return res
-            last = res
+        b = self.base_seed(X_WG)
+        for back in back_offs:
+            for dyaw in yaw_offsets:
+                seed = (w.q_nominal if q_seed is None else q_seed).copy()
+                yaw = b.yaw + dyaw
+                seed[w.base_indices] = [b.x - back * np.cos(yaw), b.y - back * np.sin(yaw), yaw]
+                res = self.solve(X_WG, q_seed=seed, carried=carried, rng=rng, restarts=1)
+                if res.success:
+                    return res
+                last = res
         return last
 
     # ------------------------------------------------------------------------------ tracking

@@ -1,0 +1,388 @@
+"""Adaptation of synthetic human demonstrations to the PR2 (graph optimisation + node checks on the real model).
+
+The synthetic teacher: a human hand (palm frame, NOT a PR2 tool frame: z = palm normal, x = fingers) reaches
+with a min-jerk motion from its resting pose beside the hip to a palm-over grasp, carries (or pulls a door
+along its hinge arc), releases and retreats; the torso walks with the person 0.35-0.5 m behind the hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+
+from tai_drake.learning.adaptation import (
+    AdaptationConfig,
+    AdaptedAction,
+    adapt_action,
+    adapted_follow_error,
+    build_nodes,
+    human_grasp,
+    ring_values,
+)
+from tai_drake.learning.trajectory import PHASES
+from tai_drake.poses import planar, slerp_matrices
+from tai_drake.state import State
+
+RATE = 30.0
+
+
+@dataclass(frozen=True, eq=False)
+class PhaseData:
+    times: np.ndarray
+    hand: np.ndarray
+    torso: np.ndarray
+    object: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class SyntheticAction:
+    object: str
+    reach_start: float
+    grasp: float
+    release: float
+    retreat_end: float
+    state_before: State
+    state_after: State
+    phases: dict
+
+
+def min_jerk(s):
+    s = np.clip(s, 0.0, 1.0)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def _pose(R, p):
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def _path(waypoints: list[np.ndarray], durations: list[float], t: np.ndarray) -> np.ndarray:
+    """Positions along straight segments, each timed min-jerk (at rest at every waypoint)."""
+    out = np.empty((len(t), 3))
+    edges = np.concatenate([[0.0], np.cumsum(durations)])
+    for i, ti in enumerate(t):
+        k = int(np.clip(np.searchsorted(edges, ti, side="right") - 1, 0, len(durations) - 1))
+        s = min_jerk((ti - edges[k]) / durations[k])
+        out[i] = waypoints[k] + s * (waypoints[k + 1] - waypoints[k])
+    return out
+
+
+def _torso(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    T = np.tile(np.eye(4), (len(xy), 1, 1))
+    c, s = np.cos(yaw), np.sin(yaw)
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    T[:, :2, 3] = xy
+    T[:, 2, 3] = 1.1
+    return T
+
+
+def _torso_behind(hand: np.ndarray, yaw: np.ndarray, offset=(0.40, -0.16)) -> np.ndarray:
+    """The torso that holds the (right) hand ``offset`` ahead/right of it: ~0.43 m from the hand."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    xy = hand[:, :2, 3] - np.stack([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]], axis=1)
+    return _torso(xy, yaw)
+
+
+def _times(t0, t1):
+    return np.linspace(t0, t1, int(round((t1 - t0) * RATE)) + 1)
+
+
+def _hand_rest(torso_T: np.ndarray) -> np.ndarray:
+    """Right hand hanging beside the hip, palm toward the thigh (palm normal = torso +y), fingers down."""
+    R_T = torso_T[:3, :3]
+    R_TH = np.column_stack([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # x down, z = +y torso
+    p = torso_T[:3, 3] + R_T @ np.array([0.12, -0.22, -0.32])
+    return _pose(R_T @ R_TH, p)
+
+
+def _reach(X_WH_grasp, torso_start_xy, torso_goal_xy, yaw0, yaw1, duration, approach_dir, rng):
+    """Walk and reach: min-jerk to a pre-grasp 10 cm back along the approach, then in to the grasp."""
+    t = _times(0.0, duration)
+    s = min_jerk(np.clip(t / (0.8 * duration), 0, 1))
+    xy = torso_start_xy + s[:, None] * (torso_goal_xy - torso_start_xy)
+    yaw = yaw0 + s * (yaw1 - yaw0)
+    torso = _torso(xy, yaw)
+    rest = _hand_rest(torso[0])
+    pre = X_WH_grasp[:3, 3] - 0.10 * approach_dir
+    t_in = 0.3 * duration
+    pos = np.empty((len(t), 3))
+    R = np.empty((len(t), 3, 3))
+    for i, ti in enumerate(t):
+        rest_i = _hand_rest(torso[i])
+        if ti <= duration - t_in:
+            u = min_jerk(ti / (duration - t_in))
+            pos[i] = rest_i[:3, 3] + u * (pre - rest_i[:3, 3])
+            R[i] = slerp_matrices(rest[:3, :3], X_WH_grasp[:3, :3], u)
+        else:
+            u = min_jerk((ti - (duration - t_in)) / t_in)
+            pos[i] = pre + u * (X_WH_grasp[:3, 3] - pre)
+            R[i] = X_WH_grasp[:3, :3]
+    pos += rng.normal(0, 0.002, pos.shape) * (1 - min_jerk(t / duration))[:, None]  # tracker noise, none at grasp
+    hand = np.stack([_pose(R[i], pos[i]) for i in range(len(t))])
+    return t, hand, torso
+
+
+def _phase(t, hand, torso, obj):
+    return PhaseData(np.asarray(t), np.asarray(hand), np.asarray(torso), np.asarray(obj))
+
+
+def _release(t0, X_WH, torso_T, retreat, duration=0.9):
+    t = _times(t0, t0 + duration)
+    s = min_jerk((t - t0) / duration)
+    hand = np.repeat(X_WH[None], len(t), 0)
+    hand[:, :3, 3] += s[:, None] * retreat
+    return t, hand, np.repeat(torso_T[None], len(t), 0)
+
+
+def small_box_demo(scenario, rng: np.random.Generator, *, yaw_jitter_deg: float = 5.0,
+                   sample_placement: bool = False) -> SyntheticAction:
+    """Task 1, second action: pick the small box off the table and put it into the (open) box.
+
+    ``sample_placement``: the small box and box drawn from the scenario's sampling ranges (else the initial state).
+    """
+    init = scenario.initial()
+    if sample_placement:
+        for name in ("box", "small_box"):
+            r = scenario.sampling.objects[name]
+            init = init.with_object(name, planar(rng.uniform(*r.x), rng.uniform(*r.y),
+                                                 np.deg2rad(rng.uniform(*r.yaw_deg)), 0.72))
+    X_box = init.pose("box").GetAsMatrix4()
+    lid_beside = planar(0.80, X_box[1, 3] + 0.39, 0.0, 0.72)
+    before = init.with_object("lid", lid_beside)
+    X_O0 = before.pose("small_box").GetAsMatrix4()
+    goal = X_box @ _pose(RotationMatrix.MakeZRotation(np.deg2rad(5)).matrix(), [0, 0, 0.01])
+    # palm over the top, fingers across the 8 cm (object y), slightly yawed and tilted like a human hand
+    jit = np.deg2rad(rng.normal(0, yaw_jitter_deg))
+    R_OH = (RotationMatrix.MakeZRotation(jit) @ RotationMatrix(RollPitchYaw(np.pi, 0.05, np.pi / 2))).matrix()
+    X_OH = _pose(R_OH, [0.005, 0.0, 0.10 + 0.012])
+    X_WH_grasp = X_O0 @ X_OH
+    t_r, hand_r, torso_r = _reach(X_WH_grasp, np.array([-0.15, -0.1]),
+                                  X_WH_grasp[:2, 3] - np.array([0.40, -0.16]), 0.0, 0.0, 1.8,
+                                  X_WH_grasp[:3, 2], rng)
+    obj_r = np.repeat(X_O0[None], len(t_r), 0)
+    # carry: lift, over the box, lower in
+    t_g = t_r[-1]
+    t_m = _times(t_g, t_g + 2.4)
+    lift = 0.24
+    wps = [X_O0[:3, 3], X_O0[:3, 3] + [0, 0, lift], goal[:3, 3] + [0, 0, lift - 0.01], goal[:3, 3]]
+    pos = _path(wps, [0.7, 1.0, 0.7], t_m - t_g)
+    s = min_jerk((t_m - t_g) / 2.4)
+    obj_m = np.stack([_pose(slerp_matrices(X_O0[:3, :3], goal[:3, :3], si), p) for si, p in zip(s, pos, strict=True)])
+    hand_m = obj_m @ X_OH
+    torso_m = _torso_behind(hand_m, np.zeros(len(t_m)))
+    t_rel = t_m[-1]
+    t_l, hand_l, torso_l = _release(t_rel, hand_m[-1], torso_m[-1], np.array([-0.05, 0.0, 0.15]))
+    obj_l = np.repeat(goal[None], len(t_l), 0)
+    after = before.with_object("small_box", RigidTransform(goal))
+    phases = {"reach": _phase(t_r, hand_r, torso_r, obj_r), "manipulate": _phase(t_m, hand_m, torso_m, obj_m),
+              "release": _phase(t_l, hand_l, torso_l, obj_l)}
+    return SyntheticAction("small_box", 0.0, float(t_g), float(t_rel), float(t_l[-1]), before, after, phases)
+
+
+def door_demo(scenario, rng: np.random.Generator, *, angle_deg: float = 82.0) -> SyntheticAction:
+    """Task 2, first action: pull the cabinet door open along its hinge arc by the bar handle."""
+    init = scenario.initial()
+    X_D0 = init.pose("cabinet_door").GetAsMatrix4()
+    # palm facing the door (normal = door +x), fingers wrapping across the bar (door -y), 3.5 cm in front of it
+    R_DH = np.column_stack([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    R_DH = RotationMatrix.MakeXRotation(np.deg2rad(rng.normal(0, 4))).matrix() @ R_DH
+    X_DH = _pose(R_DH, [-0.0525 - 0.035, 0.53, 0.83])
+    X_WH_grasp = X_D0 @ X_DH
+    t_r, hand_r, torso_r = _reach(X_WH_grasp, np.array([-0.1, 0.3]),
+                                  X_WH_grasp[:2, 3] - np.array([0.40, -0.16]), 0.0, 0.0, 2.0,
+                                  X_WH_grasp[:3, 2], rng)
+    obj_r = np.repeat(X_D0[None], len(t_r), 0)
+    t_g = t_r[-1]
+    dur = 3.0
+    t_m = _times(t_g, t_g + dur)
+    th = np.deg2rad(angle_deg) * min_jerk((t_m - t_g) / dur)
+    obj_m = np.stack([X_D0 @ _pose(RotationMatrix.MakeZRotation(a).matrix(), [0, 0, 0]) for a in th])
+    hand_m = obj_m @ X_DH
+    torso_m = _torso_behind(hand_m, 0.8 * th)
+    t_rel = t_m[-1]
+    approach = hand_m[-1][:3, 2]
+    t_l, hand_l, torso_l = _release(t_rel, hand_m[-1], torso_m[-1], -0.12 * approach + [0, 0, -0.03])
+    obj_l = np.repeat(obj_m[-1][None], len(t_l), 0)
+    after = init.with_object("cabinet_door", RigidTransform(obj_m[-1]))
+    phases = {"reach": _phase(t_r, hand_r, torso_r, obj_r), "manipulate": _phase(t_m, hand_m, torso_m, obj_m),
+              "release": _phase(t_l, hand_l, torso_l, obj_l)}
+    return SyntheticAction("cabinet_door", 0.0, float(t_g), float(t_rel), float(t_l[-1]), init, after, phases)
+
+
+# ---------------------------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="module")
+def small_box_adapted(scenarios, worlds):
+    action = small_box_demo(scenarios["task1_box_lid"], np.random.default_rng(1))
+    return action, adapt_action(worlds["task1_box_lid"], action)
+
+
+@pytest.fixture(scope="module")
+def door_adapted(scenarios, worlds):
+    action = door_demo(scenarios["task2_cabinet_cereal"], np.random.default_rng(2))
+    return action, adapt_action(worlds["task2_cabinet_cereal"], action)
+
+
+CASES = ["small_box_adapted", "door_adapted"]
+
+
+# ---------------------------------------------------------------------------------------------- tests
+
+
+def test_nodes_respect_spacing_and_share_boundaries(scenarios):
+    action = small_box_demo(scenarios["task1_box_lid"], np.random.default_rng(0))
+    cfg = AdaptationConfig()
+    nodes = build_nodes(action, cfg)
+    sl = nodes.phase_slices
+    assert sl["reach"].stop - 1 == sl["manipulate"].start and sl["manipulate"].stop - 1 == sl["release"].start
+    for name in PHASES:
+        t = nodes.times[sl[name]]
+        assert 3 <= len(t) <= cfg.max_nodes_per_phase
+        assert np.all(np.diff(t) <= cfg.node_spacing * 1.5)
+    assert nodes.times[sl["reach"].stop - 1] == pytest.approx(action.grasp)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_feasible_at_95_percent_of_nodes(case, request):
+    _, adapted = request.getfixturevalue(case)
+    bad = [r for r in adapted.node_reports if not r.feasible]
+    assert adapted.feasible_share >= 0.95, bad
+    assert set(adapted.phases) == set(PHASES)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_grasp_constraint_holds_to_1mm(case, request):
+    action, adapted = request.getfixturevalue(case)
+    man = adapted.phases["manipulate"]
+    ph = action.phases["manipulate"]
+    from tai_drake.learning.adaptation import _interp_poses
+
+    X_WO = _interp_poses(ph.times, ph.object, man.times)
+    expected = X_WO @ adapted.X_OG
+    assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
+    assert np.max(np.abs(man.gripper[:, :3, :3] - expected[:, :3, :3])) <= 1e-6
+    # the reach ends and the release starts at the grasp
+    assert np.linalg.norm(adapted.phases["reach"].gripper[-1] - expected[0]) <= 1e-3
+    assert np.linalg.norm(adapted.phases["release"].gripper[0] - expected[-1]) <= 1e-3
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_follows_the_hand_where_feasible(case, request):
+    """Reach/release nodes stay within 6 cm (median 3 cm) of the hand mapped through the grasp offset."""
+    action, adapted = request.getfixturevalue(case)
+    err = adapted_follow_error(action, adapted)
+    free = np.concatenate([err["reach"][:-1], err["release"][1:]])
+    assert np.median(free) <= 0.03, free
+    assert np.max(free) <= 0.12, free
+    # the tail of the reach (last third, where the hand closes in) is followed closely
+    tail = err["reach"][-len(err["reach"]) // 3:]
+    assert np.max(tail) <= 0.03, tail
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_base_speed_limits(case, request):
+    _, adapted = request.getfixturevalue(case)
+    cfg = AdaptationConfig()
+    for traj in adapted.phases.values():
+        dt = np.diff(traj.times)
+        v = np.linalg.norm(np.diff(traj.base[:, :2], axis=0), axis=1) / dt
+        w = np.abs(np.diff(traj.base[:, 2])) / dt
+        assert np.all(v <= cfg.v_base + 1e-4), v.max()
+        assert np.all(w <= cfg.yaw_rate + 1e-4), w.max()
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_ring_holds_at_every_node(case, request):
+    _, adapted = request.getfixturevalue(case)
+    ring = AdaptationConfig().ring
+    for traj in adapted.phases.values():
+        rv = ring_values(traj, adapted.torso, ring)
+        r_min, r_max, _ = ring.bands(traj.gripper[:, :3, 0])
+        tol = 1e-4
+        assert np.all(rv["r"] >= r_min - tol) and np.all(rv["r"] <= r_max + tol), rv["r"]
+        assert np.all(rv["bearing"] >= ring.bearing_min - tol) and np.all(rv["bearing"] <= ring.bearing_max + tol)
+        assert np.all(rv["dz"] >= ring.dz_min - tol) and np.all(rv["dz"] <= ring.dz_max + tol)
+        side = rv["horizontal"] >= AdaptationConfig().heading_min_horizontal
+        assert np.all(np.abs(rv["heading"][side]) <= ring.heading_max + tol)
+    assert ring.torso_min <= adapted.torso <= ring.torso_max
+
+
+def test_grasp_chosen_near_the_human(small_box_adapted):
+    action, adapted = small_box_adapted
+    X_OG = adapted.X_OG
+    assert X_OG[2, 0] == pytest.approx(-1.0, abs=1e-6)  # from above, like the palm
+    assert abs(X_OG[1, 1]) == pytest.approx(1.0, abs=1e-6)  # closing across the 8 cm (object y)
+    assert adapted.grasp_distance < 0.08
+    assert human_grasp(action)[2, 3] > X_OG[2, 3]  # the palm is above the tool point
+
+
+def test_door_arc_and_base_retreat(door_adapted):
+    """The manipulate-phase gripper follows the hinge arc: constant distance from the hinge axis."""
+    action, adapted = door_adapted
+    hinge = action.state_before.pose("cabinet_door").translation()
+    man = adapted.phases["manipulate"]
+    radius = np.linalg.norm(man.positions[:, :2] - hinge[:2], axis=1)
+    assert np.ptp(radius) < 1e-3
+    assert man.base[-1, 0] < man.base[0, 0] - 0.2  # the robot steps back while pulling
+
+
+def test_round_trip_dict(small_box_adapted):
+    _, adapted = small_box_adapted
+    back = AdaptedAction.from_dict(adapted.to_dict())
+    assert back.object == adapted.object and back.feasible_share == adapted.feasible_share
+    np.testing.assert_allclose(back.X_OG, adapted.X_OG)
+    for name in PHASES:
+        np.testing.assert_allclose(back.phases[name].gripper, adapted.phases[name].gripper)
+        np.testing.assert_allclose(back.phases[name].base, adapted.phases[name].base)
+    assert back.node_reports == adapted.node_reports
+
+
+def test_world_state_restored(scenarios, worlds, small_box_adapted):
+    w = worlds["task1_box_lid"]
+    state = w.current_state()
+    np.testing.assert_allclose(state.pose("small_box").GetAsMatrix4(),
+                               scenarios["task1_box_lid"].initial().pose("small_box").GetAsMatrix4(), atol=1e-9)
+
+
+def test_timing(small_box_adapted, door_adapted):
+    for _, adapted in (small_box_adapted, door_adapted):
+        assert adapted.solve_time < 30.0
+
+
+# ---------------------------------------------------------------------------------------------- generated demos
+
+DEMOS = Path(__file__).resolve().parents[1] / "scenarios" / "demos"
+
+
+def _segmented(path: Path):
+    from tai_drake.demos.format import load_demonstration
+    from tai_drake.demos.segmentation import segment_demonstration
+
+    demo, _ = load_demonstration(path)
+    return segment_demonstration(demo).actions
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (DEMOS / "task2" / "action_cabinet_door_000.json").exists(), reason="no generated demos")
+@pytest.mark.parametrize("task,file,obj,share", [
+    ("task2_cabinet_cereal", "task2/action_cabinet_door_000.json", "cabinet_door", 0.95),
+    ("task1_box_lid", "task1/task_000.json", "lid", 0.9),
+])
+def test_generated_demonstrations(worlds, task, file, obj, share):
+    """Segmented teacher demonstrations (tai_drake.demos): door opening and lid removal adapt to the PR2."""
+    from tai_drake.learning.adaptation import _interp_poses
+
+    action = next(a for a in _segmented(DEMOS / file) if a.object == obj)
+    adapted = adapt_action(worlds[task], action)
+    assert adapted.feasible_share >= share, [r for r in adapted.node_reports if not r.feasible]
+    man = adapted.phases["manipulate"]
+    ph = action.phases["manipulate"]
+    expected = _interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
+    assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
