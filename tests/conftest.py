@@ -29,3 +29,20 @@ def worlds(scenarios):
     from tai_drake.world.planning_world import PlanningWorld
 
     return {t: PlanningWorld(s) for t, s in scenarios.items()}
+
+
+@pytest.fixture(scope="session")
+def learned_models(scenarios, worlds):
+    """Learned task + skills per task, learned once (or loaded from the content-keyed cache)."""
+    import numpy as np
+
+    from tai_drake.learning.pipeline import learn_or_load
+
+    cache: dict = {}
+
+    def get(task: str):
+        if task not in cache:
+            cache[task] = learn_or_load(scenarios[task], worlds[task], rng=np.random.default_rng(0))[0]
+        return cache[task]
+
+    return get

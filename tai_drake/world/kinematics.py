@@ -121,6 +121,13 @@ class Kinematics:
         c = max(bad, key=lambda c: c.depth)
         return f"collision {c.a} - {c.b} ({c.depth * 1000:.1f} mm)"
 
+    def _body_collision(self, reason: str) -> bool:
+        """Does a collision reason name a robot link outside the active arm's reaching chain?"""
+        links = [part.split("/", 1)[1] for part in reason.replace(" - ", " ").split() if part.startswith("pr2/")]
+        arm = (f"{self.side}_upper", f"{self.side}_elbow", f"{self.side}_forearm", f"{self.side}_wrist",
+               f"{self.side}_gripper")
+        return any(not link.startswith(arm) for link in links)
+
     def in_limits(self, q: np.ndarray) -> bool:
         w = self.world
         return bool(np.all(q >= w.q_lower - 1e-6) and np.all(q <= w.q_upper + 1e-6))
@@ -134,6 +141,14 @@ class Kinematics:
               ) -> IkResult:
         """Tool frame at ``X_WG``. ``base`` given: base fixed there (else free); ``torso`` given: fixed."""
         t0 = time.perf_counter()
+        try:
+            return self._solve(X_WG, t0, base, torso, q_seed, collision_free, min_distance, carried,
+                               position_tol, angle_tol, restarts, rng)
+        finally:
+            self.world.counts.ik_s += time.perf_counter() - t0
+
+    def _solve(self, X_WG, t0, base, torso, q_seed, collision_free, min_distance, carried, position_tol,
+               angle_tol, restarts, rng) -> IkResult:
         w = self.world
         q0 = w.robot_positions() if q_seed is None else np.asarray(q_seed, float).copy()
         if base is not None:
@@ -151,6 +166,7 @@ class Kinematics:
                 q[w.base_indices] += rng.normal(0, [0.1, 0.1, 0.3])
             seeds.append(q)
         last = "no solution"
+        back_offs = 0
         for attempt, seed in enumerate(seeds):
             # cheap first: Gauss-Newton on the arm alone from this seed
             qn, converged = self._newton(seed, X_WG, iters=20)
@@ -158,8 +174,16 @@ class Kinematics:
             if converged and self.in_limits(qn):
                 dp, da = self.pose_error(qn, X_WG)
                 if dp <= position_tol and da <= angle_tol:
-                    if not collision_free or not self.collision_reason(qn, carried):
+                    reason = self.collision_reason(qn, carried) if collision_free else ""
+                    if not reason:
                         return IkResult(True, qn, "", dp, da, time.perf_counter() - t0)
+                    if base is None and back_offs < 3 and self._body_collision(reason):
+                        # the base (or the other arm) touches furniture: step back along the heading
+                        back_offs += 1
+                        q_back = qn.copy()
+                        yaw = q_back[w.base_indices[2]]
+                        q_back[w.base_indices[:2]] -= 0.12 * np.array([np.cos(yaw), np.sin(yaw)])
+                        seeds.append(q_back)
             for with_distance in ((False, True) if collision_free else (False,)):
                 if with_distance and attempt > 0:
                     continue  # the distance-constrained solve is dear; once is enough

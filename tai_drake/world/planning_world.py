@@ -7,6 +7,7 @@ a query only writes positions into the context and asks SceneGraph, so thousands
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -40,14 +41,21 @@ class Contact:
 
 @dataclass
 class QueryCounts:
-    """How many queries of each kind were asked (the planner reports them)."""
+    """How many queries of each kind were asked, and the time spent in them (the planner reports them).
+
+    ``query_s`` is time inside SceneGraph queries; ``ik_s`` time inside IK (its own collision checks
+    included), so the two overlap.
+    """
 
     collision: int = 0
     distance: int = 0
     ik: int = 0
+    query_s: float = 0.0
+    ik_s: float = 0.0
 
-    def as_dict(self) -> dict[str, int]:
-        return {"collision": self.collision, "distance": self.distance, "ik": self.ik}
+    def as_dict(self) -> dict[str, float]:
+        return {"collision": self.collision, "distance": self.distance, "ik": self.ik,
+                "query_s": round(self.query_s, 4), "ik_s": round(self.ik_s, 4)}
 
 
 class PlanningWorld:
@@ -186,14 +194,20 @@ class PlanningWorld:
     def has_collisions(self) -> bool:
         """Any penetration at all (robot, objects, scenery)."""
         self.counts.collision += 1
-        return self._query().HasCollisions()
+        t = time.perf_counter()
+        out = self._query().HasCollisions()
+        self.counts.query_s += time.perf_counter() - t
+        return out
 
     def contacts(self, *, object_tolerance: float = 1e-3) -> list[Contact]:
         """Penetrating pairs. Object-object and object-scenery touches shallower than ``object_tolerance``
         are resting contact, not collisions; anything touching the robot counts at any depth."""
         self.counts.collision += 1
+        t = time.perf_counter()
         out: list[Contact] = []
-        for pair in self._query().ComputePointPairPenetration():
+        pairs = self._query().ComputePointPairPenetration()
+        self.counts.query_s += time.perf_counter() - t
+        for pair in pairs:
             ka, kb = self._kind[pair.id_A], self._kind[pair.id_B]
             if ROBOT not in (ka, kb) and pair.depth < object_tolerance:
                 continue
@@ -215,8 +229,11 @@ class PlanningWorld:
     def robot_min_distance(self, max_distance: float = 0.1) -> float:
         """Smallest signed distance between the robot and anything else (or itself), capped at max_distance."""
         self.counts.distance += 1
+        t = time.perf_counter()
+        pairs = self._query().ComputeSignedDistancePairwiseClosestPoints(max_distance)
+        self.counts.query_s += time.perf_counter() - t
         best = max_distance
-        for d in self._query().ComputeSignedDistancePairwiseClosestPoints(max_distance):
+        for d in pairs:
             if ROBOT in (self._kind[d.id_A], self._kind[d.id_B]):
                 best = min(best, d.distance)
         return best
@@ -226,7 +243,10 @@ class PlanningWorld:
         self.counts.distance += 1
         z_centre = self._centre_height(name)
         mine = set(self._geoms_of_object[name])
-        for d in self._query().ComputeSignedDistancePairwiseClosestPoints(gap):
+        t = time.perf_counter()
+        pairs = self._query().ComputeSignedDistancePairwiseClosestPoints(gap)
+        self.counts.query_s += time.perf_counter() - t
+        for d in pairs:
             if (d.id_A in mine) == (d.id_B in mine):
                 continue
             other, p_other = (d.id_B, d.p_BCb) if d.id_A in mine else (d.id_A, d.p_ACa)

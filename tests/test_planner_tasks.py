@@ -1,0 +1,63 @@
+"""The teach-and-improvise planner on the real Drake worlds of the paper's tasks."""
+
+import numpy as np
+import pytest
+
+from tai_drake.improvise import improvise, make_problem
+from tai_drake.success import check_success
+
+
+def _plan(scenarios, worlds, learned_models, task, *, start=None, seed=0, iterations=None, problem_hook=None):
+    s, w = scenarios[task], worlds[task]
+    learned = learned_models(task)
+    start = start or s.initial()
+    problem = make_problem(s, learned, w, start)
+    if problem_hook:
+        problem_hook(problem)
+    return improvise(s, w, learned, start, seed=seed, iterations=iterations, problem=problem)
+
+
+@pytest.mark.slow
+def test_task1_complete_plan_satisfies_the_teachers_intention(scenarios, worlds, learned_models):
+    out = _plan(scenarios, worlds, learned_models, "task1_box_lid")
+    plan = out.plan
+    assert plan.feasible and plan.complete, plan.stats.get("pruned_by_reason")
+    assert [s.action for s in plan.steps][:1] == ["lid"]  # the lid comes off before the small box goes in
+    assert {s.action for s in plan.steps} == {"lid", "small_box"}
+    assert all(out.success_relations.values()), out.success_relations
+    assert plan.psi_final > plan.psi_start + 0.3
+    for step in plan.steps:  # every waypoint was tracked and checked on the robot model
+        m = step.payload
+        assert m is not None and len(m.q) > 10
+        assert np.all(np.diff(m.times) > 0)
+
+
+@pytest.mark.slow
+def test_task2_opens_the_cabinet_before_taking_the_cereal(scenarios, worlds, learned_models):
+    out = _plan(scenarios, worlds, learned_models, "task2_cabinet_cereal")
+    actions = [s.action for s in out.plan.steps]
+    assert "cabinet_door" in actions and "cereal" in actions, out.plan.stats.get("pruned_by_reason")
+    assert actions.index("cabinet_door") < actions.index("cereal")
+    assert out.plan.complete
+
+
+@pytest.mark.slow
+def test_task2_with_ungraspable_cereal_is_the_partial_open_the_cabinet(scenarios, worlds, learned_models):
+    out = _plan(scenarios, worlds, learned_models, "task2_cabinet_cereal",
+                problem_hook=lambda p: p.exclude_action("cereal"))
+    plan = out.plan
+    assert [s.action for s in plan.steps] == ["cabinet_door"]
+    assert plan.partial and not plan.complete and plan.feasible
+    rel = check_success(scenarios["task2_cabinet_cereal"], out.final_state, plan.steps[0].state_before,
+                        world=worlds["task2_cabinet_cereal"])
+    assert rel["rotated(cabinet_door)"] and not rel["near(cereal, bowl)"]
+
+
+@pytest.mark.slow
+def test_same_seed_same_plan(scenarios, worlds, learned_models):
+    a = _plan(scenarios, worlds, learned_models, "task1_box_lid", seed=3, iterations=40).plan
+    b = _plan(scenarios, worlds, learned_models, "task1_box_lid", seed=3, iterations=40).plan
+    assert [(s.action, s.template) for s in a.steps] == [(s.action, s.template) for s in b.steps]
+    for sa, sb in zip(a.steps, b.steps, strict=True):
+        assert np.allclose(sa.goal_pose.GetAsMatrix4(), sb.goal_pose.GetAsMatrix4(), atol=1e-12)
+    assert a.psi_final == pytest.approx(b.psi_final, abs=1e-12)

@@ -1,0 +1,84 @@
+"""``python -m tai_drake.run``: the main job end to end, through its command line."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT, TASKS, scenario_path
+
+REQUIRED = ("scenario", "seed", "feasible", "complete", "partial", "steps", "psi_start", "psi_final_planned",
+            "psi_final_simulated", "success_relations", "timings", "html")
+
+
+def _run(*args, timeout=900):
+    return subprocess.run([sys.executable, "-m", "tai_drake.run", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout, cwd=ROOT)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", TASKS)
+def test_cli_plans_each_task_and_writes_results(tmp_path, task):
+    out = _run(scenario_path(task), "--no-simulate", "--iterations", "40", "--out", tmp_path, "--quiet")
+    assert out.returncode == 0, out.stderr[-2000:]
+    doc = json.loads((tmp_path / "result.json").read_text())
+    for key in REQUIRED:
+        assert key in doc, key
+    assert doc["feasible"] is True and len(doc["steps"]) >= 1
+    html = (tmp_path / "replay.html")
+    assert html.stat().st_size > 100_000
+    from tai_drake.visualization.replay import html_has_animation
+
+    assert html_has_animation(html.read_text())
+    assert (tmp_path / "plan.json").is_file()
+
+
+@pytest.mark.slow
+def test_task1_executed_in_simulation_meets_the_success_relations(tmp_path):
+    out = _run(scenario_path("task1_box_lid"), "--iterations", "60", "--out", tmp_path, "--quiet")
+    assert out.returncode == 0, out.stderr[-2000:]
+    doc = json.loads((tmp_path / "result.json").read_text())
+    assert doc["execution"] is not None and not doc["execution"]["diverged"], doc["execution"]
+    assert doc["success_relations"] and all(doc["success_relations"].values()), doc["success_relations"]
+    assert doc["psi_final_simulated"] > doc["psi_start"]
+
+
+def test_bad_inputs_exit_2_with_a_message(tmp_path):
+    out = _run(tmp_path / "missing.yaml")
+    assert out.returncode == 2 and "not found" in out.stderr and "Traceback" not in out.stderr
+    bad = tmp_path / "start.yaml"
+    bad.write_text("objects:\n  lid: {xyz: [0.7, 0.1]}\n")
+    out = _run(scenario_path("task1_box_lid"), "--initial-state", bad, "--out", tmp_path)
+    assert out.returncode == 2 and "initial_state.objects.lid.xyz" in out.stderr and "Traceback" not in out.stderr
+    out = _run(scenario_path("task1_box_lid"), "--frobnicate")
+    assert out.returncode == 2 and "unrecognized arguments" in out.stderr
+    out = _run(scenario_path("task1_box_lid"), "--iterations", "-3")
+    assert out.returncode == 2 and "--iterations" in out.stderr
+    colliding = tmp_path / "colliding.yaml"
+    colliding.write_text("objects:\n  small_box: {xyz: [0.72, 0.08, 0.72]}\n")  # inside the box's walls
+    out = _run(scenario_path("task1_box_lid"), "--initial-state", colliding, "--out", tmp_path)
+    assert out.returncode == 2 and "start state is not valid" in out.stderr
+
+
+@pytest.mark.slow
+def test_initial_state_changes_the_plan(tmp_path):
+    a = _run(scenario_path("task1_box_lid"), "--no-simulate", "--iterations", "40", "--out", tmp_path / "a",
+             "--quiet")
+    start = tmp_path / "start.yaml"
+    start.write_text("objects:\n  box: {xyz: [0.70, -0.05, 0.72], rpy: [0, 0, 20]}\n"
+                     "  lid: {xyz: [0.70, -0.05, 0.87], rpy: [0, 0, 20]}\n"
+                     "  small_box: {xyz: [0.64, 0.35, 0.72], rpy: [0, 0, -15]}\n")
+    b = _run(scenario_path("task1_box_lid"), "--no-simulate", "--iterations", "40", "--out", tmp_path / "b",
+             "--initial-state", start, "--quiet")
+    assert a.returncode == 0 and b.returncode == 0, (a.stderr[-1000:], b.stderr[-1000:])
+    da = json.loads((tmp_path / "a" / "result.json").read_text())
+    db = json.loads((tmp_path / "b" / "result.json").read_text())
+    ga = [s["goal_pose"]["xyz"] for s in da["steps"]]
+    gb = [s["goal_pose"]["xyz"] for s in db["steps"]]
+    assert ga != gb
+    # the small box still ends in the box, wherever the box now stands
+    small_a = [s for s in da["steps"] if s["object"] == "small_box"]
+    small_b = [s for s in db["steps"] if s["object"] == "small_box"]
+    if small_a and small_b:
+        assert abs(small_b[-1]["goal_pose"]["xyz"][1] - (-0.05)) < 0.05
