@@ -29,6 +29,7 @@ from tai_drake.planning.plan import PlanStep
 from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization
 from tai_drake.poses import invert, to_rigid_transform, wrap_angle
 from tai_drake.state import BasePose, State
+from tai_drake.world import pr2
 from tai_drake.world.kinematics import Carried, Kinematics
 from tai_drake.world.planning_world import PlanningWorld
 
@@ -46,6 +47,7 @@ class ProblemConfig:
     dt: float = 0.05  # s between generated waypoints
     drive_dt: float = 0.1  # s between base-path waypoints
     retract_steps: int = 10
+    check_drive: bool = True  # lazy check: the grasp base can be driven to from the start (2-D A*)
 
 
 @dataclass
@@ -78,6 +80,10 @@ class DrakeTaskProblem:
         self.counts = ProblemCounts()
         self._threshold = self.config.complete_fraction * learned.task.reference_score()
         self._excluded: set[str] = set()
+        q_tucked = pr2.named_positions(world.plant, "tucked", side_active=self.side)
+        off = world._robot_offset
+        self._q_tucked = q_tucked[off:off + len(self.q_start)].copy()
+        self._q_tucked[world.torso_index] = self.q_start[world.torso_index]
 
     # ----------------------------------------------------------------------------- description
 
@@ -196,6 +202,15 @@ class DrakeTaskProblem:
             res = self.kin.reachable(self.grasp_pose(action, parent), rng=np.random.default_rng(0))
         if not res.success:
             return False, f"grasp unreachable ({res.reason})"
+        if self.config.check_drive:
+            # the grasp base must be reachable by driving from where the robot started, in this state
+            # (free space is what a closed room door takes away; IK alone would put the base behind it)
+            grasp_base = res.base(w)
+            start_base = self._start.base
+            if np.hypot(grasp_base.x - start_base.x, grasp_base.y - start_base.y) > 0.05:
+                path = plan_base_path(w, parent, start_base, grasp_base, self._q_tucked)
+                if not path.feasible:
+                    return False, f"grasp base not drivable ({path.reason})"
         w.set_state(child, robot_base=False)
         res = self.kin.reachable(self.grasp_pose(action, child), carried=Carried(action, X_GO),
                                  rng=np.random.default_rng(0))
