@@ -105,17 +105,18 @@ class Kinematics:
         da = float(rotation_distance(X.rotation().matrix(), X_WG.rotation().matrix()))
         return dp, da
 
-    def collision_reason(self, q: np.ndarray, carried: Carried | None = None) -> str:
-        """Empty when the robot (and what it carries) touches nothing; else who touches whom."""
+    def collision_reason(self, q: np.ndarray, carried: Carried | None = None, ignore: Sequence[str] = ()) -> str:
+        """Empty when the robot (and what it carries) touches nothing but ``ignore``; else who touches whom."""
         w = self.world
+        skip = set(ignore)
         w.set_robot_positions(q)
         if carried is not None:
             w.set_object_pose(carried.name, self.tool.CalcPoseInWorld(w.plant_context) @ carried.X_GO)
             with w.carrying(carried.name, self.side):
-                bad = w.robot_contacts() + [
-                    c for c in w.object_contacts([carried.name], tolerance=2e-3)]
+                bad = w.robot_contacts(ignore_objects=ignore) + [
+                    c for c in w.object_contacts([carried.name], tolerance=2e-3) if not ({c.a, c.b} & skip)]
         else:
-            bad = w.robot_contacts()
+            bad = w.robot_contacts(ignore_objects=ignore)
         if not bad:
             return ""
         c = max(bad, key=lambda c: c.depth)
@@ -333,28 +334,11 @@ class Kinematics:
             elif not self.in_limits(q):
                 reason = "joint limits"
             elif check_collisions:
-                reason = self._collision_reason_ignoring(q, carried, ignore_collisions_with)
+                reason = self.collision_reason(q, carried, ignore_collisions_with)
             out[i] = q
             ok[i] = not reason
             reasons.append(reason)
         return TrackResult(out, ok, reasons)
-
-    def _collision_reason_ignoring(self, q, carried, ignore) -> str:
-        if not ignore:
-            return self.collision_reason(q, carried)
-        w = self.world
-        w.set_robot_positions(q)
-        if carried is not None:
-            w.set_object_pose(carried.name, self.tool.CalcPoseInWorld(w.plant_context) @ carried.X_GO)
-            with w.carrying(carried.name, self.side):
-                bad = w.robot_contacts(ignore_objects=ignore) + [
-                    c for c in w.object_contacts([carried.name], tolerance=2e-3) if not ({c.a, c.b} & set(ignore))]
-        else:
-            bad = w.robot_contacts(ignore_objects=ignore)
-        if not bad:
-            return ""
-        c = max(bad, key=lambda c: c.depth)
-        return f"collision {c.a} - {c.b} ({c.depth * 1000:.1f} mm)"
 
     def _newton(self, q: np.ndarray, X_WG: RigidTransform, iters: int = 12, damping: float = 1e-3
                 ) -> tuple[np.ndarray, bool]:
