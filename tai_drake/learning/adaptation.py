@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -69,6 +69,7 @@ from tai_drake.learning.trajectory import PHASES, PhaseTrajectory
 from tai_drake.poses import invert, slerp_matrices, to_rigid_transform, wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried, Kinematics
+from tai_drake.world.shapes import object_primitives
 
 # ---------------------------------------------------------------------------------------------- inputs
 
@@ -142,7 +143,28 @@ class AdaptationConfig:
     w_smooth_gripper: float = 0.02  # per (m/s^2)^2 s
     w_smooth_base: float = 0.5  # per (m/s^2)^2 s (yaw: rad/s^2)
     w_torso: float = 1.0  # per m^2 from torso_nominal
-    torso_nominal: float = 0.15
+    # Experimental (off by default: on the shipped demos they did not yet raise the shares, see the report):
+    torso_nominal: float | None = 0.15  # None: the world's start torso (the planner keeps it during actions) ...
+    fix_torso: bool = False  # ... and hold it there, so adapted skills are executable at the planner's torso
+    shape_paths: bool = False  # reach/release targets from _robot_path_targets (ready start, approach line)
+    ready_start: bool = True  # with shape_paths: the reach starts at the robot's ready tool pose
+    ready_blend: float = 0.5  # share of the reach over which the ready pose blends into the mapped human path
+    approach_length: float = 0.10  # m: the reach ends / the release starts straight along the tool x axis ...
+    approach_share: float = 0.3  # ... over this share of the phase (pre-grasp reached at 1 - share)
+    w_ready: float = 1e5  # per m^2 / rad^2 off the ready start (stiff: ~0.1 mm against the follow terms)
+    # the PR2 seen from above (base_footprint frame, measured on our model at torso 0.2): the base square
+    # up to 0.35 m, and above it torso + shoulders (the shoulder pan cylinders reach down to 0.50 m and 0.08 m
+    # ahead of the base centre; the shoulder lift links 0.18 m ahead only above 0.90 m, where the furniture
+    # here has no tops). Each part: centre offset (x, y), half sizes (x, y), height range; an obstacle only
+    # counts against the parts whose height range it overlaps (the base may slide under a table top).
+    # Default: the base square only. Adding the upper body ``((-0.12, 0.0), (0.22, 0.32), (0.35, 1.55))``
+    # keeps the shoulders off table tops but then the lid's top grasp is out of the ring (0.13 m) and the
+    # nominal LEFT arm (held forward) hits the table instead: measured lid shares 0.47-1.0 either way.
+    # Off by default (empty): a table leg's half-plane also keeps the base from sliding under the top
+    # (lid demo 0: 0.92 -> 0.47); cereal demo 0 rose 0.13 -> 0.54 with ``((0, 0), (0.334, 0.334), (0, 0.35))``.
+    robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = ()
+    footprint_margin: float = 0.03  # m kept between the base square and furniture footprints
+    footprint_range: float = 2.0  # m: footprints farther than this from the teacher's torso are ignored
     tighten_push: float = 0.03  # m beyond the penetration depth the base backs off per round on such hits
     w_grasp_choice: float = 100.0  # per m^2 of human-grasp distance, when ranking solved candidates
     v_base: float = 0.5  # m/s
@@ -277,6 +299,17 @@ def build_nodes(action: SegmentedActionLike, cfg: AdaptationConfig) -> _Nodes:
 
 
 @dataclass(frozen=True, eq=False)
+class _Footprint:
+    """A piece of furniture seen from above: rectangle centre (2,), axes (2, 2) as columns, half sizes (2,)."""
+
+    centre: np.ndarray
+    axes: np.ndarray
+    half: np.ndarray
+    owner: str
+    z_range: tuple[float, float] = (0.0, np.inf)
+
+
+@dataclass(frozen=True, eq=False)
 class _Targets:
     """Per node: gripper target pose, which nodes are fixed, orientation, ring bands and the base nominal."""
 
@@ -290,6 +323,9 @@ class _Targets:
     X_HG_release: np.ndarray
     torso_floor: float = 0.0
     cuts: tuple[tuple[int, np.ndarray, float], ...] = ()
+    ready_start: tuple[np.ndarray, float] | None = None  # ready tool (x, y) in the base frame, z above the torso
+    footprints: tuple[_Footprint, ...] = ()
+    torso_xy: np.ndarray | None = None  # (N, 2) the teacher's torso: which side of the furniture to keep to
 
 
 @dataclass
@@ -318,7 +354,74 @@ def _toward_line(p: np.ndarray, g: np.ndarray, a: np.ndarray, beta: float) -> np
     return p + beta * (g + s * a - p)
 
 
-def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tightening) -> _Targets:
+def _smooth_step(x: np.ndarray | float) -> np.ndarray:
+    """Quintic 0 -> 1 on [0, 1] (zero slope and curvature at both ends: blends start and end at rest)."""
+    x = np.clip(np.asarray(x, float), 0.0, 1.0)
+    return x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
+
+
+def _pose_blend(A: np.ndarray, B: np.ndarray, w: float) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, 3] = (1.0 - w) * A[:3, 3] + w * B[:3, 3]
+    out[:3, :3] = slerp_matrices(A[:3, :3], B[:3, :3], float(w))
+    return out
+
+
+def _planar(b: np.ndarray) -> np.ndarray:
+    c, s = np.cos(b[2]), np.sin(b[2])
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:2, 3] = b[:2]
+    return T
+
+
+def _robot_path_targets(G_human: np.ndarray, u: np.ndarray, G_end: np.ndarray, ready: np.ndarray | None,
+                        cfg: AdaptationConfig) -> np.ndarray:
+    """Reach targets a robot can use (``u`` = reach time share 0..1; release: pass the nodes reversed).
+
+    The human's hand starts wherever it hung (mapped: ~160 deg from the robot's ready tool orientation) and
+    sweeps in sideways; copying that makes the learned reach start far from where the planner's robot starts
+    (the ready arm, ``ready`` = per node ready tool pose at the nominal base) and brush the object. So:
+
+    - ``u`` in [0, ready_blend]: the ready pose blends (quintic) into the mapped human pose;
+    - ``u`` in [1 - 2 approach_share, 1 - approach_share]: the human pose blends into the pre-grasp pose,
+      ``approach_length`` back along the grasp's tool x axis, with the grasp orientation;
+    - ``u`` in [1 - approach_share, 1]: straight along the tool x axis from the pre-grasp to the grasp.
+    """
+    out = G_human.copy()
+    pre = G_end.copy()
+    pre[:3, 3] = G_end[:3, 3] - cfg.approach_length * G_end[:3, 0]
+    a = cfg.approach_share
+    for i, ui in enumerate(u):
+        T = G_human[i]
+        if ready is not None and cfg.ready_start:
+            T = _pose_blend(ready[i], T, float(_smooth_step(ui / cfg.ready_blend)))
+        if ui >= 1.0 - a:
+            w = float(_smooth_step((ui - (1.0 - a)) / a))
+            T = pre.copy()
+            T[:3, 3] = (1.0 - w) * pre[:3, 3] + w * G_end[:3, 3]
+        else:
+            T = _pose_blend(T, pre, float(_smooth_step((ui - (1.0 - 2.0 * a)) / a)))
+        out[i] = T
+    return out
+
+
+def _base_nominal(nodes: _Nodes, G: np.ndarray, ring: RingModel, man: np.ndarray) -> np.ndarray:
+    """The teacher's torso moved by one constant offset (torso frame) so that on average over the manipulate
+    phase the gripper sits at the nominal reach straight ahead of the shoulder."""
+    N = len(nodes.times)
+    _, _, r_nom = ring.bands(G[:, :3, 0])
+    c, s = np.cos(nodes.torso_yaw), np.sin(nodes.torso_yaw)
+    d = G[:, :2, 3] - nodes.torso_xy
+    g_T = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)  # gripper in torso frame
+    g_nom = np.stack([ring.shoulder_xy[0] + r_nom, np.full(N, ring.shoulder_xy[1])], axis=1)
+    delta = np.mean(g_T[man] - g_nom[man], axis=0)
+    base_xy = nodes.torso_xy + np.stack([c * delta[0] - s * delta[1], s * delta[0] + c * delta[1]], axis=1)
+    return np.column_stack([base_xy, nodes.torso_yaw])
+
+
+def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tightening,
+             ready_B: np.ndarray | None = None, footprints: Sequence[_Footprint] = ()) -> _Targets:
     sl = nodes.phase_slices
     i_grasp = sl["reach"].stop - 1
     i_release = sl["release"].start
@@ -333,36 +436,44 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tig
     G_grasp = nodes.object[i_grasp] @ X_OG
     G_release = nodes.object[i_release] @ X_OG
     for i in range(N):
-        beta = float(np.clip(tight.blend[i], 0.0, 1.0))
-        if i <= i_grasp or i >= i_release:
-            X_G, X_HG = (G_grasp, X_HG_reach) if i <= i_grasp else (G_release, X_HG_release)
-            G[i] = nodes.hand[i] @ X_HG
-            G[i, :3, :3] = slerp_matrices(G[i, :3, :3], X_G[:3, :3], beta)
-            G[i, :3, 3] = _toward_line(G[i, :3, 3], X_G[:3, 3], X_G[:3, 0], beta)
+        if i <= i_grasp:
+            G[i] = nodes.hand[i] @ X_HG_reach
+        elif i >= i_release:
+            G[i] = nodes.hand[i] @ X_HG_release
         if i_grasp <= i <= i_release:
             G[i] = nodes.object[i] @ X_OG
             fixed[i] = True
     ring = cfg.ring
+    man = np.arange(sl["manipulate"].start, sl["manipulate"].stop)
+    base_nom = _base_nominal(nodes, G, ring, man)
+    ready = None if ready_B is None else np.stack([_planar(b) @ ready_B for b in base_nom])
+    t = nodes.times
+    reach = np.arange(0, i_grasp + 1)
+    rel = np.arange(i_release, N)[::-1]  # the release is a reach backwards in time
+    for idx, G_end in ((reach, G_grasp), (rel, G_release)) if cfg.shape_paths else ():
+        u = (t[idx] - t[idx[0]]) / max(t[idx[-1]] - t[idx[0]], 1e-9)
+        r = None if ready is None or idx is rel else ready[idx]
+        G[idx] = _robot_path_targets(G[idx], u, G_end, r, cfg)
+    for i in range(N):
+        beta = float(np.clip(tight.blend[i], 0.0, 1.0))
+        if beta > 0.0 and not fixed[i]:
+            X_G = G_grasp if i <= i_grasp else G_release
+            G[i, :3, :3] = slerp_matrices(G[i, :3, :3], X_G[:3, :3], beta)
+            G[i, :3, 3] = _toward_line(G[i, :3, 3], X_G[:3, 3], X_G[:3, 0], beta)
     approach = G[:, :3, 0]
-    r_min, r_max, r_nom = ring.bands(approach)
+    r_min, r_max, _ = ring.bands(approach)
     r_min = r_min + tight.dr_min
     r_max = np.maximum(r_max - tight.dr_max, r_min + 0.02)
-    # base nominal: the torso moved by one constant offset (torso frame) so that on average over the manipulate
-    # phase the gripper sits at the nominal reach straight ahead of the shoulder
-    man = np.arange(sl["manipulate"].start, sl["manipulate"].stop)
-    c, s = np.cos(nodes.torso_yaw), np.sin(nodes.torso_yaw)
-    d = G[:, :2, 3] - nodes.torso_xy
-    g_T = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)  # gripper in torso frame
-    g_nom = np.stack([ring.shoulder_xy[0] + r_nom, np.full(N, ring.shoulder_xy[1])], axis=1)
-    delta = np.mean(g_T[man] - g_nom[man], axis=0)
-    base_xy = nodes.torso_xy + np.stack([c * delta[0] - s * delta[1], s * delta[0] + c * delta[1]], axis=1)
-    base_nom = np.column_stack([base_xy, nodes.torso_yaw])
     horiz = np.linalg.norm(approach[:, :2], axis=1)
     head = np.arctan2(approach[:, 1], approach[:, 0])
     head = nodes.torso_yaw + wrap_angle(head - nodes.torso_yaw)
     head = np.where(horiz >= cfg.heading_min_horizontal, head, np.nan)
+    ready_start = None
+    if ready_B is not None and cfg.ready_start and cfg.shape_paths:
+        torso = 0.15 if cfg.torso_nominal is None else float(cfg.torso_nominal)  # ready_B was taken at this lift
+        ready_start = (ready_B[:2, 3].copy(), float(ready_B[2, 3]) - torso)
     return _Targets(G, fixed, r_min, r_max, base_nom, head, X_HG_reach, X_HG_release, tight.torso_floor,
-                    tuple(tight.cuts))
+                    tuple(tight.cuts), ready_start, tuple(footprints), nodes.torso_xy)
 
 
 # ---------------------------------------------------------------------------------------------- program
@@ -436,8 +547,23 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
     prog.AddBoundingBoxConstraint(np.tile(lo_xy, (N, 1)).ravel(), np.tile(hi_xy, (N, 1)).ravel(),
                                   B[:, :2].ravel())
     prog.AddBoundingBoxConstraint(yaw_n - np.pi, yaw_n + np.pi, B[:, 2])
+    torso_nom = 0.15 if cfg.torso_nominal is None else float(cfg.torso_nominal)
     torso_lo = min(max(ring.torso_min, tg.torso_floor), ring.torso_max)
-    prog.AddBoundingBoxConstraint(torso_lo, ring.torso_max, tau)
+    torso_hi = ring.torso_max
+    if cfg.fix_torso:
+        torso_lo = torso_hi = float(np.clip(max(torso_nom, tg.torso_floor), ring.torso_min, ring.torso_max))
+    prog.AddBoundingBoxConstraint(torso_lo, torso_hi, tau)
+    if tg.ready_start is not None:  # the reach starts at the ready tool pose relative to the base
+        # a stiff quadratic, not equalities: Clarabel reported the equalities together with the bounding
+        # boxes as infeasible although the program is feasible (any two of the three alone solve)
+        xy, z_off = tg.ready_start
+        y0 = float(tg.base_nom[0, 2])
+        off = _rot2(y0) @ xy
+        W = cfg.w_ready
+        prog.AddQuadraticCost(W * (B[0, 2] - y0) ** 2, is_convex=True)
+        for k in range(2):
+            prog.AddQuadraticCost(W * (P[0, k] - B[0, k] - off[k]) ** 2, is_convex=True)
+        prog.AddQuadraticCost(W * (P[0, 2] - tau - z_off) ** 2, is_convex=True)
     for i, u, bound in tg.cuts:  # base push-backs learned from collisions
         prog.AddLinearConstraint(u[0] * B[i, 0] + u[1] * B[i, 1] <= bound)
     # follow the human
@@ -447,7 +573,7 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
     Wb = np.diag([cfg.w_base, cfg.w_base, cfg.w_yaw])
     for i in range(N):
         prog.AddQuadraticErrorCost(Wb, tg.base_nom[i], B[i])
-    prog.AddQuadraticErrorCost(cfg.w_torso * np.eye(1), [cfg.torso_nominal], [tau])
+    prog.AddQuadraticErrorCost(cfg.w_torso * np.eye(1), [torso_nom], [tau])
     # smoothness: finite-difference accelerations
     for i, a, b, c, w in _accel_rows(nodes.times):
         for k in range(3):
@@ -478,10 +604,13 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
         P0[tg.fixed] = p_t[tg.fixed]
     else:
         P0, B0 = p_t.copy(), tg.base_nom.copy()
-        tau0 = float(np.clip(np.median(p_t[:, 2]) - ring.shoulder_z0 + 0.05, torso_lo, ring.torso_max))
+        tau0 = float(np.clip(np.median(p_t[:, 2]) - ring.shoulder_z0 + 0.05, torso_lo, torso_hi))
+        B0 = _push_out_of_footprints(B0, tg, cfg)
     if cfg.solver == "scp":
         return _solve_scp(prog, P, B, tau, tg, cfg, P0, B0, tau0, t0)
     _add_ring_nonlinear(prog, P, B, tg, cfg)
+    for row in _footprint_rows(tg, B0, cfg):
+        _add_footprint_row(prog, B, row)
     guess = np.zeros(prog.num_vars())
     prog.SetDecisionVariableValueInVector(P, P0, guess)
     prog.SetDecisionVariableValueInVector(B, B0, guess)
@@ -520,6 +649,64 @@ def _add_ring_nonlinear(prog, P, B, tg: _Targets, cfg: AdaptationConfig) -> None
                                np.array([P[i, 0], P[i, 1], B[i, 0], B[i, 1], B[i, 2]]))
 
 
+def _rot2(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
+def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[tuple]:
+    """Base keep-out, linearised at the base iterate ``Bk``: per node and nearby footprint one half-plane.
+
+    The side is the one the teacher stood on (his torso is outside the furniture): the footprint face whose
+    outward normal ``n`` the torso is farthest beyond. A robot part (rectangle, offset ``o``, half sizes
+    ``hx, hy`` in the base frame) reaches ``f = hx |cos phi| + hy |sin phi| - (o_x cos phi - o_y sin phi)``
+    beyond ``n . b`` (``phi`` = yaw - heading of ``n``); linearised in yaw:
+    ``n . b - f'(yaw_k) yaw >= n . c + h_n + margin + f(yaw_k) - f'(yaw_k) yaw_k``. Exact at an SCP fixed point.
+    """
+    rows = []
+    if tg.torso_xy is None:
+        return rows
+    for i, t_xy in enumerate(tg.torso_xy):
+        for fp in tg.footprints:
+            d = fp.axes.T @ (t_xy - fp.centre)
+            if np.linalg.norm(d) > cfg.footprint_range + np.linalg.norm(fp.half):
+                continue
+            out = np.abs(d) - fp.half
+            k = int(np.argmax(out))
+            if out[k] <= 0.0:  # the teacher stood inside it (a door's swept leaf): no side to keep to
+                continue
+            n = np.sign(d[k]) * fp.axes[:, k]
+            phi = float(Bk[i, 2] - np.arctan2(n[1], n[0]))
+            c, s_ = np.cos(phi), np.sin(phi)
+            for (ox, oy), (hx, hy), (z0, z1) in cfg.robot_parts:
+                if fp.z_range[1] < z0 or fp.z_range[0] > z1:
+                    continue
+                f = hx * abs(c) + hy * abs(s_) - (ox * c - oy * s_)  # reach of the part along n beyond b
+                df = -hx * np.sign(c) * s_ + hy * np.sign(s_) * c + (ox * s_ + oy * c)
+                bound = float(n @ fp.centre + fp.half[k] + cfg.footprint_margin + f - df * Bk[i, 2])
+                rows.append((i, n, df, bound))
+    return rows
+
+
+def _add_footprint_row(prog, B, row, sigma=None):
+    i, n, k_yaw, bound = row
+    e = n[0] * B[i, 0] + n[1] * B[i, 1] - k_yaw * B[i, 2]
+    if sigma is not None:
+        e = e + sigma[i]
+    return prog.AddLinearConstraint(e >= bound)
+
+
+def _push_out_of_footprints(B0: np.ndarray, tg: _Targets, cfg: AdaptationConfig) -> np.ndarray:
+    """Initial guess: each nominal base moved out along the violated half-planes (a feasible-ish start)."""
+    B = B0.copy()
+    for _ in range(3):
+        for i, n, k_yaw, bound in _footprint_rows(tg, B, cfg):
+            gap = bound - (n @ B[i, :2] - k_yaw * B[i, 2])
+            if gap > 0.0:
+                B[i, :2] += gap * n
+    return B
+
+
 def _solve_scp(prog, P, B, tau, tg: _Targets, cfg: AdaptationConfig, P0, B0, tau0, t0) -> _Solution:
     """Sequential convex programming: the ring linearised about the last iterate, each iterate one SOCP.
 
@@ -554,6 +741,7 @@ def _solve_scp(prog, P, B, tau, tg: _Targets, cfg: AdaptationConfig, P0, B0, tau
             added.append(prog.AddLinearConstraint(-sb_max * dl[0] + cb_max * dl[1] - sigma[i] <= 0.0))
             added.append(prog.AddLinearConstraint(sb_min * dl[0] - cb_min * dl[1] - sigma[i] <= 0.0))
         added.append(prog.AddBoundingBoxConstraint((Bk - trust).ravel(), (Bk + trust).ravel(), B.ravel()))
+        added += [_add_footprint_row(prog, B, row, sigma) for row in _footprint_rows(tg, Bk, cfg)]
         result = solver.Solve(prog)
         for b in added:
             prog.RemoveConstraint(b)
@@ -595,9 +783,9 @@ def check_nodes(world, kin: Kinematics, action: SegmentedActionLike, phases: Map
         for name in PHASES:
             traj = phases[name]
             if name == "reach":
-                world.set_state(action.state_before, robot_base=False)
+                world.set_state(_complete_state(world, action.state_before), robot_base=False)
             elif name == "release":
-                world.set_state(action.state_after, robot_base=False)
+                world.set_state(_complete_state(world, action.state_after), robot_base=False)
             X = [to_rigid_transform(T) for T in traj.gripper]
             bases = [BasePose(float(b[0]), float(b[1]), float(b[2])) for b in traj.base]
             res = kin.track(X, bases, torso, q, carried=carried if name == "manipulate" else None)
@@ -613,6 +801,13 @@ def check_nodes(world, kin: Kinematics, action: SegmentedActionLike, phases: Map
         world.set_state(saved_state)
         world.set_robot_positions(saved_q)
     return reports
+
+
+def _complete_state(world, state: State) -> State:
+    """``state`` with the objects it lacks taken from the scenario's initial state (Task 3 learns from Task 2's
+    action demonstrations, recorded without the room and its door: ``set_state`` would fail on them)."""
+    missing = {n: X for n, X in world.scenario.initial().objects.items() if n not in state.objects}
+    return replace(state, objects={**missing, **state.objects}) if missing else state
 
 
 def _demonstrated_contact(reason: str, obj: str) -> bool:
@@ -666,6 +861,48 @@ def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], s
             tight.blend[nb] += cfg.tighten_blend
 
 
+def ready_tool_in_base(world, torso: float) -> np.ndarray:
+    """``X_B_tool`` (4x4) of the ready arm (the world's nominal configuration, where the planner starts every
+    reach after retracting) in ``base_footprint``, at the given torso lift."""
+    q = world.robot_q(BasePose(0.0, 0.0, 0.0), torso)
+    return world.tool_pose(world.arm, q).GetAsMatrix4()
+
+
+def furniture_footprints(world, action: SegmentedActionLike, *, top_min: float = 0.02,
+                         bottom_max: float = 1.6) -> list[_Footprint]:
+    """Floor footprints of what the base must not drive into: every primitive of the fixed objects and of the
+    hinged ones (doors) other than the acting object, posed as in ``state_before``, that spans heights the
+    robot occupies (top above ``top_min``: no floor plates; bottom below ``bottom_max``: no lintels above the
+    PR2's ~1.4 m head). Table tops count: the shoulders and torso would hit them if the base slid under."""
+    names = [o.name for o in world.scenario.objects
+             if (o.fixed or o.hinge is not None) and o.name != action.object]
+    out = []
+    for name in names:
+        if name not in action.state_before.objects:
+            continue
+        X_WO = action.state_before.pose(name).GetAsMatrix4()
+        for prim in object_primitives(world, name):
+            X = X_WO @ prim.X_BG.GetAsMatrix4()
+            corners = (X_WO[:3, :3] @ prim.corners().T).T + X_WO[:3, 3]
+            if corners[:, 2].max() < top_min or corners[:, 2].min() > bottom_max:
+                continue
+            if prim.kind == "box":
+                h = 0.5 * np.asarray(prim.size, float)
+            else:
+                h = np.array([prim.size[0], prim.size[1], 0.5 * prim.size[2]]) if prim.kind != "sphere" \
+                    else np.full(3, prim.size[0])
+            R = X[:3, :3]
+            # the body axis closest to vertical is dropped; the other two span the footprint
+            kz = int(np.argmax(np.abs(R[2, :])))
+            ks = [k for k in range(3) if k != kz]
+            axes = R[:2, ks]
+            axes = axes / np.maximum(np.linalg.norm(axes, axis=0, keepdims=True), 1e-9)
+            half = np.array([np.sum(h * np.abs(R[:2, :].T @ axes[:, j])) for j in range(2)])
+            out.append(_Footprint(X[:2, 3].copy(), axes, half, name,
+                                  (float(corners[:, 2].min()), float(corners[:, 2].max()))))
+    return out
+
+
 def human_grasp(action: SegmentedActionLike) -> np.ndarray:
     """``X_OH`` (4x4): the teacher's hand in the object frame at the grasp (end of the reach)."""
     reach = action.phases["reach"]
@@ -694,13 +931,17 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
     if not cands:
         raise ValueError(f"no grasp candidates for {action.object!r}")
     order, dist = rank_grasps(cands, human_grasp(action), hand=cfg.hand)
+    if cfg.torso_nominal is None:
+        cfg = replace(cfg, torso_nominal=float(world.scenario.initial().torso))
+    ready_B = ready_tool_in_base(world, cfg.torso_nominal)
+    footprints = furniture_footprints(world, action)
     nodes = build_nodes(action, cfg)
     N = len(nodes.times)
     # round 0 for each of the k nearest grasps
     solved = []
     for idx, d in zip(order[:cfg.k_grasps], dist[:cfg.k_grasps], strict=True):
         X_OG = cands[int(idx)].matrix()
-        tg = _targets(nodes, X_OG, cfg, _Tightening.zero(N))
+        tg = _targets(nodes, X_OG, cfg, _Tightening.zero(N), ready_B, footprints)
         sol = solve_program(nodes, tg, cfg)
         solved.append((not sol.success, sol.cost + cfg.w_grasp_choice * d * d, X_OG, float(d), tg, sol))
     solved.sort(key=lambda s: (s[0], s[1]))
@@ -709,7 +950,7 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
         tight = _Tightening.zero(N)
         for rnd in range(cfg.rounds + 1):
             if rnd > 0:
-                tg = _targets(nodes, X_OG, cfg, tight)
+                tg = _targets(nodes, X_OG, cfg, tight, ready_B, footprints)
                 sol = solve_program(nodes, tg, cfg, initial=sol)
             phases = _phase_trajectories(nodes, tg, sol)
             if cfg.check_nodes:
