@@ -21,7 +21,7 @@ objects:
 - {name: lid, model: package://tai_drake/models/objects/lid.sdf}
 - {name: small_box, model: package://tai_drake/models/objects/small_box.sdf}
 initial_state:
-  robot: {base: [0.0, 0.0, 0.0], torso: 0.2}
+  robot: {base: [0.0, 0.0, 0.0], torso: 0.3}
   objects:
     table: {xyz: [0.85, 0.0, 0.0], rpy: [0, 0, 0]}
     box: {xyz: [0.72, 0.08, 0.72], rpy: [0, 0, 0]}

@@ -30,6 +30,10 @@ from tai_drake.poses import invert, mean_pose, quat_wxyz_from_matrices, rotation
 from tai_drake.state import State
 
 PHASE_NAMES = ("reach", "manipulate", "release")
+_DEBUG = False
+import os
+_REST = float(os.environ.get('REST', 1.5))
+_MODE = os.environ.get('MODE', 'peak')
 
 
 class SegmentationError(ValueError):
@@ -56,6 +60,7 @@ class SegmentationSettings:
     max_relative_rotation_deg: float = 20.0
     rest_window_s: float = 0.4
     onset_displacement: float = 0.02  # m: a motion has begun once this far from rest (or 6 noise sigmas) ...
+    fit_rise: float = 0.04  # m: smooth-onset fits use the motion until it got this far from rest
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,6 +227,224 @@ def _refine(times: np.ndarray, tr: _Track, lever: float | None, a: int, limit: i
     return t0
 
 
+@dataclass(frozen=True, eq=False)
+class _Evidence:
+    """One stream's signal (F, k) for a stroke fit, used on frames [lo, hi), per-axis weights (k,) 1/noise^2."""
+
+    x: np.ndarray
+    lo: int
+    hi: int
+    weight: np.ndarray
+
+
+def noise_sigma(x: np.ndarray) -> np.ndarray:
+    """Per-axis white-noise level of an (F, k) track, robustly from its third differences."""
+    d3 = np.diff(x.reshape(len(x), -1), 3, axis=0)
+    mad = np.median(np.abs(d3 - np.median(d3, axis=0)), axis=0)
+    return np.maximum(1.4826 * mad / np.sqrt(20.0), 1e-4)
+
+
+def min_jerk(tau: np.ndarray) -> np.ndarray:
+    """Minimum-jerk progress in [0, 1]: a human point-to-point motion from rest to rest (Flash & Hogan)."""
+    t = np.clip(tau, 0.0, 1.0)
+    return t**3 * (10.0 - 15.0 * t + 6.0 * t**2)
+
+
+def _stroke_sse(times: np.ndarray, evidence: Sequence[_Evidence], anchors: np.ndarray, durations: np.ndarray,
+                end: bool) -> np.ndarray:
+    """(A, D) summed weighted residuals of the stroke model for every anchor time and duration."""
+    sse = np.zeros((len(anchors), len(durations)))
+    for ev in evidence:
+        t, x = times[ev.lo:ev.hi], ev.x[ev.lo:ev.hi].reshape(ev.hi - ev.lo, -1)
+        if len(t) < 6:
+            continue
+        start = anchors[:, None, None] - (durations[None, :, None] if end else 0.0)
+        f = min_jerk((t[None, None, :] - start) / durations[None, :, None])  # (A, D, n)
+        fc = f - f.mean(axis=2, keepdims=True)
+        xc = x - x.mean(axis=0)
+        sff = np.sum(fc * fc, axis=2)
+        sfx = np.einsum("adn,nk->adk", fc, xc)
+        w = np.broadcast_to(np.asarray(ev.weight, float), (x.shape[1],))
+        sse += np.sum(xc * xc * w) - np.sum(w * sfx**2, axis=2) / np.maximum(sff, 1e-12)
+    return sse
+
+
+def fit_stroke(times: np.ndarray, evidence: Sequence[_Evidence], anchor_range: tuple[float, float],
+               duration_range: tuple[float, float], end: bool = False, step: float = 0.02,
+               fine_step: float = 0.004) -> tuple[float, float]:
+    """A minimum-jerk stroke fitted jointly to several streams: ``(start, duration)`` (``end``: ``(end, duration)``).
+
+    Each stream is modelled as ``c + A * min_jerk((t - start) / T)`` (per-axis rest value ``c`` and
+    amplitude ``A``, linear least squares): at rest, a smooth human motion of duration ``T``, at rest again.
+    The anchor (start, or end) and ``T`` are shared by all streams and found on a grid minimising the summed
+    residuals weighted by 1/noise^2, then on a finer grid round the best. A stream whose window covers only
+    the beginning (end) of the motion constrains the anchor through the shape of the smooth start (stop)."""
+    lo, hi = anchor_range
+    d_lo, d_hi = max(duration_range[0], 0.2), max(duration_range[1], duration_range[0] + step, 0.2 + step)
+    anchors = np.arange(lo, max(hi, lo + step) + 0.5 * step, step)
+    durations = np.arange(d_lo, d_hi + 0.5 * step, step)
+    sse = _stroke_sse(times, evidence, anchors, durations, end)
+    i, j = np.unravel_index(int(np.argmin(sse)), sse.shape)
+    a0, d0 = float(anchors[i]), float(durations[j])
+    anchors = np.arange(max(lo, a0 - step), min(hi, a0 + step) + 0.5 * fine_step, fine_step)
+    durations = np.arange(max(d_lo, d0 - step), min(d_hi, d0 + step) + 0.5 * fine_step, fine_step)
+    if len(anchors) and len(durations):
+        sse = _stroke_sse(times, evidence, anchors, durations, end)
+        i, j = np.unravel_index(int(np.argmin(sse)), sse.shape)
+        a0, d0 = float(anchors[i]), float(durations[j])
+    return a0, d0
+
+
+def _revolute(tr: _Track, a: int, b: int, rest: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The fixed axis (unit direction, a point) an object turned about over frames [a, b], or None if it did not
+    (it was carried: its frame did not keep its distance from and height along one axis)."""
+    n = len(tr.p)
+    before = slice(max(0, a - rest), max(a, 1))
+    after = slice(min(b + 1, n - 1), min(b + 1 + rest, n))
+    R0 = Rotation.from_matrix(tr.R[before]).mean()
+    R1 = Rotation.from_matrix(tr.R[after]).mean()
+    rv = (R1 * R0.inv()).as_rotvec()  # world frame
+    angle = float(np.linalg.norm(rv))
+    if angle < np.radians(15.0):
+        return None
+    w = rv / angle
+    p0, p1 = tr.p[before].mean(axis=0), tr.p[after].mean(axis=0)
+    R = (R1 * R0.inv()).as_matrix()
+    # a point c on the axis: p1 - c = R (p0 - c)  (least squares; the component along w is free)
+    M = np.vstack([np.eye(3) - R, w[None]])
+    c = np.linalg.lstsq(M, np.concatenate([p1 - R @ p0, [float(w @ p0)]]), rcond=None)[0]
+    rel = tr.p[a:b + 1] - c
+    along = rel @ w
+    radial = np.linalg.norm(rel - along[:, None] * w, axis=1)
+    if np.ptp(along) > 0.03 or np.ptp(radial) > 0.03:
+        return None
+    return w, c
+
+
+def _angle_about(x: np.ndarray, w: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(F,) unwrapped angle of positions ``x`` about the axis (w, c)."""
+    u = np.cross(w, [1.0, 0.0, 0.0] if abs(w[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(w, u)
+    r = x - c
+    return np.unwrap(np.arctan2(r @ v, r @ u))
+
+
+def _refine_manipulation(demo: Demonstration, tr: _Track, hand: _Track, c: _Candidate, grasp: float,
+                         release: float, lim_lo: int, lim_hi: int, dt: float, s: SegmentationSettings
+                         ) -> tuple[float, float]:
+    """Grasp and release from minimum-jerk stroke fits of the object and the hand holding it.
+
+    A door (an object turned about a fixed axis) swings in one stroke: its angle about the axis and the
+    angle of the hand about it are fitted over the whole swing (the hand's window runs between its rests at
+    the handle, where it decelerated to before the door moved and from where it accelerates away after the
+    release). A carried object's motion is several overlapping strokes: its start and its end are fitted
+    separately, on the object's grasped point until it got ``fit_rise`` away from rest."""
+    times = demo.times
+    n = len(times)
+    sec = lambda x: int(round(x / dt))  # noqa: E731
+    fr = lambda t: _frame_at(times, t)  # noqa: E731
+    T_o = demo.objects[c.object]
+    x_hand = demo.hand[:, :3, 3]
+    g_f, r_f = fr(grasp), fr(release)
+    lo = max(lim_lo, g_f - sec(1.5))
+    hi = min(lim_hi, r_f + sec(1.5)) + 1
+    # the hand holds still at the handle before the object moves and after it stopped (grasp, release)
+    a_h = max(lo, g_f - sec(1.0))
+    h_lo = a_h + int(np.argmin(hand.speed[a_h:g_f + 1]))
+    b_h = min(hi - 1, r_f + sec(1.0))
+    h_hi = r_f + int(np.argmin(hand.speed[r_f:b_h + 1])) + 1
+    axis = _revolute(tr, c.a, c.b, sec(s.rest_window_s))
+    if axis is not None:
+        w, ctr = axis
+        R0 = Rotation.from_matrix(T_o[lo:g_f - sec(0.2), :3, :3]).mean()
+        theta = (Rotation.from_matrix(T_o[:, :3, :3]) * R0.inv()).as_rotvec() @ w
+        phi = _angle_about(x_hand, w, ctr)
+        ev = [_Evidence(theta, lo, hi, noise_sigma(theta[lo:hi]) ** -2),
+              _Evidence(phi, h_lo, h_hi, noise_sigma(phi[h_lo:h_hi]) ** -2)]
+        if _DEBUG: print("door", [times[k] for k in (lo, hi-1, h_lo, h_hi-1)], grasp, release)
+        t0, T = fit_stroke(times, ev, (max(float(times[lo]) + 0.1, grasp - 0.8), grasp + 0.2),
+                           (release - grasp - 0.2, release - grasp + 1.6))
+        return t0, t0 + T
+    x_obj = T_o[:, :3, 3] + T_o[:, :3, :3] @ c.grasp_point
+    lo = max(lim_lo, g_f - sec(_REST))
+    hi = min(lim_hi, r_f + sec(_REST)) + 1
+    rise = _rise_frame(x_obj, slice(lo, max(lo + 3, g_f - sec(0.6))), g_f, s.fit_rise) + 1
+    if _MODE in ("peak", "max"):
+        pk = _speed_peak(x_obj, dt, max(lo, g_f - sec(0.3)), min(hi, g_f + sec(1.2)), first=True) + 1
+        rise = pk if _MODE == "peak" else max(pk, rise)
+    ev = [_Evidence(x_obj, lo, rise, noise_sigma(x_obj[lo:rise]) ** -2),
+          _Evidence(x_hand, h_lo, rise, noise_sigma(x_hand[lo:rise]) ** -2)]
+    g, _ = fit_stroke(times, ev, (max(float(times[lo]) + 0.1, grasp - 0.8), grasp + 0.1), (0.3, 3.0))
+    fall = n - 1 - _rise_frame(x_obj[::-1], slice(n - hi, max(n - hi + 3, n - 1 - r_f - sec(0.6))),
+                               n - 1 - r_f, s.fit_rise)
+    if _MODE in ("peak", "max"):
+        pk = _speed_peak(x_obj, dt, max(lo, r_f - sec(1.2)), min(hi, r_f + sec(0.3)), first=False)
+        fall = pk if _MODE == "peak" else min(pk, fall)
+    ev = [_Evidence(x_obj, fall, hi, noise_sigma(x_obj[fall:hi]) ** -2),
+          _Evidence(x_hand, fall, h_hi, noise_sigma(x_hand[fall:hi]) ** -2)]
+    r, _ = fit_stroke(times, ev, (release - 0.1, min(float(times[hi - 1]) - 0.1, release + 0.8)), (0.3, 3.0),
+                      end=True)
+    return g, r
+
+
+def _speed_peak(x: np.ndarray, dt: float, a: int, b: int, first: bool, fraction: float = 0.4) -> int:
+    """The first (last) frame in [a, b) where the speed of ``x`` has a local maximum above ``fraction`` of
+    its largest value there: the middle of the first (last) stroke of a motion."""
+    v = np.linalg.norm(savgol_filter(x, _odd(int(round(0.3 / dt))), 2, deriv=1, delta=dt, axis=0), axis=1)[a:b]
+    if len(v) < 3:
+        return a
+    peaks = np.flatnonzero((v[1:-1] >= v[:-2]) & (v[1:-1] > v[2:]) & (v[1:-1] > fraction * v.max())) + 1
+    if not len(peaks):
+        return a + int(np.argmax(v))
+    return a + int(peaks[0] if first else peaks[-1])
+
+
+def _rotation_signal(T: np.ndarray, rest: slice) -> np.ndarray:
+    """(F, 3) rotation vectors of the poses' rotations relative to their mean over ``rest`` (linear in the
+    progress of a slerp from or to that rest orientation)."""
+    R0 = Rotation.from_matrix(T[rest, :3, :3]).mean()
+    return (R0.inv() * Rotation.from_matrix(T[:, :3, :3])).as_rotvec()
+
+
+def _pose_evidence(T: np.ndarray, rest: slice, lo: int, hi: int) -> list[_Evidence]:
+    """Position and orientation of a stream as two pieces of evidence on frames [lo, hi)."""
+    out = []
+    for x in (T[:, :3, 3], _rotation_signal(T, rest)):
+        out.append(_Evidence(x, lo, hi, noise_sigma(x[lo:hi]) ** -2))
+    return out
+
+
+def _refine_hand(times: np.ndarray, hand: np.ndarray, torso: np.ndarray | None, t: float, lim_lo: int, lim_hi: int,
+                 end: bool, dt: float, s: SegmentationSettings) -> float:
+    """The start (``end``: the end) of a hand motion near ``t`` from a stroke fit of the hand's pose over its
+    rest and its motion until ``fit_rise`` away from rest, and of the torso's over [rest, ``lim_hi``]: the
+    torso walks with the hand at the start of a reach (a walk is one stroke; if it stands, it adds nothing)."""
+    n = len(times)
+    sec = lambda x: int(round(x / dt))  # noqa: E731
+    if end:  # an end is the start of the time-reversed motion
+        return -_refine_hand(-times[::-1], hand[::-1], None if torso is None else torso[::-1], -t,
+                             n - 1 - lim_hi, n - 1 - lim_lo, False, dt, s)
+    f = _frame_at(times, t)
+    lo = max(lim_lo, f - sec(1.0))
+    if f - lo < 6:
+        return t
+    rest = slice(lo, max(lo + 3, f - sec(0.3)))
+    rise = min(_rise_frame(hand[:, :3, 3], rest, rest.stop, s.fit_rise) + 1, lim_hi + 1)
+    ev = _pose_evidence(hand, rest, lo, rise)
+    if torso is not None:
+        ev += _pose_evidence(torso, rest, lo, lim_hi + 1)
+    t0, _ = fit_stroke(times, ev, (max(float(times[lo]) + 0.1, t - 0.5), t + 0.1), (0.3, 4.0))
+    return t0
+
+
+def _rise_frame(x: np.ndarray, rest: slice, start: int, height: float) -> int:
+    """First frame from ``start`` on at which ``x`` is ``height`` away from its median over ``rest``."""
+    d = np.linalg.norm(x[start:] - np.median(x[rest], axis=0), axis=1)
+    k = np.flatnonzero(d > height)
+    return start + int(k[0]) if len(k) else len(x) - 1
+
+
 def _frame_at(times: np.ndarray, t: float) -> int:
     return int(np.clip(np.searchsorted(times, t), 0, len(times) - 1))
 
@@ -304,11 +527,16 @@ def segment_demonstration(demo: Demonstration, settings: SegmentationSettings = 
         grasp = _refine(times, tr, s.lever, c.a, prev_end_frame, True, s, dt, c.grasp_point)
         release = _refine(times, tr, s.lever, c.b, next_a, False, s, dt, c.grasp_point)
         g_frame, r_frame = _frame_at(times, grasp), _frame_at(times, release)
+        # boundaries refined by minimum-jerk stroke fits fused over the streams that move at them
+        grasp, release = _refine_manipulation(demo, tracks[c.object], hand, c, grasp, release, prev_end_frame,
+                                              next_a, dt, s)
         # reach: the first hand motion after the previous action that starts before the grasp
         reach_runs = [r for r in hand_runs if prev_end_frame <= r[0] <= g_frame]
         if reach_runs:
             refined = _refine(times, hand, None, reach_runs[0][0], prev_end_frame, True, s, dt)
-            reach_start = max(prev_end_t, refined)
+            reach_start = _refine_hand(times, demo.hand, demo.torso, max(prev_end_t, refined), prev_end_frame,
+                                       _frame_at(times, grasp), False, dt, s)
+            reach_start = max(prev_end_t, reach_start)
         else:
             reach_start = prev_end_t
         # retreat: the hand motion going on after the release, until the hand rests (or the next object moves)
@@ -318,6 +546,8 @@ def segment_demonstration(demo: Demonstration, settings: SegmentationSettings = 
             nxt = [r for r in hand_runs if r[0] > rb]
             limit = min(nxt[0][0] if nxt else n - 1, next_a)
             retreat_end = min(_refine(times, hand, None, rb, limit, False, s, dt), float(times[limit]))
+            retreat_end = _refine_hand(times, demo.hand, None, retreat_end, _frame_at(times, release), limit,
+                                       True, dt, s)
         else:
             retreat_end = float(times[min(next_a, n - 1)])
         retreat_end = max(retreat_end, release)

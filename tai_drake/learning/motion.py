@@ -647,12 +647,18 @@ class PhaseMotionModel:
         goal_base: np.ndarray | None = None,
         dt: float = 0.05,
         duration: float | None = None,
+        orientation: str = "learned",
     ) -> PhaseTrajectory:
         """Drive the robot from its current gripper pose (4x4) and base (x, y, yaw) along the learned motion.
 
         Ends at ``goal_gripper`` if given (grasp pose for reach, goal pose for manipulate), else at the
         learned end (release: the retreat).  Output sampled every ``dt`` s, first node exactly the start,
         then a settle of at most ``settings.settle_max`` s until converged.
+
+        ``orientation``: ``learned`` follows the regression's orientation; ``slerp`` turns the gripper along
+        the geodesic from the start to the target orientation over the phase (positions still learned) — for
+        reaches, whose early orientations are the human hand's, not the robot's; ``hold`` keeps the start
+        orientation (a retreat after releasing).
         """
         cfg = self.settings
         F = _as_frames(frames, self.n_frames)
@@ -661,7 +667,15 @@ class PhaseMotionModel:
         gg = None if goal_gripper is None else np.asarray(goal_gripper, float)
 
         def ref_at(s):
-            return self._reference(F, s, g0, b0, gg, goal_base)
+            pos, rot, base = self._reference(F, s, g0, b0, gg, goal_base)
+            if orientation == "hold":
+                rot = np.broadcast_to(g0[:3, :3], rot.shape).copy()
+            elif orientation == "slerp":
+                R_end = gg[:3, :3] if gg is not None else rot[-1]
+                v = so3_log(R_end @ g0[:3, :3].T)
+                w = _quintic(np.clip(np.asarray(s, float), 0.0, 1.0))[:, None]
+                rot = so3_exp(w * v) @ g0[:3, :3]
+            return pos, rot, base
 
         T = self._duration(ref_at) if duration is None else float(duration)
         n_out = max(int(np.ceil(T / dt - 1e-9)), 1)
@@ -815,16 +829,19 @@ class ActionMotionModel:
         start_base: np.ndarray,
         *,
         dt: float = 0.05,
+        orientations: Mapping[str, str] | None = None,
     ) -> dict[str, PhaseTrajectory]:
         """Reach to ``object_start @ grasp``, carry to ``object_goal @ grasp``, release; each phase starts where
-        the previous one ended.  Every phase's clock starts at 0."""
+        the previous one ended.  Every phase's clock starts at 0. ``orientations``: per phase, see
+        ``PhaseMotionModel.generate`` (default: all learned)."""
         O_s, O_g = np.asarray(object_start, float), np.asarray(object_goal, float)
         targets = {Phase.REACH.value: O_s @ self.grasp_, Phase.MANIPULATE.value: O_g @ self.grasp_,
                    Phase.RELEASE.value: None}
         g, b = np.asarray(start_gripper, float), np.asarray(start_base, float)
         out: dict[str, PhaseTrajectory] = {}
         for p in PHASES:
-            traj = self.phases[p].generate(g, b, phase_frames(p, O_s, O_g), targets[p], dt=dt)
+            traj = self.phases[p].generate(g, b, phase_frames(p, O_s, O_g), targets[p], dt=dt,
+                                           orientation=(orientations or {}).get(p, "learned"))
             out[p] = traj
             g, b = traj.gripper[-1], traj.base[-1]
         return out

@@ -36,8 +36,10 @@ Progress = Callable[[str], None]
 def _learning_modules():
     from tai_drake.demos import segmentation
     from tai_drake.learning import adaptation, grasps, intention, motion, task_model, templates, trajectory
+    from tai_drake.world import kinematics, planning_world, pr2
 
-    return (segmentation, adaptation, grasps, intention, motion, task_model, templates, trajectory)
+    return (segmentation, adaptation, grasps, intention, motion, task_model, templates, trajectory,
+            kinematics, planning_world, pr2)
 
 
 _LEARNING_CODE = _learning_modules()
@@ -134,16 +136,28 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
     return LearnedTask(task, skills, report)
 
 
+def shipped_models_dir(scenario: Scenario) -> Path:
+    """Learned models that ship beside the scenarios (``scenarios/models/``), used like cache entries."""
+    return scenario.directory / "models"
+
+
 def learn_or_load(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Generator,
                   progress: Progress | None = None, cache: bool = True) -> tuple[LearnedTask, bool]:
-    """The learned task for a scenario, from the cache when the demonstrations are unchanged."""
+    """The learned task for a scenario, from the cache when the demonstrations are unchanged.
+
+    Looked up by the digest of the demonstration files and of the learner's code: first in the user cache,
+    then among the models shipped in ``scenarios/models/``; a digest that matches neither is relearned.
+    """
     inputs = learning_inputs(scenario)
-    path = cache_dir() / f"{scenario.name}-{inputs.digest()}.json"
-    if cache and path.is_file():
-        try:
-            return LearnedTask.load(path), True
-        except (ValueError, KeyError, OSError):
-            pass  # a stale or corrupt cache entry is relearned, never trusted
+    name = f"{scenario.name}-{inputs.digest()}.json"
+    path = cache_dir() / name
+    if cache:
+        for candidate in (path, shipped_models_dir(scenario) / name):
+            if candidate.is_file():
+                try:
+                    return LearnedTask.load(candidate), True
+                except (ValueError, KeyError, OSError):
+                    pass  # a stale or corrupt entry is relearned, never trusted
     learned = learn_task(scenario, world, rng=rng, progress=progress)
     if cache:
         path.parent.mkdir(parents=True, exist_ok=True)

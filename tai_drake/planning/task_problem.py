@@ -43,11 +43,13 @@ class ProblemConfig:
     complete_fraction: float = 0.5  # complete plan: Psi(s_T) >= this x the demonstrations' own median Psi
     object_tolerance: float = 3e-3  # m: object-object penetration still counted as resting contact
     carried_tolerance: float = 8e-3  # m: carried object vs scenery (doors sit 5 mm from their frames)
-    contact_fraction: float = 0.25  # share of reach end / release start where gripper-object contact is the grasp
+    contact_fraction: float = 0.5  # share of reach end / release start where touching the object is the grasp
     dt: float = 0.05  # s between generated waypoints
     drive_dt: float = 0.1  # s between base-path waypoints
     retract_steps: int = 10
     check_drive: bool = True  # lazy check: the grasp base can be driven to from the start (2-D A*)
+    strategies: tuple[str, ...] = ("learned", "stand")
+    carry_lifts: tuple[float, ...] = (0.0, 0.05, 0.10)  # m: extra height mid-carry tried when the path collides
 
 
 @dataclass
@@ -233,6 +235,24 @@ class DrakeTaskProblem:
         return StepRealization(True, "", motion, RobotContext(motion.q[-1].copy()))
 
     def _realize(self, context: RobotContext | None, step: PlanStep) -> tuple[bool, str, StepMotion | None]:
+        """Try the skill as learned (base and gripper from the motion models), then with the base standing
+        where IK says the grasp is reachable ("deviate as necessary"): the first feasible motion wins."""
+        reasons = []
+        for strategy in self.config.strategies:
+            ok, reason, motion = self._realize_with(context, step, strategy)
+            if ok:
+                return ok, reason, motion
+            reasons.append(f"{strategy}: {reason}")
+        return False, "; ".join(reasons), None
+
+    def _stand_base(self, state: State, X_WG: RigidTransform, carried: Carried | None = None) -> BasePose | None:
+        self.world.set_state(state, robot_base=False)
+        res = self.kin.reachable(X_WG, carried=carried, rng=np.random.default_rng(0),
+                                 back_offs=(0.0, 0.1, 0.2))
+        return res.base(self.world) if res.success else None
+
+    def _realize_with(self, context: RobotContext | None, step: PlanStep, strategy: str
+                      ) -> tuple[bool, str, StepMotion | None]:
         w, kin, cfg = self.world, self.kin, self.config
         obj = step.action
         skill = self.learned.skills[obj]
@@ -270,8 +290,15 @@ class DrakeTaskProblem:
                 if reason:
                     return False, f"retract: {reason}", None
             append("retract", qs, np.full(len(qs), 0.15))
-        # 2. drive to where the skill starts
-        approach = base_in_world(skill.approach_base, O_start)
+        # 2. drive to where the skill starts (learned), or to a base from which IK reaches the grasp (stand)
+        stand = None
+        if strategy == "stand":
+            stand = self._stand_base(before, to_rigid_transform(O_start @ X_OG))
+            if stand is None:
+                return False, "no stand pose reaches the grasp", None
+            approach = stand.as_array()
+        else:
+            approach = base_in_world(skill.approach_base, O_start)
         start_base = BasePose.from_array(q_ready[w.base_indices])
         goal_base = BasePose.from_array(approach)
         if (np.hypot(approach[0] - start_base.x, approach[1] - start_base.y) > 0.02
@@ -286,19 +313,35 @@ class DrakeTaskProblem:
         q_here = path[-1].copy()
         # 3. generate the action's motion from here
         start_gripper = w.tool_pose(self.side, q_here).GetAsMatrix4()
-        phases = skill.motion.generate_action(O_start, O_goal, start_gripper, q_here[w.base_indices], dt=cfg.dt)
+        phases = skill.motion.generate_action(O_start, O_goal, start_gripper, q_here[w.base_indices], dt=cfg.dt,
+                                              orientations={"reach": "slerp", "release": "hold"})
+        stand_place = None
+        if stand is not None:  # keep the base at the stand pose where the place is reachable from it too
+            w.set_state(after, robot_base=False)
+            X_place = to_rigid_transform(O_goal @ X_OG)
+            with w.carrying(obj, self.side):
+                ok_place = kin.solve(X_place, base=stand, torso=torso, q_seed=q_here, carried=None,
+                                     collision_free=False, restarts=1).success
+            stand_place = stand if ok_place else None
         carried = Carried(obj, RigidTransform(X_GO))
         t_grasp = t_release = 0.0
         for name in ("reach", "manipulate", "release"):
             traj = phases[name]
             X = [to_rigid_transform(T) for T in traj.gripper[1:]]
-            bases = [BasePose.from_array(b) for b in traj.base[1:]]
+            if stand is not None and (name == "reach" or stand_place is not None):
+                bases = [stand] * len(X)
+            else:
+                bases = [BasePose.from_array(b) for b in traj.base[1:]]
             if name == "reach":
                 w.set_state(before, robot_base=False)
                 res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=True)
             elif name == "manipulate":
-                res = kin.track(X, bases, torso, q_here, carried=carried)
-                res = self._relax_carried(res, X, carried)
+                for lift in cfg.carry_lifts:  # deviate as necessary: carry higher if the object scrapes by
+                    X_lift = X if lift == 0.0 else _lifted(X, lift)
+                    res = kin.track(X_lift, bases, torso, q_here, carried=carried)
+                    res = self._relax_carried(res, X_lift, carried)
+                    if res.all_feasible:
+                        break
             else:
                 w.set_state(after, robot_base=False)
                 res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
@@ -352,3 +395,12 @@ class DrakeTaskProblem:
                 res.feasible[i] = True
                 res.reasons[i] = ""
         return res
+
+
+def _lifted(X: list[RigidTransform], height: float) -> list[RigidTransform]:
+    """The same carry path raised by ``height`` in the middle: smooth ramps over the first and last 30 %."""
+    n = len(X)
+    s = np.linspace(0.0, 1.0, n)
+    ramp = np.clip(np.minimum(s, 1.0 - s) / 0.3, 0.0, 1.0)
+    bump = height * ramp * ramp * (3.0 - 2.0 * ramp)  # smoothstep: starts and ends with zero slope
+    return [RigidTransform(Xi.rotation(), Xi.translation() + [0.0, 0.0, b]) for Xi, b in zip(X, bump, strict=True)]

@@ -83,6 +83,8 @@ class PlanningWorld:
         q = pr2.named_positions(plant, "ready", side_active=self.arm)
         self.q_nominal = q[self._robot_offset:self._robot_offset + len(self._robot_slice_all)].copy()
         self.q_nominal[self.gripper_indices[self.arm]] = 0.5 * pr2.GRIPPER_MAX_OPENING  # planning: hand open
+        idle = "l" if self.arm == "r" else "r"
+        self.q_nominal[self.arm_indices[idle]] = pr2.PARKED_ARM[idle]
         self.set_robot_positions(self.q_nominal)
         self.set_state(scenario.initial())
 

@@ -57,6 +57,14 @@ READY_ARM: dict[str, tuple[float, ...]] = {
     "r": tuple(float(v) for v in _READY_RIGHT),
     "l": tuple(float(v) for v in _READY_RIGHT * _MIRROR),
 }
+# The idle arm while the other one works: folded down beside its own shoulder (all its links stay on its
+# own side, |y| in [0.27, 0.36] m, x <= 0.36 m from the base centre), so the working arm's upper arm can sweep
+# across the front of the body without meeting the idle gripper, as it would with the classic tuck.
+PARKED_ARM = {
+    "l": (0.8, 1.3, 0.8, -2.0, 0.0, -1.2, 0.0),
+    "r": (-0.8, 1.3, -0.8, -2.0, 0.0, -1.2, 0.0),
+}
+
 NAMED_CONFIGURATIONS = ("zero", "tucked", "ready")
 
 
