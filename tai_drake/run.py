@@ -149,7 +149,7 @@ def run(scenario: Scenario, start: State, args) -> int:
     if execution is not None:
         rep.detail(execution.summary())
     else:
-        kinematic_playback(scenario, plan, meshcat)
+        kinematic_playback(scenario, plan, meshcat, start=start, q_start=problem.q_start)
     draw_plan(meshcat, world, plan, learned)
     html = Path(args.html) if args.html else out / "replay.html"
     html_written = write_replay(meshcat, html)

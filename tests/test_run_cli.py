@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 import pytest
-
 from conftest import ROOT, TASKS, scenario_path
 
 REQUIRED = ("scenario", "seed", "feasible", "complete", "partial", "steps", "psi_start", "psi_final_planned",

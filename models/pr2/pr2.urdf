@@ -1020,6 +1020,9 @@
     <drake:member link="laser_tilt_mount_link"/>
     <drake:member link="r_shoulder_pan_link"/>
     <drake:member link="l_shoulder_pan_link"/>
+    <!-- the shoulder-lift housings sit in the torso's shoulder bay: their primitives graze the torso column -->
+    <drake:member link="r_shoulder_lift_link"/>
+    <drake:member link="l_shoulder_lift_link"/>
     <drake:ignored_collision_filter_group name="body_core"/>
   </drake:collision_filter_group>
   <!-- Head links nest into each other and sit on the torso. -->

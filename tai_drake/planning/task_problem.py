@@ -50,6 +50,10 @@ class ProblemConfig:
     check_drive: bool = True  # lazy check: the grasp base can be driven to from the start (2-D A*)
     strategies: tuple[str, ...] = ("learned", "stand")
     carry_lifts: tuple[float, ...] = (0.0, 0.05, 0.10)  # m: extra height mid-carry tried when the path collides
+    # Away from the object (first part of a reach, end of a retreat) the gripper only has to stay near the
+    # learned path; near the grasp it must be on it. Collisions are always checked on the actual joints.
+    free_position_tol: float = 0.02
+    free_angle_tol: float = float(np.deg2rad(6.0))
 
 
 @dataclass
@@ -251,6 +255,24 @@ class DrakeTaskProblem:
                                  back_offs=(0.0, 0.1, 0.2))
         return res.base(self.world) if res.success else None
 
+    def _shared_stand(self, before: State, after: State, G_grasp: np.ndarray, G_place: np.ndarray,
+                      q_seed: np.ndarray, torso: float) -> BasePose | None:
+        """A base pose from which both the grasp and the place are reachable, else one reaching the grasp."""
+        X_grasp, X_place = to_rigid_transform(G_grasp), to_rigid_transform(G_place)
+        first = self._stand_base(before, X_grasp)
+        candidates = [first, self._stand_base(after, X_place)]
+        for b in candidates:
+            if b is None:
+                continue
+            self.world.set_state(before, robot_base=False)
+            ok_grasp = self.kin.solve(X_grasp, base=b, torso=torso, q_seed=q_seed, restarts=1).success
+            self.world.set_state(after, robot_base=False)
+            ok_place = self.kin.solve(X_place, base=b, torso=torso, q_seed=q_seed, collision_free=False,
+                                      restarts=1).success
+            if ok_grasp and ok_place:
+                return b
+        return first
+
     def _realize_with(self, context: RobotContext | None, step: PlanStep, strategy: str
                       ) -> tuple[bool, str, StepMotion | None]:
         w, kin, cfg = self.world, self.kin, self.config
@@ -293,7 +315,7 @@ class DrakeTaskProblem:
         # 2. drive to where the skill starts (learned), or to a base from which IK reaches the grasp (stand)
         stand = None
         if strategy == "stand":
-            stand = self._stand_base(before, to_rigid_transform(O_start @ X_OG))
+            stand = self._shared_stand(before, after, O_start @ X_OG, O_goal @ X_OG, q, torso)
             if stand is None:
                 return False, "no stand pose reaches the grasp", None
             approach = stand.as_array()
@@ -345,6 +367,10 @@ class DrakeTaskProblem:
             else:
                 w.set_state(after, robot_base=False)
                 res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
+                if not res.all_feasible:  # deviate as necessary: back straight out along the approach, then up
+                    X = _retreat(to_rigid_transform(traj.gripper[0]), cfg.dt)
+                    bases = [BasePose.from_array(q_here[w.base_indices])] * len(X)
+                    res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
             if not res.all_feasible:
                 i = res.first_failure
                 return False, f"{name} waypoint {i + 1}/{len(X)}: {res.reasons[i]}", None
@@ -363,17 +389,47 @@ class DrakeTaskProblem:
         return True, "", motion
 
     def _track_with_contact_window(self, X, bases, torso, q0, obj, *, at_end: bool):
-        """Track, letting the gripper touch its own object near the grasp (reach end / release start)."""
+        """Track, letting the gripper touch its own object near the grasp (reach end / release start).
+
+        If the free part of a reach cannot be tracked (a joint limit or a local minimum of the tracking IK),
+        the arm instead moves in joint space to an IK solution at the start of the final approach (every
+        interpolated configuration collision checked), and the final approach is tracked as learned.
+        """
+        res = self._track_window(X, bases, torso, q0, obj, at_end=at_end)
+        if res.all_feasible or not at_end:
+            return res
+        n = len(X)
+        split = n - max(1, int(round(self.config.contact_fraction * n)))
+        if res.first_failure >= split:
+            return res  # the final approach itself fails: nothing to gain
+        kin = self.kin
+        pre = kin.solve(X[split], base=bases[split], torso=torso, q_seed=q0, rng=np.random.default_rng(1),
+                        restarts=2)
+        if not pre.success:
+            return res
+        steps = max(2, split)
+        qs = q0[None] + np.linspace(0, 1, steps + 1)[1:, None] * (pre.q - q0)[None]
+        for qi in qs:
+            if kin.collision_reason(qi):
+                return res
+        final = kin.track(X[split:], bases[split:], torso, pre.q, ignore_collisions_with=(obj,))
+        final.q = np.vstack([qs, final.q])
+        final.feasible = np.concatenate([np.ones(len(qs), bool), final.feasible])
+        final.reasons = [""] * len(qs) + final.reasons
+        return final
+
+    def _track_window(self, X, bases, torso, q0, obj, *, at_end: bool):
         n = len(X)
         k = max(1, int(round(self.config.contact_fraction * n)))
         split = n - k if at_end else k
+        free_tol = {"position_tol": self.config.free_position_tol, "angle_tol": self.config.free_angle_tol}
         first = self.kin.track(X[:split], bases[:split], torso, q0,
-                               ignore_collisions_with=() if at_end else (obj,))
+                               ignore_collisions_with=() if at_end else (obj,), **(free_tol if at_end else {}))
         if not first.all_feasible or split == n:
             return first
         q_mid = first.q[-1] if split > 0 else q0
         second = self.kin.track(X[split:], bases[split:], torso, q_mid,
-                                ignore_collisions_with=(obj,) if at_end else ())
+                                ignore_collisions_with=(obj,) if at_end else (), **({} if at_end else free_tol))
         first.q = np.vstack([first.q, second.q]) if split > 0 else second.q
         first.feasible = np.concatenate([first.feasible, second.feasible])
         first.reasons = first.reasons + second.reasons
@@ -404,3 +460,15 @@ def _lifted(X: list[RigidTransform], height: float) -> list[RigidTransform]:
     ramp = np.clip(np.minimum(s, 1.0 - s) / 0.3, 0.0, 1.0)
     bump = height * ramp * ramp * (3.0 - 2.0 * ramp)  # smoothstep: starts and ends with zero slope
     return [RigidTransform(Xi.rotation(), Xi.translation() + [0.0, 0.0, b]) for Xi, b in zip(X, bump, strict=True)]
+
+
+def _retreat(X_grasp: RigidTransform, dt: float, back: float = 0.12, up: float = 0.08, n: int = 30
+             ) -> list[RigidTransform]:
+    """Back out along the tool's approach axis, then rise: the release when the learned retreat collides."""
+    p0 = X_grasp.translation()
+    x = X_grasp.rotation().matrix()[:, 0]
+    s = np.linspace(0.0, 1.0, n + 1)[1:]
+    w = s * s * (3.0 - 2.0 * s)
+    a = np.clip(2.0 * w, 0.0, 1.0)
+    b = np.clip(2.0 * w - 1.0, 0.0, 1.0)
+    return [RigidTransform(X_grasp.rotation(), p0 - back * ai * x + [0.0, 0.0, up * bi]) for ai, bi in zip(a, b, strict=True)]

@@ -17,6 +17,7 @@ from tai_drake.learning.motion import phase_frames
 from tai_drake.planning.motion_plan import StepMotion, concatenate_motions
 from tai_drake.planning.plan import Plan
 from tai_drake.scenario import Scenario
+from tai_drake.state import State
 from tai_drake.visualization.replay import draw_ghost, draw_path, draw_spheres, object_shapes, write_html
 from tai_drake.world.assembly import add_scenario_models
 
@@ -61,8 +62,12 @@ def draw_plan(meshcat: Meshcat, world, plan: Plan, learned: LearnedTask | None =
                 draw_spheres(meshcat, f"{root}/gmm_{phase}", c, 0.012, PHASE_RGBA.get(phase, PHASE_RGBA["reach"]))
 
 
-def kinematic_playback(scenario: Scenario, plan: Plan, meshcat: Meshcat, *, dt: float = 0.1) -> None:
-    """Record the planned motion (no physics): robot joints from the plan, carried objects on the tool."""
+def kinematic_playback(scenario: Scenario, plan: Plan, meshcat: Meshcat, *, dt: float = 0.1,
+                       start: State | None = None, q_start: np.ndarray | None = None) -> None:
+    """Record the planned motion (no physics): robot joints from the plan, carried objects on the tool.
+
+    An empty plan shows the start state (``start``, default the scenario's) with the robot at ``q_start``.
+    """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     models = add_scenario_models(plant, scenario, hinged=False)
@@ -74,15 +79,20 @@ def kinematic_playback(scenario: Scenario, plan: Plan, meshcat: Meshcat, *, dt: 
     pc = plant.GetMyMutableContextFromRoot(context)
     motions = [s.payload for s in plan.steps if isinstance(s.payload, StepMotion)]
     times, q, starts = concatenate_motions(motions)
-    if len(times) == 0:
-        vis.ForcedPublish(vis.GetMyContextFromRoot(context))
-        return
-    state = plan.steps[0].state_before
+    state = plan.steps[0].state_before if plan.steps else (start or scenario.initial())
     movable = set(scenario.movable_objects)
 
     def put(name, X):
         if name in movable:
             plant.SetFreeBodyPose(pc, models.object_bodies[name], X)
+
+    if len(times) == 0:
+        for name in movable:
+            put(name, state.pose(name))
+        if q_start is not None:
+            plant.SetPositions(pc, models.robot, q_start)
+        vis.ForcedPublish(vis.GetMyContextFromRoot(context))
+        return
 
     for name in movable:
         put(name, state.pose(name))

@@ -175,6 +175,7 @@ class SimulationWorld:
         ctx = plant.CreateDefaultContext()
         t0, t1 = q.start_time(), q.end_time()
         times = np.union1d(np.array(q.get_segment_times()), np.arange(t0, t1, 0.05))
+        times = times[np.concatenate([[True], np.diff(times) > 1e-6])]  # knots from both lists can nearly coincide
         times = times[(times >= t0) & (times <= t1)]
         if len(times) < 2:
             times = np.array([t0, t0 + 1.0])
