@@ -62,7 +62,9 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     problem = problem or make_problem(scenario, learned, world, start)
     t = time.perf_counter()
     result = solve(problem, iterations=iterations or p.iterations, time_budget=time_budget or p.time_budget_s,
-                   rng=np.random.default_rng(seed), config=SearchConfig(max_depth=p.max_depth), progress=progress)
+                   rng=np.random.default_rng(seed),
+                   config=SearchConfig(max_depth=p.max_depth, retrieve_budget=time_budget or p.time_budget_s),
+                   progress=progress)
     out = Outcome(result.plan, result, problem, timings={"plan_s": time.perf_counter() - t})
     if simulate and out.plan.steps:
         from tai_drake.execution.plan_conversion import execution_plan_from

@@ -9,9 +9,22 @@ the hand-object relative pose stays nearly constant. Its phases (paper Sec. III)
 * manipulate: [grasp, release] = the object's motion interval;
 * release: from the release to the end of the hand's retreat (it comes to rest, or the next reach starts).
 
-Boundaries are first found on smoothed speeds (blurred by the smoothing window) and then refined on
-displacements from the rest pose: the onset is the last time the displacement was within the noise before
-it rose past a few centimetres for good (a door's grasped point is followed, not its unmoving hinge origin).
+Boundaries are first found on smoothed speeds (blurred by the smoothing window) and displacements from the
+rest pose (late: a smooth human start stays inside the tracking noise for a while), then refined by fitting
+minimum-jerk strokes (rest, a smooth motion with zero velocity and acceleration at both ends, rest) jointly to
+every stream that moves at the boundary, by weighted least squares (weights 1/noise^2, noise estimated from
+the data):
+
+* reach start: the hand's pose (position and orientation) until it got ``hand_fit_rise`` from rest, and the
+  torso's, which walks with it (a walk is one stroke; a person who does not step adds nothing);
+* grasp / release of a carried object: the grasped point of the object until ``fit_rise`` from rest, and
+  the hand, which holds still at it from its arrival (its speed minimum) to the object's first motion and
+  after the object stopped until it accelerates away;
+* grasp / release of a door (an object turned about a fixed axis, found from its rests before and after):
+  one stroke fitted over the whole swing to the door's angle about the axis and to the hand's angle about
+  it (the hand is rigidly attached and its position is tracked better than a 1-degree orientation, which at
+  the handle's radius is over a centimetre), so a slowly starting swing does not hide in the noise;
+* retreat end: the hand's pose from ``hand_fit_rise`` before it came to rest.
 
 The states here hold objects only: ``State.base``/``torso`` are the *robot's*, so they are left at defaults.
 """
@@ -30,10 +43,6 @@ from tai_drake.poses import invert, mean_pose, quat_wxyz_from_matrices, rotation
 from tai_drake.state import State
 
 PHASE_NAMES = ("reach", "manipulate", "release")
-_DEBUG = False
-import os
-_REST = float(os.environ.get('REST', 1.5))
-_MODE = os.environ.get('MODE', 'peak')
 
 
 class SegmentationError(ValueError):
@@ -60,7 +69,8 @@ class SegmentationSettings:
     max_relative_rotation_deg: float = 20.0
     rest_window_s: float = 0.4
     onset_displacement: float = 0.02  # m: a motion has begun once this far from rest (or 6 noise sigmas) ...
-    fit_rise: float = 0.04  # m: smooth-onset fits use the motion until it got this far from rest
+    fit_rise: float = 0.04  # m: stroke fits of a carried object use its motion until this far from rest ...
+    hand_fit_rise: float = 0.2  # ... and of the hand (reach start, retreat end)
 
 
 @dataclass(frozen=True, eq=False)
@@ -217,7 +227,7 @@ def _refine(times: np.ndarray, tr: _Track, lever: float | None, a: int, limit: i
         rest = slice(lo, hi)
         d = _deviation(tr, rest, lever, point)
         floor, sigma = float(np.median(d[rest])), float(np.std(d[rest]))
-        low = floor + 2.0 * sigma
+        low = floor + max(2.0 * sigma, 1e-3)  # noise-free data: not the last float rounding
         high = max(s.onset_displacement, floor + 6.0 * sigma)
         t0 = displacement_onset(times[lo:], d[lo:], low, high, float(times[a]))
         new_edge = int(np.searchsorted(times, t0)) - 2
@@ -235,11 +245,14 @@ class _Evidence:
     lo: int
     hi: int
     weight: np.ndarray
+    curved: bool = False  # the path may bulge sideways (a hand's retreat): amplitude times f (1 - f) too
 
 
 def noise_sigma(x: np.ndarray) -> np.ndarray:
     """Per-axis white-noise level of an (F, k) track, robustly from its third differences."""
     d3 = np.diff(x.reshape(len(x), -1), 3, axis=0)
+    if len(d3) < 3:
+        return np.full(d3.shape[1], 1e-3)
     mad = np.median(np.abs(d3 - np.median(d3, axis=0)), axis=0)
     return np.maximum(1.4826 * mad / np.sqrt(20.0), 1e-4)
 
@@ -260,26 +273,35 @@ def _stroke_sse(times: np.ndarray, evidence: Sequence[_Evidence], anchors: np.nd
             continue
         start = anchors[:, None, None] - (durations[None, :, None] if end else 0.0)
         f = min_jerk((t[None, None, :] - start) / durations[None, :, None])  # (A, D, n)
-        fc = f - f.mean(axis=2, keepdims=True)
+        basis = [f, f * (1.0 - f)] if ev.curved else [f]
+        B = np.stack([g - g.mean(axis=2, keepdims=True) for g in basis], axis=2)  # (A, D, m, n), rest removed
         xc = x - x.mean(axis=0)
-        sff = np.sum(fc * fc, axis=2)
-        sfx = np.einsum("adn,nk->adk", fc, xc)
+        r = B @ xc  # (A, D, m, k)
+        if len(basis) == 1:
+            fit = r[:, :, 0] ** 2 / np.maximum(np.sum(B[:, :, 0] ** 2, axis=-1), 1e-12)[..., None]
+        else:
+            G = B @ np.swapaxes(B, -1, -2) + 1e-12 * np.eye(len(basis))
+            fit = np.sum(np.linalg.solve(G, r) * r, axis=2)
         w = np.broadcast_to(np.asarray(ev.weight, float), (x.shape[1],))
-        sse += np.sum(xc * xc * w) - np.sum(w * sfx**2, axis=2) / np.maximum(sff, 1e-12)
+        sse += np.sum(xc * xc * w) - fit @ w
     return sse
 
 
 def fit_stroke(times: np.ndarray, evidence: Sequence[_Evidence], anchor_range: tuple[float, float],
                duration_range: tuple[float, float], end: bool = False, step: float = 0.02,
-               fine_step: float = 0.004) -> tuple[float, float]:
+               fine_step: float = 0.004, guess: float | None = None) -> tuple[float, float]:
     """A minimum-jerk stroke fitted jointly to several streams: ``(start, duration)`` (``end``: ``(end, duration)``).
 
     Each stream is modelled as ``c + A * min_jerk((t - start) / T)`` (per-axis rest value ``c`` and
     amplitude ``A``, linear least squares): at rest, a smooth human motion of duration ``T``, at rest again.
     The anchor (start, or end) and ``T`` are shared by all streams and found on a grid minimising the summed
     residuals weighted by 1/noise^2, then on a finer grid round the best. A stream whose window covers only
-    the beginning (end) of the motion constrains the anchor through the shape of the smooth start (stop)."""
+    the beginning (end) of the motion constrains the anchor through the shape of the smooth start (stop).
+    Without usable evidence (windows under six frames) the anchor is ``guess`` (default: mid-range)."""
     lo, hi = anchor_range
+    evidence = [ev for ev in evidence if ev.hi - ev.lo >= 6]
+    if not evidence or hi <= lo:
+        return (0.5 * (lo + hi) if guess is None else guess), float(np.mean(duration_range))
     d_lo, d_hi = max(duration_range[0], 0.2), max(duration_range[1], duration_range[0] + step, 0.2 + step)
     anchors = np.arange(lo, max(hi, lo + step) + 0.5 * step, step)
     durations = np.arange(d_lo, d_hi + 0.5 * step, step)
@@ -338,8 +360,9 @@ def _refine_manipulation(demo: Demonstration, tr: _Track, hand: _Track, c: _Cand
     A door (an object turned about a fixed axis) swings in one stroke: its angle about the axis and the
     angle of the hand about it are fitted over the whole swing (the hand's window runs between its rests at
     the handle, where it decelerated to before the door moved and from where it accelerates away after the
-    release). A carried object's motion is several overlapping strokes: its start and its end are fitted
-    separately, on the object's grasped point until it got ``fit_rise`` away from rest."""
+    release). A carried object's motion is several overlapping strokes (lift, carry, lower): its start and
+    its end are fitted separately, on the object's grasped point until it got ``fit_rise`` away from rest and
+    on the hand over the same frames after (before) its rest at the object."""
     times = demo.times
     n = len(times)
     sec = lambda x: int(round(x / dt))  # noqa: E731
@@ -350,9 +373,9 @@ def _refine_manipulation(demo: Demonstration, tr: _Track, hand: _Track, c: _Cand
     lo = max(lim_lo, g_f - sec(1.5))
     hi = min(lim_hi, r_f + sec(1.5)) + 1
     # the hand holds still at the handle before the object moves and after it stopped (grasp, release)
-    a_h = max(lo, g_f - sec(1.0))
+    a_h = min(max(lo, g_f - sec(1.0)), g_f)
     h_lo = a_h + int(np.argmin(hand.speed[a_h:g_f + 1]))
-    b_h = min(hi - 1, r_f + sec(1.0))
+    b_h = max(min(hi - 1, r_f + sec(1.0)), r_f)
     h_hi = r_f + int(np.argmin(hand.speed[r_f:b_h + 1])) + 1
     axis = _revolute(tr, c.a, c.b, sec(s.rest_window_s))
     if axis is not None:
@@ -362,42 +385,21 @@ def _refine_manipulation(demo: Demonstration, tr: _Track, hand: _Track, c: _Cand
         phi = _angle_about(x_hand, w, ctr)
         ev = [_Evidence(theta, lo, hi, noise_sigma(theta[lo:hi]) ** -2),
               _Evidence(phi, h_lo, h_hi, noise_sigma(phi[h_lo:h_hi]) ** -2)]
-        if _DEBUG: print("door", [times[k] for k in (lo, hi-1, h_lo, h_hi-1)], grasp, release)
         t0, T = fit_stroke(times, ev, (max(float(times[lo]) + 0.1, grasp - 0.8), grasp + 0.2),
-                           (release - grasp - 0.2, release - grasp + 1.6))
+                           (release - grasp - 0.2, release - grasp + 1.6), guess=grasp)
         return t0, t0 + T
     x_obj = T_o[:, :3, 3] + T_o[:, :3, :3] @ c.grasp_point
-    lo = max(lim_lo, g_f - sec(_REST))
-    hi = min(lim_hi, r_f + sec(_REST)) + 1
     rise = _rise_frame(x_obj, slice(lo, max(lo + 3, g_f - sec(0.6))), g_f, s.fit_rise) + 1
-    if _MODE in ("peak", "max"):
-        pk = _speed_peak(x_obj, dt, max(lo, g_f - sec(0.3)), min(hi, g_f + sec(1.2)), first=True) + 1
-        rise = pk if _MODE == "peak" else max(pk, rise)
     ev = [_Evidence(x_obj, lo, rise, noise_sigma(x_obj[lo:rise]) ** -2),
           _Evidence(x_hand, h_lo, rise, noise_sigma(x_hand[lo:rise]) ** -2)]
-    g, _ = fit_stroke(times, ev, (max(float(times[lo]) + 0.1, grasp - 0.8), grasp + 0.1), (0.3, 3.0))
+    g, _ = fit_stroke(times, ev, (max(float(times[lo]) + 0.1, grasp - 0.8), grasp + 0.1), (0.3, 3.0), guess=grasp)
     fall = n - 1 - _rise_frame(x_obj[::-1], slice(n - hi, max(n - hi + 3, n - 1 - r_f - sec(0.6))),
                                n - 1 - r_f, s.fit_rise)
-    if _MODE in ("peak", "max"):
-        pk = _speed_peak(x_obj, dt, max(lo, r_f - sec(1.2)), min(hi, r_f + sec(0.3)), first=False)
-        fall = pk if _MODE == "peak" else min(pk, fall)
     ev = [_Evidence(x_obj, fall, hi, noise_sigma(x_obj[fall:hi]) ** -2),
           _Evidence(x_hand, fall, h_hi, noise_sigma(x_hand[fall:hi]) ** -2)]
     r, _ = fit_stroke(times, ev, (release - 0.1, min(float(times[hi - 1]) - 0.1, release + 0.8)), (0.3, 3.0),
-                      end=True)
+                      end=True, guess=release)
     return g, r
-
-
-def _speed_peak(x: np.ndarray, dt: float, a: int, b: int, first: bool, fraction: float = 0.4) -> int:
-    """The first (last) frame in [a, b) where the speed of ``x`` has a local maximum above ``fraction`` of
-    its largest value there: the middle of the first (last) stroke of a motion."""
-    v = np.linalg.norm(savgol_filter(x, _odd(int(round(0.3 / dt))), 2, deriv=1, delta=dt, axis=0), axis=1)[a:b]
-    if len(v) < 3:
-        return a
-    peaks = np.flatnonzero((v[1:-1] >= v[:-2]) & (v[1:-1] > v[2:]) & (v[1:-1] > fraction * v.max())) + 1
-    if not len(peaks):
-        return a + int(np.argmax(v))
-    return a + int(peaks[0] if first else peaks[-1])
 
 
 def _rotation_signal(T: np.ndarray, rest: slice) -> np.ndarray:
@@ -430,11 +432,11 @@ def _refine_hand(times: np.ndarray, hand: np.ndarray, torso: np.ndarray | None, 
     if f - lo < 6:
         return t
     rest = slice(lo, max(lo + 3, f - sec(0.3)))
-    rise = min(_rise_frame(hand[:, :3, 3], rest, rest.stop, s.fit_rise) + 1, lim_hi + 1)
+    rise = min(_rise_frame(hand[:, :3, 3], rest, rest.stop, s.hand_fit_rise) + 1, lim_hi + 1)
     ev = _pose_evidence(hand, rest, lo, rise)
     if torso is not None:
         ev += _pose_evidence(torso, rest, lo, lim_hi + 1)
-    t0, _ = fit_stroke(times, ev, (max(float(times[lo]) + 0.1, t - 0.5), t + 0.1), (0.3, 4.0))
+    t0, _ = fit_stroke(times, ev, (max(float(times[lo]) + 0.1, t - 0.5), t + 0.1), (0.3, 4.0), guess=t)
     return t0
 
 

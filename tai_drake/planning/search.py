@@ -66,6 +66,9 @@ class SearchConfig:
     tau_min: float = 1e-3
     max_depth: int = 6
     tie_tolerance: float = 1e-12
+    # Wall-clock limit of plan retrieval (realising steps is the dear part). When it runs out, the best
+    # prefix proven feasible so far is returned: a partial plan that stops where realisation stopped.
+    retrieve_budget: float | None = None
 
     def temperature(self, visits: int) -> float:
         return max(self.tau_min, self.tau0 / (1.0 + self.tau_decay * visits))
@@ -473,6 +476,8 @@ class TreeSearch:
         """
         t0 = time.perf_counter()
         check_before = self.stats.time_s["check"]
+        best_prefix: tuple[float, tuple[Node, ...], list[PlanStep]] | None = None
+        budget = self.config.retrieve_budget
         try:
             while True:
                 self.stats.retrievals += 1
@@ -480,7 +485,17 @@ class TreeSearch:
                 steps, failed = self._realize_path(path)
                 if failed is None:
                     return self._make_plan(path, steps)
+                if steps:  # a feasible prefix: remember the best one as the fall-back partial plan
+                    prefix = path[:len(steps)]
+                    value = prefix[-1].psi - self.cost * len(steps)
+                    if best_prefix is None or value > best_prefix[0]:
+                        best_prefix = (value, prefix, steps)
                 self._backup(failed)
+                if budget is not None and time.perf_counter() - t0 > budget:
+                    self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_budget"
+                    if best_prefix is not None and best_prefix[0] > self.tree.root.psi:
+                        return self._make_plan(best_prefix[1], best_prefix[2])
+                    return self._make_plan((), [])
         finally:
             self._sync_stats()
             elapsed = time.perf_counter() - t0 - (self.stats.time_s["check"] - check_before)

@@ -350,18 +350,23 @@ class DrakeTaskProblem:
         for name in ("reach", "manipulate", "release"):
             traj = phases[name]
             X = [to_rigid_transform(T) for T in traj.gripper[1:]]
+            here = BasePose.from_array(q_here[w.base_indices])
             if stand is not None and (name == "reach" or stand_place is not None):
                 bases = [stand] * len(X)
-            else:
-                bases = [BasePose.from_array(b) for b in traj.base[1:]]
+            else:  # the learned base motion, re-anchored to where the base actually is
+                bases = _reanchored_bases(traj.base, here)
             if name == "reach":
                 w.set_state(before, robot_base=False)
                 res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=True)
             elif name == "manipulate":
-                for lift in cfg.carry_lifts:  # deviate as necessary: carry higher if the object scrapes by
-                    X_lift = X if lift == 0.0 else _lifted(X, lift)
-                    res = kin.track(X_lift, bases, torso, q_here, carried=carried)
-                    res = self._relax_carried(res, X_lift, carried)
+                # deviate as necessary: carry higher if the object scrapes by; stand still if the learned
+                # base motion takes the gripper out of reach
+                for base_plan in (bases, [here] * len(X)):
+                    for lift in cfg.carry_lifts:
+                        X_lift = X if lift == 0.0 else _lifted(X, lift)
+                        res = self._track_carry(X_lift, base_plan, torso, q_here, carried)
+                        if res.all_feasible:
+                            break
                     if res.all_feasible:
                         break
             else:
@@ -435,6 +440,23 @@ class DrakeTaskProblem:
         first.reasons = first.reasons + second.reasons
         return first
 
+    def _track_carry(self, X, bases, torso, q0, carried: Carried):
+        """Carry loosely on the learned path in the middle, exactly over the last 20 % (the placing)."""
+        n = len(X)
+        split = int(round(0.8 * n))
+        loose = {"position_tol": self.config.free_position_tol, "angle_tol": self.config.free_angle_tol}
+        first = self._relax_carried(self.kin.track(X[:split], bases[:split], torso, q0, carried=carried,
+                                                   **loose), X[:split], carried)
+        if not first.all_feasible or split == n:
+            return first
+        q_mid = first.q[-1] if split > 0 else q0
+        second = self._relax_carried(self.kin.track(X[split:], bases[split:], torso, q_mid, carried=carried),
+                                     X[split:], carried)
+        first.q = np.vstack([first.q, second.q]) if split > 0 else second.q
+        first.feasible = np.concatenate([first.feasible, second.feasible])
+        first.reasons = first.reasons + second.reasons
+        return first
+
     def _relax_carried(self, res, X, carried: Carried):
         """Forgive carried-object touches shallower than ``carried_tolerance`` (a door brushing its frame)."""
         w = self.world
@@ -472,3 +494,15 @@ def _retreat(X_grasp: RigidTransform, dt: float, back: float = 0.12, up: float =
     a = np.clip(2.0 * w, 0.0, 1.0)
     b = np.clip(2.0 * w - 1.0, 0.0, 1.0)
     return [RigidTransform(X_grasp.rotation(), p0 - back * ai * x + [0.0, 0.0, up * bi]) for ai, bi in zip(a, b, strict=True)]
+
+
+def _reanchored_bases(base: np.ndarray, start: BasePose) -> list[BasePose]:
+    """A learned base path (x, y, yaw rows; first row its start) moved rigidly to begin at ``start``."""
+    b0 = base[0]
+    dyaw = start.yaw - b0[2]
+    c, s = np.cos(dyaw), np.sin(dyaw)
+    out = []
+    for b in base[1:]:
+        dx, dy = b[0] - b0[0], b[1] - b0[1]
+        out.append(BasePose(start.x + c * dx - s * dy, start.y + s * dx + c * dy, float(wrap_angle(b[2] + dyaw))))
+    return out

@@ -26,6 +26,9 @@ from tai_drake.world.assembly import ScenarioModels, add_scenario_models
 ROBOT = "robot"
 OBJECT = "object"
 SCENE = "scene"
+# The PR2's primitive links are slightly fatter than the real ones where they nest (upper arm beside the
+# torso, shoulder housings): self-contact shallower than this is the approximation, not a collision.
+SELF_TOLERANCE = 2e-3
 
 
 @dataclass(frozen=True)
@@ -212,6 +215,8 @@ class PlanningWorld:
         for pair in pairs:
             ka, kb = self._kind[pair.id_A], self._kind[pair.id_B]
             if ROBOT not in (ka, kb) and pair.depth < object_tolerance:
+                continue
+            if ka == ROBOT and kb == ROBOT and pair.depth < SELF_TOLERANCE:
                 continue
             out.append(Contact(self._owner[pair.id_A], self._owner[pair.id_B], float(pair.depth), ka, kb))
         return out
