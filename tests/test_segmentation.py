@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import replace
 from pathlib import Path
@@ -13,18 +14,19 @@ os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
 
 from tai_drake.demos.format import load_demonstration  # noqa: E402
 from tai_drake.demos.segmentation import PHASE_NAMES, segment_demonstration  # noqa: E402
-from tai_drake.demos.teacher import generate_demonstration  # noqa: E402
+from tai_drake.demos.teacher import TeacherSettings, generate_demonstration  # noqa: E402
 from tai_drake.scenario import load_scenario  # noqa: E402
 from tai_drake.world.planning_world import PlanningWorld  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCEN = ROOT / "scenarios"
-HAND_TOL = 0.3  # s, reach start and retreat end
-OBJECT_TOL = 0.2  # s, grasp and release of carried objects
-DOOR_TOL = 0.7  # s, grasp and release of doors: a slowly starting rotation hides in orientation noise
+TOL = 0.2  # s: every phase boundary of every action (reach start, grasp, release, retreat end), doors too
+BOUNDARIES = ("reach_start", "grasp", "release", "retreat_end")
 
 CASES = [("task1_box_lid.yaml", "task", None), ("task2_cabinet_cereal.yaml", "task", None),
-         ("task2_cabinet_cereal.yaml", "action", "cereal"), ("task3_door_cabinet.yaml", "action", "room_door")]
+         ("task2_cabinet_cereal.yaml", "action", "cereal"), ("task2_cabinet_cereal.yaml", "action", "cabinet_door"),
+         ("task3_door_cabinet.yaml", "action", "room_door")]
+SEEDS = 3
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +35,7 @@ def generated():
     for f, kind, action in CASES:
         scenario = load_scenario(SCEN / f)
         world = PlanningWorld(scenario)
-        for seed in range(3):
+        for seed in range(SEEDS):
             g = generate_demonstration(scenario, np.random.default_rng([7, seed]), world=world, kind=kind,
                                        action=action)
             out.append((scenario, g))
@@ -42,18 +44,14 @@ def generated():
 
 def test_segmentation_recovers_actions_and_phases(generated):
     errors = []
-    for scenario, g in generated:
+    for _scenario, g in generated:
         seg = segment_demonstration(g.demonstration)
         assert [a.object for a in seg.actions] == [a.object for a in g.truth]
         for a, t in zip(seg.actions, g.truth, strict=True):
-            door = scenario.object(a.object).hinge is not None
-            tol = DOOR_TOL if door else OBJECT_TOL
-            assert abs(a.reach_start - t.reach_start) < HAND_TOL, (a.object, a.reach_start, t)
-            assert abs(a.grasp - t.grasp) < tol, (a.object, a.grasp, t)
-            assert abs(a.release - t.release) < tol, (a.object, a.release, t)
-            assert abs(a.retreat_end - t.retreat_end) < HAND_TOL, (a.object, a.retreat_end, t)
-            errors.append([a.reach_start - t.reach_start, a.grasp - t.grasp, a.release - t.release,
-                           a.retreat_end - t.retreat_end])
+            for k in BOUNDARIES:
+                assert abs(getattr(a, k) - getattr(t, k)) < TOL, (g.demonstration.meta.get("source"), a.object, k,
+                                                                   getattr(a, k), t)
+            errors.append([getattr(a, k) - getattr(t, k) for k in BOUNDARIES])
             assert a.reach_start <= a.grasp < a.release <= a.retreat_end
             assert set(a.phases) == set(PHASE_NAMES)
             man = a.phases["manipulate"]
@@ -71,7 +69,21 @@ def test_segmentation_recovers_actions_and_phases(generated):
                     assert d < 0.01
         np.testing.assert_allclose(seg.final_state.pose(g.truth[-1].object).translation(),
                                    g.final_state.pose(g.truth[-1].object).translation(), atol=0.01)
-    assert len(errors) >= 12
+    assert len(errors) >= 18
+    # no bias left (reach start was ~0.12 s late, door grasp/release ~0.25 s late/early) and small typical errors
+    errors = np.abs(np.array(errors))
+    assert np.all(errors.mean(axis=0) < 0.06), errors.mean(axis=0)
+
+
+def test_noise_free_demonstration_segments_exactly():
+    """Without tracker noise (a zero noise floor) the boundaries are found to a few frames' accuracy."""
+    scenario = load_scenario(SCEN / "task2_cabinet_cereal.yaml")
+    g = generate_demonstration(scenario, np.random.default_rng(3), settings=TeacherSettings(noise=False))
+    seg = segment_demonstration(g.demonstration)
+    assert [a.object for a in seg.actions] == [a.object for a in g.truth]
+    for a, t in zip(seg.actions, g.truth, strict=True):
+        for k in BOUNDARIES:
+            assert abs(getattr(a, k) - getattr(t, k)) < 0.05, (a.object, k, getattr(a, k), t)
 
 
 def test_bumped_unheld_object_is_not_an_action(generated):
@@ -87,12 +99,28 @@ def test_bumped_unheld_object_is_not_an_action(generated):
     assert [a.object for a in seg.actions] == ["lid", "small_box"]
 
 
-def test_shipped_demonstrations_segment():
-    for f in sorted((SCEN / "demos").glob("task*/*.json"))[::4]:
-        demo, _ = load_demonstration(f)
-        seg = segment_demonstration(demo)
-        name = f.stem
-        if name.startswith("action_"):
-            assert [a.object for a in seg.actions] == [name[len("action_"):-4]]
-        else:
-            assert len(seg.actions) == 2
+SHIPPED = sorted((SCEN / "demos").glob("task*/*.json"))
+
+
+def test_all_demonstrations_are_shipped_with_truth():
+    assert len(SHIPPED) == 30
+    for f in SHIPPED:
+        assert (f.parent / "truth" / f"{f.stem}.truth.json").is_file(), f
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[f"{f.parent.name}/{f.stem}" for f in SHIPPED])
+def test_shipped_demonstrations_segment_within_tolerance(path):
+    """Every boundary of every action of every shipped file (tracker noise and dropouts as loaded) within 0.2 s
+    of the teacher's truth; the segmenter never reads the truth sidecar."""
+    demo, _ = load_demonstration(path)
+    truth = json.loads((path.parent / "truth" / f"{path.stem}.truth.json").read_text())["actions"]
+    seg = segment_demonstration(demo)
+    assert [a.object for a in seg.actions] == [t["object"] for t in truth]
+    if path.stem.startswith("action_"):
+        assert [a.object for a in seg.actions] == [path.stem[len("action_"):-4]]
+    else:
+        assert len(seg.actions) == 2
+    for a, t in zip(seg.actions, truth, strict=True):
+        for k in BOUNDARIES:
+            assert abs(getattr(a, k) - t[k]) < TOL, (a.object, k, getattr(a, k), t[k])
+        assert a.reach_start <= a.grasp < a.release <= a.retreat_end
