@@ -53,6 +53,7 @@ class ProblemConfig:
     # Away from the object (first part of a reach, end of a retreat) the gripper only has to stay near the
     # learned path; near the grasp it must be on it. Collisions are always checked on the actual joints.
     free_position_tol: float = 0.02
+    approach_distance: float = 0.08  # m: the last part of a reach comes straight in along the tool's x axis
     free_angle_tol: float = float(np.deg2rad(6.0))
 
 
@@ -356,6 +357,7 @@ class DrakeTaskProblem:
             else:  # the learned base motion, re-anchored to where the base actually is
                 bases = _reanchored_bases(traj.base, here)
             if name == "reach":
+                X = _straight_final_approach(X, to_rigid_transform(O_start @ X_OG), cfg.approach_distance)
                 w.set_state(before, robot_base=False)
                 res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=True)
             elif name == "manipulate":
@@ -505,4 +507,37 @@ def _reanchored_bases(base: np.ndarray, start: BasePose) -> list[BasePose]:
     for b in base[1:]:
         dx, dy = b[0] - b0[0], b[1] - b0[1]
         out.append(BasePose(start.x + c * dx - s * dy, start.y + s * dx + c * dy, float(wrap_angle(b[2] + dyaw))))
+    return out
+
+
+def _straight_final_approach(X: list[RigidTransform], X_grasp: RigidTransform, back: float
+                             ) -> list[RigidTransform]:
+    """The reach's last quarter straight in along the approach axis, with the grasp orientation.
+
+    A parallel gripper closes on a part only if it arrives along its approach axis; the learned reach
+    converges to the grasp but may arrive obliquely. Between 50 % and 75 % of the reach the learned pose is
+    blended into the pre-grasp pose (``back`` m out along the approach axis), then the gripper moves in.
+    """
+    n = len(X)
+    if n < 8:
+        return X
+    R_g = X_grasp.rotation()
+    p_g = X_grasp.translation()
+    x = R_g.matrix()[:, 0]
+    pre = RigidTransform(R_g, p_g - back * x)
+    i_blend, i_in = int(0.5 * n), int(0.75 * n)
+    out = list(X[:i_blend])
+    for i in range(i_blend, i_in):
+        a = (i - i_blend + 1) / (i_in - i_blend)
+        a = a * a * (3.0 - 2.0 * a)
+        Xi = X[i]
+        R = Xi.rotation().matrix()
+        dR = RotationMatrix(R.T @ R_g.matrix()).ToAngleAxis()
+        R_i = RotationMatrix(R) @ RotationMatrix(type(dR)(a * dR.angle(), dR.axis()))
+        out.append(RigidTransform(R_i, (1 - a) * Xi.translation() + a * pre.translation()))
+    m = n - i_in
+    for j in range(1, m + 1):
+        a = j / m
+        a = a * a * (3.0 - 2.0 * a)
+        out.append(RigidTransform(R_g, pre.translation() + a * back * x))
     return out

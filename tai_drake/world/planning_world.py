@@ -28,7 +28,7 @@ OBJECT = "object"
 SCENE = "scene"
 # The PR2's primitive links are slightly fatter than the real ones where they nest (upper arm beside the
 # torso, shoulder housings): self-contact shallower than this is the approximation, not a collision.
-SELF_TOLERANCE = 2e-3
+SELF_TOLERANCE = 5e-3
 
 
 @dataclass(frozen=True)
@@ -221,11 +221,13 @@ class PlanningWorld:
             out.append(Contact(self._owner[pair.id_A], self._owner[pair.id_B], float(pair.depth), ka, kb))
         return out
 
-    def robot_contacts(self, *, ignore_objects: Sequence[str] = ()) -> list[Contact]:
+    def robot_contacts(self, *, ignore_objects: Sequence[str] = (), ignore_depth: float = 1e-2) -> list[Contact]:
+        """Robot contacts; touching an object in ``ignore_objects`` (the one being grasped) is allowed up to
+        ``ignore_depth`` of penetration — a pushing gripper is still a collision."""
         ignore = set(ignore_objects)
         return [c for c in self.contacts()
                 if ROBOT in (c.kind_a, c.kind_b)
-                and not ({c.a, c.b} & ignore)]
+                and not ({c.a, c.b} & ignore and c.depth < ignore_depth)]
 
     def object_contacts(self, names: Sequence[str] | None = None, *, tolerance: float = 1e-3) -> list[Contact]:
         """Collisions of the given objects (default all) with anything but the robot."""
