@@ -788,7 +788,8 @@ def check_nodes(world, kin: Kinematics, action: SegmentedActionLike, phases: Map
                 world.set_state(_complete_state(world, action.state_after), robot_base=False)
             X = [to_rigid_transform(T) for T in traj.gripper]
             bases = [BasePose(float(b[0]), float(b[1]), float(b[2])) for b in traj.base]
-            res = kin.track(X, bases, torso, q, carried=carried if name == "manipulate" else None)
+            res = kin.track(X, bases, torso, q, carried=carried if name == "manipulate" else None,
+                             stop_at_failure=False)  # every node gets its own verdict
             q = res.q[-1].copy()
             for j in range(len(traj)):
                 ok, reason = bool(res.feasible[j]), res.reasons[j]

@@ -310,8 +310,12 @@ class Kinematics:
     def track(self, X_WG: Sequence[RigidTransform], bases: Sequence[BasePose], torso: float,
               q_start: np.ndarray, *, carried: Carried | None = None, check_collisions: bool = True,
               position_tol: float = 5e-3, angle_tol: float = np.deg2rad(3.0), fallback: bool = True,
-              ignore_collisions_with: Sequence[str] = ()) -> TrackResult:
-        """Follow a dense tool trajectory with the base at the given poses, warm-starting each waypoint."""
+              ignore_collisions_with: Sequence[str] = (), stop_at_failure: bool = True) -> TrackResult:
+        """Follow a dense tool trajectory with the base at the given poses, warm-starting each waypoint.
+
+        ``stop_at_failure``: a trajectory is judged by its first infeasible waypoint, so by default the
+        rest is not tracked (marked infeasible, "not reached") — failing candidates cost little.
+        """
         w = self.world
         q = np.asarray(q_start, float).copy()
         out = np.zeros((len(X_WG), len(q)))
@@ -338,6 +342,10 @@ class Kinematics:
             out[i] = q
             ok[i] = not reason
             reasons.append(reason)
+            if reason and stop_at_failure:
+                out[i + 1:] = q
+                reasons.extend(["not reached"] * (len(X_WG) - i - 1))
+                break
         return TrackResult(out, ok, reasons)
 
     def _newton(self, q: np.ndarray, X_WG: RigidTransform, iters: int = 12, damping: float = 1e-3
