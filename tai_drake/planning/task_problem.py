@@ -447,17 +447,37 @@ class DrakeTaskProblem:
         n = len(X)
         split = int(round(0.8 * n))
         loose = {"position_tol": self.config.free_position_tol, "angle_tol": self.config.free_angle_tol}
-        first = self._relax_carried(self.kin.track(X[:split], bases[:split], torso, q0, carried=carried,
-                                                   **loose), X[:split], carried)
+        first = self._track_relaxed(X[:split], bases[:split], torso, q0, carried, loose)
         if not first.all_feasible or split == n:
             return first
         q_mid = first.q[-1] if split > 0 else q0
-        second = self._relax_carried(self.kin.track(X[split:], bases[split:], torso, q_mid, carried=carried),
-                                     X[split:], carried)
+        second = self._track_relaxed(X[split:], bases[split:], torso, q_mid, carried, {})
         first.q = np.vstack([first.q, second.q]) if split > 0 else second.q
         first.feasible = np.concatenate([first.feasible, second.feasible])
         first.reasons = first.reasons + second.reasons
         return first
+
+    def _track_relaxed(self, X, bases, torso, q0, carried: Carried, tol: dict):
+        """Track while carrying; a forgiven shallow touch of the carried object does not end the tracking."""
+        start, q = 0, q0
+        parts = []
+        while True:
+            res = self._relax_carried(self.kin.track(X[start:], bases[start:], torso, q, carried=carried, **tol),
+                                      X[start:], carried)
+            k = res.first_failure
+            if k > 0 and res.reasons[k] == "not reached":  # waypoint k-1 was forgiven: carry on from it
+                res.q, res.feasible, res.reasons = res.q[:k], res.feasible[:k], res.reasons[:k]
+                parts.append(res)
+                start, q = start + k, res.q[-1]
+                continue
+            parts.append(res)
+            break
+        out = parts[0]
+        if len(parts) > 1:
+            out.q = np.vstack([p.q for p in parts])
+            out.feasible = np.concatenate([p.feasible for p in parts])
+            out.reasons = [r for p in parts for r in p.reasons]
+        return out
 
     def _relax_carried(self, res, X, carried: Carried):
         """Forgive carried-object touches shallower than ``carried_tolerance`` (a door brushing its frame)."""
