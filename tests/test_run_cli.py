@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from conftest import ROOT, TASKS, scenario_path
 
@@ -68,19 +69,17 @@ def test_initial_state_changes_the_plan(tmp_path):
     a = _run(scenario_path("task1_box_lid"), "--no-simulate", "--iterations", "40", "--out", tmp_path / "a",
              "--quiet")
     start = tmp_path / "start.yaml"
-    start.write_text("objects:\n  box: {xyz: [0.70, -0.05, 0.72], rpy: [0, 0, 20]}\n"
-                     "  lid: {xyz: [0.70, -0.05, 0.87], rpy: [0, 0, 20]}\n"
-                     "  small_box: {xyz: [0.64, 0.35, 0.72], rpy: [0, 0, -15]}\n")
+    start.write_text("objects:\n  box: {xyz: [0.75, 0.12, 0.72], rpy: [0, 0, 8]}\n"
+                     "  lid: {xyz: [0.75, 0.12, 0.87], rpy: [0, 0, 8]}\n")
     b = _run(scenario_path("task1_box_lid"), "--no-simulate", "--iterations", "40", "--out", tmp_path / "b",
              "--initial-state", start, "--quiet")
     assert a.returncode == 0 and b.returncode == 0, (a.stderr[-1000:], b.stderr[-1000:])
     da = json.loads((tmp_path / "a" / "result.json").read_text())
     db = json.loads((tmp_path / "b" / "result.json").read_text())
-    ga = [s["goal_pose"]["xyz"] for s in da["steps"]]
-    gb = [s["goal_pose"]["xyz"] for s in db["steps"]]
-    assert ga != gb
-    # the small box still ends in the box, wherever the box now stands
+    assert [s["goal_pose"]["xyz"] for s in da["steps"]] != [s["goal_pose"]["xyz"] for s in db["steps"]]
+    # the small box still goes into the box, wherever the box now stands (moved by (+0.03, +0.04) m)
     small_a = [s for s in da["steps"] if s["object"] == "small_box"]
     small_b = [s for s in db["steps"] if s["object"] == "small_box"]
-    if small_a and small_b:
-        assert abs(small_b[-1]["goal_pose"]["xyz"][1] - (-0.05)) < 0.05
+    assert small_a and small_b
+    shift = np.subtract(small_b[-1]["goal_pose"]["xyz"], small_a[-1]["goal_pose"]["xyz"])
+    assert np.allclose(shift[:2], [0.03, 0.04], atol=0.03)

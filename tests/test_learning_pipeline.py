@@ -1,0 +1,51 @@
+"""Learning from the shipped demonstrations reproduces the shipped model, and the cache follows its inputs."""
+
+import numpy as np
+import pytest
+
+from tai_drake.learning.learned import LearnedTask
+from tai_drake.learning.pipeline import learn_task, learning_inputs, shipped_models_dir
+
+
+@pytest.mark.slow
+def test_task1_learned_from_scratch_matches_the_shipped_model(scenarios, worlds):
+    s, w = scenarios["task1_box_lid"], worlds["task1_box_lid"]
+    shipped = shipped_models_dir(s) / f"{s.name}-{learning_inputs(s).digest()}.json"
+    assert shipped.is_file(), "the shipped Task 1 model is stale: regenerate scenarios/models (see its README)"
+    fresh = learn_task(s, w, rng=np.random.default_rng(0))
+    ref = LearnedTask.load(shipped)
+    assert set(fresh.skills) == set(ref.skills) == {"lid", "small_box"}
+    start = s.initial()
+    assert fresh.task.score(start) == pytest.approx(ref.task.score(start), abs=1e-9)
+    assert fresh.task.reference_score() == pytest.approx(ref.task.reference_score(), abs=1e-9)
+    for name in fresh.skills:
+        assert np.allclose(fresh.skills[name].grasp, ref.skills[name].grasp, atol=1e-6)
+        assert np.allclose(fresh.skills[name].approach_base, ref.skills[name].approach_base, atol=1e-4)
+    assert fresh.report["adaptation"]["lid"]["feasible_share"] >= 0.7
+
+
+def test_digest_changes_with_a_demonstration(tmp_path, scenarios):
+    import shutil
+
+    import yaml
+
+    s = scenarios["task1_box_lid"]
+    src = s.demonstration_files("task")
+    d = tmp_path / "demos"
+    d.mkdir()
+    for f in src:
+        shutil.copy(f, d / f.name)
+    raw = yaml.safe_load(open(s.source))
+    raw["demonstrations"] = {"task": [str(d / "*.json")]}
+    for o in raw["objects"]:
+        o["model"] = o["model"]
+    p = tmp_path / "t.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    from tai_drake.scenario import load_scenario
+
+    s2 = load_scenario(p)
+    before = learning_inputs(s2).digest()
+    assert before == learning_inputs(s).digest()  # same bytes, same digest
+    f = sorted(d.glob("*.json"))[0]
+    f.write_text(f.read_text().replace('"times"', '"times" ', 1))
+    assert learning_inputs(s2).digest() != before
