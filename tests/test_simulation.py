@@ -55,7 +55,19 @@ def _clear_start(world: PlanningWorld, kin: Kinematics) -> State:
 
 def pick_and_place_plan(world: PlanningWorld) -> ExecutionPlan:
     """Task 1: small_box picked from above, moved 15 cm in +x, put down. Every waypoint is IK- and
-    collision-checked in the planning world."""
+    collision-checked in the planning world. The idle left arm is tucked here (the planner parks it beside
+    its shoulder instead, which meets the table when the base drives under the table top as this plan does)."""
+    from tai_drake.world import pr2
+
+    parked = world.q_nominal.copy()
+    world.q_nominal[world.arm_indices["l"]] = pr2.TUCKED_ARM["l"]
+    try:
+        return _pick_and_place_plan(world)
+    finally:
+        world.q_nominal[:] = parked
+
+
+def _pick_and_place_plan(world: PlanningWorld) -> ExecutionPlan:
     kin = Kinematics(world, "r")
     state = _clear_start(world, kin)
     X_WO = state.pose("small_box")
