@@ -90,7 +90,7 @@ def test_nan_value(tmp_path, doc):
 
 def test_quaternion_norm(tmp_path, doc):
     doc["streams"]["objects"]["b"][3][3:] = [2.0, 0.0, 0.0, 0.0]
-    _expect(tmp_path, doc, "frame 3", "streams.objects.b", "quaternion norm")
+    assert isinstance(_expect(tmp_path, doc, "frame 3", "streams.objects.b", "quaternion norm"), DemonstrationError)
 
 
 def test_near_unit_quaternion_is_normalised(tmp_path, doc):
@@ -103,17 +103,17 @@ def test_near_unit_quaternion_is_normalised(tmp_path, doc):
 
 def test_missing_object_stream(tmp_path, doc):
     del doc["streams"]["objects"]["b"]
-    _expect(tmp_path, doc, "streams.objects.b", "missing object")
+    assert isinstance(_expect(tmp_path, doc, "streams.objects.b", "missing object"), DemonstrationError)
 
 
 def test_unequal_lengths(tmp_path, doc):
     doc["streams"]["hand"] = doc["streams"]["hand"][:-3]
-    _expect(tmp_path, doc, "frame 37", "streams.hand", "unequal length")
+    assert isinstance(_expect(tmp_path, doc, "frame 37", "streams.hand", "unequal length"), DemonstrationError)
 
 
 def test_unknown_version(tmp_path, doc):
     doc["format"] = "tai_drake.demonstration/9"
-    _expect(tmp_path, doc, "format", "unknown format version")
+    assert isinstance(_expect(tmp_path, doc, "format", "unknown format version"), DemonstrationError)
 
 
 def test_short_dropout_is_interpolated_and_reported(tmp_path, doc):
@@ -132,7 +132,7 @@ def test_short_dropout_is_interpolated_and_reported(tmp_path, doc):
 def test_long_dropout_is_rejected(tmp_path, doc):
     for i in range(20, 26):
         doc["streams"]["torso"][i] = None
-    _expect(tmp_path, doc, "frame 20", "streams.torso", "6 consecutive untracked")
+    assert isinstance(_expect(tmp_path, doc, "frame 20", "streams.torso", "6 consecutive untracked"), DemonstrationError)
 
 
 def test_missing_file(tmp_path):

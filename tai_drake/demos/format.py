@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +28,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from tai_drake.atomic_files import write_json_atomic as _write_json_atomic
 from tai_drake.poses import matrices_from_pq, quat_wxyz_from_matrices
 
 FORMAT = "tai_drake.demonstration/1"
@@ -160,20 +159,8 @@ def _frame_rate(times: np.ndarray) -> float:
 
 
 def write_json_atomic(path: str | Path, doc: Any) -> None:
-    """Write JSON via a temporary file in the same directory and ``os.replace``: readers never see half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(doc, f, separators=(",", ":"), allow_nan=False)
-            f.write("\n")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Compact JSON written atomically (the demonstration files' byte layout)."""
+    _write_json_atomic(path, doc, compact=True)
 
 
 def write_demonstration(path: str | Path, demo: Demonstration,

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +17,7 @@ from typing import Any
 
 from pydrake.math import RigidTransform
 
+from tai_drake.atomic_files import write_json_atomic
 from tai_drake.poses import from_pq, to_pq
 from tai_drake.state import BasePose, State
 
@@ -106,20 +106,7 @@ class Plan:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write atomically (temp file in the same directory + ``os.replace``): readers never see half a plan."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(self.to_dict(), indent=1, allow_nan=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return write_json_atomic(path, self.to_dict(), indent=1, allow_nan=True)
 
     @staticmethod
     def load(path: str | os.PathLike, payload_loader: Callable[[Any], Any] | None = None) -> Plan:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import base64
 import os
 import re
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -19,6 +18,7 @@ import numpy as np
 from pydrake.geometry import Meshcat, Rgba, Role, Shape, Sphere
 from pydrake.math import RigidTransform
 
+from tai_drake.atomic_files import write_text_atomic
 from tai_drake.execution.simulate import ExecutionResult, execute
 from tai_drake.execution.trajectory import ExecutionPlan, JointTrajectory
 from tai_drake.scenario import Scenario
@@ -83,18 +83,7 @@ def tool_path(world, trajectory: JointTrajectory, side: str = "r", dt: float = 0
 
 def write_html(meshcat: Meshcat, path: str | os.PathLike) -> Path:
     """``meshcat.StaticHtml()`` (scene plus any published recording) written atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = meshcat.StaticHtml()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_text_atomic(path, meshcat.StaticHtml())
 
 
 def html_has_animation(text: str) -> bool:
