@@ -300,17 +300,22 @@ def test_base_speed_limits(case, request):
 
 @pytest.mark.parametrize("case", CASES)
 def test_ring_holds_at_every_node(case, request):
+    """The reachability ring holds at every node, except where the repair moved a node off it onto a pose
+    the real robot model verified (IK, limits, collisions): those nodes must then be feasible."""
     _, adapted = request.getfixturevalue(case)
     ring = AdaptationConfig().ring
-    for traj in adapted.phases.values():
+    feasible = {(r.phase, r.index): r.feasible for r in adapted.node_reports}
+    tol = 1e-4
+    for phase, traj in adapted.phases.items():
         rv = ring_values(traj, adapted.torso, ring)
         r_min, r_max, _ = ring.bands(traj.gripper[:, :3, 0])
-        tol = 1e-4
-        assert np.all(rv["r"] >= r_min - tol) and np.all(rv["r"] <= r_max + tol), rv["r"]
-        assert np.all(rv["bearing"] >= ring.bearing_min - tol) and np.all(rv["bearing"] <= ring.bearing_max + tol)
-        assert np.all(rv["dz"] >= ring.dz_min - tol) and np.all(rv["dz"] <= ring.dz_max + tol)
         side = rv["horizontal"] >= AdaptationConfig().heading_min_horizontal
-        assert np.all(np.abs(rv["heading"][side]) <= ring.heading_max + tol)
+        on_ring = ((rv["r"] >= r_min - tol) & (rv["r"] <= r_max + tol)
+                   & (rv["bearing"] >= ring.bearing_min - tol) & (rv["bearing"] <= ring.bearing_max + tol)
+                   & (rv["dz"] >= ring.dz_min - tol) & (rv["dz"] <= ring.dz_max + tol)
+                   & (~side | (np.abs(rv["heading"]) <= ring.heading_max + tol)))
+        off = [i for i in np.flatnonzero(~on_ring)]
+        assert all(feasible.get((phase, int(i)), False) for i in off), (phase, off, rv["r"][off])
     assert ring.torso_min <= adapted.torso <= ring.torso_max
 
 
@@ -373,7 +378,7 @@ def _segmented(path: Path):
 @pytest.mark.skipif(not (DEMOS / "task2" / "action_cabinet_door_000.json").exists(), reason="no generated demos")
 @pytest.mark.parametrize("task,file,obj,share", [
     ("task2_cabinet_cereal", "task2/action_cabinet_door_000.json", "cabinet_door", 0.95),
-    ("task1_box_lid", "task1/task_000.json", "lid", 0.9),
+    ("task1_box_lid", "task1/task_000.json", "lid", 0.95),
 ])
 def test_generated_demonstrations(worlds, task, file, obj, share):
     """Segmented teacher demonstrations (tai_drake.demos): door opening and lid removal adapt to the PR2."""
@@ -386,3 +391,30 @@ def test_generated_demonstrations(worlds, task, file, obj, share):
     ph = action.phases["manipulate"]
     expected = _interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
     assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(run=False, reason="issue 5 open: cereal demonstrations adapt at 0.26-0.82 of nodes "
+                   "(benchmarks/bench_adaptation_shares.py --object cereal); the acceptance test stays")
+@pytest.mark.skipif(not (DEMOS / "task2" / "action_cereal_000.json").exists(), reason="no generated demos")
+def test_every_shipped_cereal_demonstration(worlds):
+    """Issue 5: every shipped demonstration of Task 2's weakest action (cereal out of the cabinet onto the
+    table) adapts to the PR2 at >= 95 % of nodes, with the grasp constraint within 1 mm while carrying.
+    The learner's protocol: the first demonstration chooses the grasp, the others reuse it."""
+    from tai_drake.learning.adaptation import _interp_poses
+    from tai_drake.learning.grasps import grasp_candidates
+
+    world = worlds["task2_cabinet_cereal"]
+    candidates = grasp_candidates(world, "cereal")
+    chosen, shares = None, {}
+    for path in sorted((DEMOS / "task2").glob("action_cereal_*.json")):
+        action = next(a for a in _segmented(path) if a.object == "cereal")
+        adapted = adapt_action(world, action, candidates=candidates if chosen is None else [chosen])
+        if chosen is None:
+            chosen = min(candidates, key=lambda c: float(np.abs(c.matrix() - adapted.X_OG).max()))
+        shares[path.name] = adapted.feasible_share
+        man = adapted.phases["manipulate"]
+        ph = action.phases["manipulate"]
+        expected = _interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
+        assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
+    assert min(shares.values()) >= 0.95, shares

@@ -33,8 +33,47 @@ def test_task1_complete_plan_satisfies_the_teachers_intention(scenarios, worlds,
 
 
 TASK2_OPEN = pytest.mark.xfail(
-    run=False, reason="open (issues 5/6): the learned cereal and cabinet-door skills are not yet realisable on "
-    "the PR2 from the shipped demonstrations (adapted share < 0.95, realisation fails); see the closing note")
+    run=False, reason="open (issues 5/6): the door step is realised and executes in simulation, but with the "
+    "paper's entropy weights (eps_H shift) the cabinet-door relation gets weight 100 and cereal-bowl 1.2, so "
+    "placing the cereal raises Psi by ~0.01 < the action cost and the door alone already counts as complete; "
+    "see the closing note")
+
+
+@pytest.mark.slow
+def test_task2_door_step_keeps_the_door_on_its_hinge(scenarios, worlds, learned_models):
+    """The learned door opening (no hinge model given: the axis is learned from the demonstrated door
+    poses) realised on the PR2 holds the door on its real hinge: the door frame's origin, which sits on
+    the hinge axis, moves < 5 mm while the door turns ~80 degrees."""
+    from pydrake.math import RigidTransform
+
+    from tai_drake.planning.plan import PlanStep
+
+    task = "task2_cabinet_cereal"
+    s, w = scenarios[task], worlds[task]
+    learned = learned_models(task)
+    art = learned.skills["cabinet_door"].motion.articulation
+    assert art is not None and art.residual < 0.015
+    start = s.initial()
+    X0 = start.pose("cabinet_door").GetAsMatrix4()
+    goal = RigidTransform(art.pose_at(X0, np.deg2rad(80.0)))
+    problem = make_problem(s, learned, w, start)
+    after = start.with_object("cabinet_door", goal)
+    assert problem.check_goal(start, "cabinet_door", "cabinet", after).feasible
+    real = problem.realize_step(None, PlanStep("cabinet_door", "cabinet", goal, start, after))
+    assert real.feasible, real.reason
+    m = real.payload
+    X_GO = RigidTransform(m.X_GO)
+    held = [(t, w.tool_pose(m.side, q) @ X_GO) for t, q in zip(m.times, m.q, strict=True)
+            if m.t_grasp <= t <= m.t_release]
+    drift = max(np.linalg.norm(X.translation() - X0[:3, 3]) for _, X in held)
+    assert drift < 0.005
+    turned = np.rad2deg(art.angle_of(X0, held[-1][1].GetAsMatrix4()))
+    assert turned == pytest.approx(80.0, abs=2.0)
+    assert np.all(np.diff(m.times) > 0)
+    from tai_drake.planning.task_problem import _position_speed_limits
+
+    speed = np.abs(np.diff(m.q, axis=0)) / np.diff(m.times)[:, None]  # timed within the joints' limits
+    assert np.all(speed <= problem.config.speed_fraction * _position_speed_limits(w) + 1e-6)
 
 
 @pytest.mark.slow

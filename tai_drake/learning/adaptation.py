@@ -42,6 +42,20 @@ demonstrated object path by construction. Failing nodes (and ``tighten_neighbour
 them) get a narrower ring (``tighten_r_max`` / ``tighten_r_min`` per round) and their orientation blended further
 toward the grasp/release orientation; then the program is solved again, at most ``rounds`` rounds.
 
+IK repair (``repair``, before the rules above; ``_repair``). The ring is a conservative summary of the reach
+(the PR2 also reaches with the gripper beside or behind its shoulder, bearings down to -120 deg), and a base
+pushed by half-plane cuts rarely finds its way round a table. So each run of failing nodes is first solved on
+the robot model: a chained IK (``_ik_step``) from the feasible node before the run, each node seeded with the
+previous node's joints, the base free but confined to the base-speed box around the previous base
+(``repair_speed_share``), the torso fixed, joint limits and 5 mm clearance; where the box is too tight, a
+base-free ``Kinematics.solve`` from the same seed; a phase with no feasible node is first anchored by a
+multi-seed search (``repair_fallbacks``). A solved node becomes *repaired*: its base is held at the IK base
+(``w_ik_base`` per m^2, ``w_ik_yaw`` per rad^2), a free gripper node at the position solved for
+(``w_ik_gripper`` per m^2), the ring, height and heading constraints are dropped there (the IK solution is
+the proof of reach), the torso is held from the first repair on, and the next check also tries that node's
+IK from the repair's joints (same base-fixed check, another seed). Repaired nodes keep their orientation and
+ring bands (the rules above skip them).
+
 Frames of the output: ``PhaseTrajectory.gripper`` is the PR2 tool frame (``r_gripper_tool_frame``: x = approach,
 fingers close along y) in the WORLD frame; ``base`` is ``(x, y, yaw)`` of ``base_footprint`` in the world,
 yaw unwrapped; ``X_OG`` is the tool frame in the object frame; ``torso`` the torso lift (m) for the action.
@@ -49,13 +63,17 @@ yaw unwrapped; ``X_OG`` is the tool frame in the object frame; ``torso`` the tor
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
-from pydrake.solvers import ClarabelSolver, IpoptSolver, MathematicalProgram, SnoptSolver
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+from pydrake.math import RigidTransform
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.solvers import ClarabelSolver, IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
 from pydrake.symbolic import cos, sin
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -70,6 +88,8 @@ from tai_drake.poses import invert, slerp_matrices, to_rigid_transform, wrap_ang
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried, Kinematics
 from tai_drake.world.shapes import object_primitives
+
+_log = logging.getLogger(__name__)
 
 # ---------------------------------------------------------------------------------------------- inputs
 
@@ -176,6 +196,15 @@ class AdaptationConfig:
     tighten_r_min: float = 0.03
     tighten_blend: float = 0.5  # orientation blend toward the grasp per round at failing free nodes
     tighten_neighbours: int = 2
+    # IK repair of failing nodes (``_repair``): a base-free, collision-free IK seeded from the nearest feasible
+    # neighbour; the program then holds the base there (the ring model, a conservative summary of the reach,
+    # does not bind at such nodes: the IK solution proves the node feasible)
+    repair: bool = True
+    w_ik_base: float = 1e4  # per m^2 of base off the IK-verified base at a repaired node
+    w_ik_yaw: float = 1e3  # per rad^2 of heading off it
+    w_ik_gripper: float = 1e4  # per m^2 of a free gripper node off the position the repair was solved for
+    repair_fallbacks: int = 2  # per round: multi-seed anchor searches (phases without any feasible node)
+    repair_speed_share: float = 0.8  # of the base speed limits a chained repair may use between two nodes
     heading_min_horizontal: float = 0.5  # heading constraint only where |approach_xy| >= this
     solver: str = "scp"  # "scp" (Clarabel SOCPs, ~ms each), or the full NLP with "snopt" / "ipopt" (seconds)
     scp_iterations: int = 30
@@ -326,6 +355,15 @@ class _Targets:
     ready_start: tuple[np.ndarray, float] | None = None  # ready tool (x, y) in the base frame, z above the torso
     footprints: tuple[_Footprint, ...] = ()
     torso_xy: np.ndarray | None = None  # (N, 2) the teacher's torso: which side of the furniture to keep to
+    base_ik: np.ndarray | None = None  # (N, 3) IK-verified base poses of repaired nodes (nan elsewhere)
+    grip_ik: np.ndarray | None = None  # (N, 3) the gripper positions those solutions reach
+    torso_fixed: float | None = None  # the torso the repairs were verified at
+
+    def repaired(self) -> np.ndarray:
+        """(N,) bool: nodes whose base comes from a verified IK solution (the ring model does not bind there)."""
+        if self.base_ik is None:
+            return np.zeros(len(self.fixed), bool)
+        return np.all(np.isfinite(self.base_ik), axis=1)
 
 
 @dataclass
@@ -337,10 +375,15 @@ class _Tightening:
     dr_max: np.ndarray  # (N,) m taken off r_max
     torso_floor: float = 0.0  # lower bound of the torso
     cuts: list[tuple[int, np.ndarray, float]] = field(default_factory=list)  # node, u, bound: u . b_xy <= bound
+    base_ik: np.ndarray | None = None  # (N, 3) base of a collision-free IK solution found by ``_repair`` (nan: none)
+    grip_ik: np.ndarray | None = None  # (N, 3) the gripper position it was solved for
+    q_hint: dict[tuple[str, int], np.ndarray] = field(default_factory=dict)  # (phase, index) -> that solution's q
+    torso_fixed: float | None = None  # the torso the repairs were solved at (held from then on)
 
     @staticmethod
     def zero(n: int) -> _Tightening:
-        return _Tightening(np.zeros(n), np.zeros(n), np.zeros(n))
+        return _Tightening(np.zeros(n), np.zeros(n), np.zeros(n), base_ik=np.full((n, 3), np.nan),
+                           grip_ik=np.full((n, 3), np.nan))
 
 
 _APPROACH_ZONE = 0.2  # m around the grasp / release pose where the approach line may replace the human path
@@ -473,7 +516,9 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tig
         torso = 0.15 if cfg.torso_nominal is None else float(cfg.torso_nominal)  # ready_B was taken at this lift
         ready_start = (ready_B[:2, 3].copy(), float(ready_B[2, 3]) - torso)
     return _Targets(G, fixed, r_min, r_max, base_nom, head, X_HG_reach, X_HG_release, tight.torso_floor,
-                    tuple(tight.cuts), ready_start, tuple(footprints), nodes.torso_xy)
+                    tuple(tight.cuts), ready_start, tuple(footprints), nodes.torso_xy,
+                    None if tight.base_ik is None else tight.base_ik.copy(),
+                    None if tight.grip_ik is None else tight.grip_ik.copy(), tight.torso_fixed)
 
 
 # ---------------------------------------------------------------------------------------------- program
@@ -521,7 +566,7 @@ def ring_violation(ring: RingModel, tg: _Targets, P: np.ndarray, B: np.ndarray) 
     bearing = np.arctan2(d[:, 1], d[:, 0])
     out = np.maximum.reduce([tg.r_min - r, r - tg.r_max, np.zeros(len(r))])
     over = np.maximum(bearing - ring.bearing_max, 0) + np.maximum(ring.bearing_min - bearing, 0)
-    return out + r * np.sin(np.minimum(over, np.pi / 2))
+    return np.where(tg.repaired(), 0.0, out + r * np.sin(np.minimum(over, np.pi / 2)))
 
 
 def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
@@ -552,6 +597,9 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
     torso_hi = ring.torso_max
     if cfg.fix_torso:
         torso_lo = torso_hi = float(np.clip(max(torso_nom, tg.torso_floor), ring.torso_min, ring.torso_max))
+    if tg.torso_fixed is not None:  # repairs were verified at this torso: a new one would void them
+        torso_lo = torso_hi = float(tg.torso_fixed)
+    repaired = tg.repaired()
     prog.AddBoundingBoxConstraint(torso_lo, torso_hi, tau)
     if tg.ready_start is not None:  # the reach starts at the ready tool pose relative to the base
         # a stiff quadratic, not equalities: Clarabel reported the equalities together with the bounding
@@ -573,6 +621,12 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
     Wb = np.diag([cfg.w_base, cfg.w_base, cfg.w_yaw])
     for i in range(N):
         prog.AddQuadraticErrorCost(Wb, tg.base_nom[i], B[i])
+    # repaired nodes: base (and free gripper) held at the IK-verified pose
+    Wk = np.diag([cfg.w_ik_base, cfg.w_ik_base, cfg.w_ik_yaw])
+    for i in np.flatnonzero(repaired):
+        prog.AddQuadraticErrorCost(Wk, tg.base_ik[i], B[i])
+        if not tg.fixed[i]:
+            prog.AddQuadraticErrorCost(cfg.w_ik_gripper * np.eye(3), tg.grip_ik[i], P[i])
     prog.AddQuadraticErrorCost(cfg.w_torso * np.eye(1), [torso_nom], [tau])
     # smoothness: finite-difference accelerations
     for i, a, b, c, w in _accel_rows(nodes.times):
@@ -593,15 +647,18 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
         prog.AddLinearConstraint(B[i + 1, 2] - B[i, 2] <= cfg.yaw_rate * dt)
         prog.AddLinearConstraint(B[i, 2] - B[i + 1, 2] <= cfg.yaw_rate * dt)
     # height band and heading: linear
-    for i in range(N):
+    for i in np.flatnonzero(~repaired):
         prog.AddLinearConstraint(P[i, 2] - tau, ring.shoulder_z0 + ring.dz_min, ring.shoulder_z0 + ring.dz_max)
         if np.isfinite(tg.heading[i]):
             prog.AddBoundingBoxConstraint(tg.heading[i] - ring.heading_max, tg.heading[i] + ring.heading_max,
                                           B[i, 2])
     # initial guess
     if initial is not None:
-        P0, B0, tau0 = initial.P.copy(), initial.B.copy(), initial.torso
+        P0, B0, tau0 = initial.P.copy(), initial.B.copy(), float(np.clip(initial.torso, torso_lo, torso_hi))
         P0[tg.fixed] = p_t[tg.fixed]
+        B0[repaired] = tg.base_ik[repaired]
+        free_rep = repaired & ~tg.fixed
+        P0[free_rep] = tg.grip_ik[free_rep]
     else:
         P0, B0 = p_t.copy(), tg.base_nom.copy()
         tau0 = float(np.clip(np.median(p_t[:, 2]) - ring.shoulder_z0 + 0.05, torso_lo, torso_hi))
@@ -664,7 +721,7 @@ def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list
     ``n . b - f'(yaw_k) yaw >= n . c + h_n + margin + f(yaw_k) - f'(yaw_k) yaw_k``. Exact at an SCP fixed point.
     """
     rows = []
-    if tg.torso_xy is None:
+    if tg.torso_xy is None or not cfg.robot_parts or not tg.footprints:
         return rows
     for i, t_xy in enumerate(tg.torso_xy):
         for fp in tg.footprints:
@@ -732,7 +789,7 @@ def _solve_scp(prog, P, B, tau, tg: _Targets, cfg: AdaptationConfig, P0, B0, tau
         d, J = _ring_linearisation(ring, v)
         n = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
         added = []
-        for i in range(N):
+        for i in np.flatnonzero(~tg.repaired()):
             x = np.array([P[i, 0], P[i, 1], B[i, 0], B[i, 1], B[i, 2]])
             off = d[i] - J[i] @ v[i]
             dl = [sum(J[i, r, k] * x[k] for k in range(5)) + off[r] for r in range(2)]  # linear expressions
@@ -773,23 +830,49 @@ def _phase_trajectories(nodes: _Nodes, tg: _Targets, sol: _Solution) -> dict[str
 def check_nodes(world, kin: Kinematics, action: SegmentedActionLike, phases: Mapping[str, PhaseTrajectory],
                 X_OG: np.ndarray, torso: float) -> list[NodeReport]:
     """Every node on the real robot model (see the module docstring); the world's state is restored."""
+    return _check(world, kin, action, phases, X_OG, torso)[0]
+
+
+def _set_phase_scene(world, action: SegmentedActionLike, name: str) -> None:
+    """The objects as the node checks of phase ``name`` see them (the carried one is moved by the check)."""
+    world.set_state(_complete_state(world, action.state_after if name == "release" else action.state_before),
+                    robot_base=False)
+
+
+def _check(world, kin: Kinematics, action: SegmentedActionLike, phases: Mapping[str, PhaseTrajectory],
+           X_OG: np.ndarray, torso: float, hints: Mapping[tuple[str, int], np.ndarray] | None = None
+           ) -> tuple[list[NodeReport], dict[str, np.ndarray]]:
+    """``check_nodes`` and the joint positions it found per phase.
+
+    Each phase is tracked in one pass (each node's IK warm-started from the previous node's joints). A node
+    that fails and has a hint (the joints of a collision-free IK solution ``_repair`` found for it) is tracked
+    once more from the hint, with the base and torso the node has now: IK from a different seed, the same
+    check (base fixed, joint limits, collisions).
+    """
     saved_state = world.current_state()
     saved_q = world.robot_positions()
     reports: list[NodeReport] = []
+    qs: dict[str, np.ndarray] = {}
+    hints = hints or {}
     carried = Carried(action.object, to_rigid_transform(invert(X_OG)))
     try:
         traj0 = phases[PHASES[0]]
         q = world.robot_q(BasePose.from_array(traj0.base[0]), torso)
         for name in PHASES:
             traj = phases[name]
-            if name == "reach":
-                world.set_state(_complete_state(world, action.state_before), robot_base=False)
-            elif name == "release":
-                world.set_state(_complete_state(world, action.state_after), robot_base=False)
+            _set_phase_scene(world, action, name)
             X = [to_rigid_transform(T) for T in traj.gripper]
             bases = [BasePose(float(b[0]), float(b[1]), float(b[2])) for b in traj.base]
-            res = kin.track(X, bases, torso, q, carried=carried if name == "manipulate" else None,
-                             stop_at_failure=False)  # every node gets its own verdict
+            held = carried if name == "manipulate" else None
+            res = kin.track(X, bases, torso, q, carried=held, stop_at_failure=False)  # a verdict per node
+            for j in np.flatnonzero(~res.feasible):
+                hint = hints.get((name, int(j)))
+                if hint is None:
+                    continue
+                again = kin.track([X[j]], [bases[j]], torso, hint, carried=held, stop_at_failure=False)
+                if again.feasible[0]:
+                    res.q[j], res.feasible[j], res.reasons[j] = again.q[0], True, ""
+            qs[name] = res.q.copy()
             q = res.q[-1].copy()
             for j in range(len(traj)):
                 ok, reason = bool(res.feasible[j]), res.reasons[j]
@@ -801,7 +884,7 @@ def check_nodes(world, kin: Kinematics, action: SegmentedActionLike, phases: Map
     finally:
         world.set_state(saved_state)
         world.set_robot_positions(saved_q)
-    return reports
+    return reports, qs
 
 
 def _complete_state(world, state: State) -> State:
@@ -834,7 +917,7 @@ _BODY_LINKS = ("base", "torso", "l_", "head", "laser")  # the right arm's links 
 
 
 def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], sol: _Solution,
-             cfg: AdaptationConfig) -> None:
+             cfg: AdaptationConfig, skip: set[int] | frozenset[int] = frozenset()) -> None:
     """Learn from the failing nodes (rules by the reason ``Kinematics.track`` gives):
 
     - the robot's body (base, torso, left arm, head) hits something: the base backs off along its heading by the
@@ -844,12 +927,18 @@ def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], s
     - unreachable / joint limits: both ring radii move inward and the blend grows.
     """
     N = len(nodes.times)
+    held = np.all(np.isfinite(tight.base_ik), axis=1) if tight.base_ik is not None else np.zeros(N, bool)
     for i, reason in _failing_global(nodes, reports):
-        nb = slice(max(0, i - cfg.tighten_neighbours), min(N, i + cfg.tighten_neighbours + 1))
+        if i in skip:
+            continue
+        lo, hi = max(0, i - cfg.tighten_neighbours), min(N, i + cfg.tighten_neighbours + 1)
+        nb = np.array([k for k in range(lo, hi) if not held[k]], int)  # repaired nodes keep their targets
+        if len(nb) == 0:
+            continue
         link = reason.split("pr2/")[1].split(" ")[0] if "pr2/" in reason else ""
         if "collision" in reason and link.startswith(_BODY_LINKS):
             depth = float(reason.rsplit("(", 1)[1].split(" ")[0]) / 1000.0 if "(" in reason else 0.0
-            for j in range(nb.start, nb.stop):
+            for j in nb:
                 u = np.array([np.cos(sol.B[j, 2]), np.sin(sol.B[j, 2])])
                 tight.cuts.append((j, u, float(u @ sol.B[j, :2]) - depth - cfg.tighten_push))
         elif "collision" in reason and "finger" not in link:
@@ -860,6 +949,160 @@ def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], s
             tight.dr_max[nb] += cfg.tighten_r_max
             tight.dr_min[nb] += cfg.tighten_r_min
             tight.blend[nb] += cfg.tighten_blend
+
+
+def _ik_step(world, kin: Kinematics, X_WG: RigidTransform, q_seed: np.ndarray, torso: float,
+             base_lo: np.ndarray, base_hi: np.ndarray, base_ref: np.ndarray, carried: Carried | None,
+             min_distance: float = 0.005) -> np.ndarray | None:
+    """One node of a chained IK: tool at ``X_WG``, torso fixed, base free inside ``[base_lo, base_hi]`` (the
+    base-speed box around the previous node's base), pulled toward ``base_ref`` (weight 1 per m^2, 0.3 per
+    rad^2) and the arm toward the seed (0.1 per rad^2); joint limits and a ``min_distance`` clearance to
+    everything but the carried object. The answer is verified like ``Kinematics.track`` verifies a node
+    (pose within 1 mm / 1 deg, joint limits, collision query with the carried object placed); ``None`` if not.
+    """
+    w = world
+    plant = w.plant
+    off = w._robot_offset
+    n = len(q_seed)
+    q_full = plant.GetPositions(w.plant_context).copy()
+    q_full[off:off + n] = q_seed
+    q_full[off + w.torso_index] = torso
+    if carried is not None:  # its pose follows the (known) tool pose
+        plant.SetPositions(w.plant_context, q_full)
+        w.set_object_pose(carried.name, X_WG @ carried.X_GO)
+        q_full = plant.GetPositions(w.plant_context).copy()
+    plant.SetPositions(w.plant_context, q_full)
+    ik = InverseKinematics(plant, w.plant_context, with_joint_limits=True)
+    qv = ik.q()
+    prog = ik.get_mutable_prog()
+    bx = off + w.base_indices
+    free = np.zeros(plant.num_positions(), bool)
+    free[kin._arm_full_q] = True
+    free[bx] = True
+    fixed = np.flatnonzero(~free)
+    prog.AddBoundingBoxConstraint(q_full[fixed], q_full[fixed], qv[fixed])
+    prog.AddBoundingBoxConstraint(base_lo, base_hi, qv[bx])
+    q_full[bx] = np.clip(q_full[bx], base_lo, base_hi)
+    ik.AddPositionConstraint(kin.tool, np.zeros(3), plant.world_frame(),
+                             X_WG.translation() - 2e-4, X_WG.translation() + 2e-4)
+    ik.AddOrientationConstraint(kin.tool, RigidTransform().rotation(), plant.world_frame(), X_WG.rotation(),
+                                np.deg2rad(0.2))
+    arm = kin._arm_full_q
+    prog.AddQuadraticErrorCost(0.1 * np.eye(len(arm)), q_full[arm], qv[arm])
+    prog.AddQuadraticErrorCost(np.diag([1.0, 1.0, 0.3]), base_ref, qv[bx])
+    manager = w.scene_graph.collision_filter_manager(w.sg_context)
+    decl = CollisionFilterDeclaration().ExcludeWithin(kin._non_robot_geoms)
+    if carried is not None:
+        decl.ExcludeBetween(GeometrySet(w._geoms_of_object[carried.name]), GeometrySet(w._robot_geoms))
+    handle = manager.ApplyTransient(decl)
+    try:
+        ik.AddMinimumDistanceLowerBoundConstraint(min_distance, influence_distance_offset=0.03)
+        options = SolverOptions()
+        options.SetOption(SnoptSolver().id(), "Major iterations limit", 150)
+        result = kin._snopt.Solve(prog, q_full, options)
+    finally:
+        w.scene_graph.collision_filter_manager(w.sg_context).RemoveDeclaration(handle)
+    q = result.GetSolution(qv)[off:off + n]
+    dp, da = kin.pose_error(q, X_WG)
+    if dp > 1e-3 or da > np.deg2rad(1.0) or not kin.in_limits(q) or kin.collision_reason(q, carried):
+        return None
+    return q
+
+
+def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
+            phases: Mapping[str, PhaseTrajectory], reports: Sequence[NodeReport], qs: Mapping[str, np.ndarray],
+            X_OG: np.ndarray, sol: _Solution, tight: _Tightening, cfg: AdaptationConfig) -> set[int]:
+    """Chained IK through every run of failing nodes: find base poses at which the robot model reaches them.
+
+    Per phase and run of consecutive failing nodes: from the feasible node before the run (or, for a run at
+    the phase start, backward from the one after it) each node of the run is solved by ``_ik_step`` seeded
+    with the previous node's joints, its base confined to what the base speed limits allow from the previous
+    base (``repair_speed_share`` of ``v_base`` / ``yaw_rate``) and pulled toward the program's base for it. A
+    phase without any feasible node is anchored first: ``Kinematics.solve`` with the base free from eight
+    bases around the gripper (0.7 m off, facing it), the heading closest to the program's base first (up to
+    ``repair_fallbacks`` such searches per round). The chain stops at the first node it cannot solve. Every
+    solved node gets ``base_ik`` (held by ``w_ik_base`` / ``w_ik_yaw``), ``grip_ik`` (``w_ik_gripper``) and a
+    hint for the next check. Returns the repaired global node indices.
+    """
+    saved_state = world.current_state()
+    saved_q = world.robot_positions()
+    carried = Carried(action.object, to_rigid_transform(invert(X_OG)))
+    torso = float(sol.torso)
+    fallbacks = cfg.repair_fallbacks
+    done: set[int] = set()
+    share = cfg.repair_speed_share
+    try:
+        for name in PHASES:
+            sl = nodes.phase_slices[name]
+            ok = np.array([r.feasible for r in reports if r.phase == name])
+            if ok.all():
+                continue
+            _set_phase_scene(world, action, name)
+            held = carried if name == "manipulate" else None
+            q_ph = np.array(qs[name], float)
+            traj = phases[name]
+            t = nodes.times[sl]
+            bad = np.flatnonzero(~ok)
+            runs = np.split(bad, np.flatnonzero(np.diff(bad) > 1) + 1)
+            for run in runs:
+                a, b = int(run[0]), int(run[-1])
+                if a > 0:
+                    order, prev = list(range(a, b + 1)), a - 1
+                elif b < len(ok) - 1:
+                    order, prev = list(range(b, a - 1, -1)), b + 1
+                else:  # nothing feasible in the phase: anchor its first node by a multi-seed search
+                    if fallbacks <= 0:
+                        continue
+                    fallbacks -= 1
+                    X = to_rigid_transform(traj.gripper[a])
+                    p, yaw_now = traj.gripper[a][:3, 3], float(sol.B[sl.start + a, 2])
+                    res = None
+                    for dyaw in np.deg2rad([0, 45, -45, 90, -90, 135, -135, 180]):
+                        s0 = q_ph[a].copy()
+                        yaw = yaw_now + dyaw
+                        s0[world.base_indices] = [p[0] - 0.7 * np.cos(yaw), p[1] - 0.7 * np.sin(yaw), yaw]
+                        res = kin.solve(X, base=None, torso=torso, q_seed=s0, carried=held, restarts=0)
+                        if res.success:
+                            break
+                    if res is None or not res.success:
+                        continue
+                    q_ph[a] = res.q
+                    _store_repair(tight, world, sl.start + a, name, a, res.q, traj, sol, done)
+                    order, prev = list(range(a + 1, b + 1)), a
+                for k in order:
+                    dt = abs(float(t[k] - t[prev]))
+                    h = share * cfg.v_base * dt * np.cos(np.pi / 8) / np.sqrt(2.0)
+                    b_prev = q_ph[prev][world.base_indices]
+                    half = np.array([h, h, share * cfg.yaw_rate * dt])
+                    g = sl.start + k
+                    ref = np.array(sol.B[g], float)
+                    ref[2] = b_prev[2] + wrap_angle(ref[2] - b_prev[2])
+                    X = to_rigid_transform(traj.gripper[k])
+                    q = _ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held)
+                    if q is None:  # boxed in: the base may jump (the program and the next round smooth it)
+                        res = kin.solve(X, base=None, torso=torso, q_seed=q_ph[prev], carried=held, restarts=0)
+                        if not res.success:
+                            break
+                        q = res.q
+                    q_ph[k] = q
+                    _store_repair(tight, world, g, name, k, q, traj, sol, done)
+                    prev = k
+    finally:
+        world.set_state(saved_state)
+        world.set_robot_positions(saved_q)
+    if done and tight.torso_fixed is None:
+        tight.torso_fixed = torso
+    return done
+
+
+def _store_repair(tight: _Tightening, world, g: int, name: str, k: int, q: np.ndarray,
+                  traj: PhaseTrajectory, sol: _Solution, done: set[int]) -> None:
+    b = np.array(q[world.base_indices], float)
+    b[2] = sol.B[g, 2] + wrap_angle(b[2] - sol.B[g, 2])
+    tight.base_ik[g] = b
+    tight.grip_ik[g] = traj.gripper[k][:3, 3]
+    tight.q_hint[(name, int(k))] = np.array(q, float).copy()
+    done.add(g)
 
 
 def ready_tool_in_base(world, torso: float) -> np.ndarray:
@@ -954,18 +1197,26 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
                 tg = _targets(nodes, X_OG, cfg, tight, ready_B, footprints)
                 sol = solve_program(nodes, tg, cfg, initial=sol)
             phases = _phase_trajectories(nodes, tg, sol)
+            qs: dict[str, np.ndarray] = {}
             if cfg.check_nodes:
-                reports = check_nodes(world, kin, action, phases, X_OG, sol.torso)
+                reports, qs = _check(world, kin, action, phases, X_OG, sol.torso, tight.q_hint)
             else:
                 reports = [NodeReport(n, j, float(t), sol.success) for n, p in phases.items()
                            for j, t in enumerate(p.times)]
             share = float(np.mean([r.feasible for r in reports]))
             attempt = _Attempt(X_OG, d, phases, reports, share, sol.torso, rnd)
+            _log.debug("grasp %s round %d: share %.3f (program %s, %.2f s, %.1f s so far)",
+                       np.round(X_OG[:3, 3], 3), rnd, share, "ok" if sol.success else "not converged", sol.time,
+                       time.perf_counter() - t_start)
             if best is None or share > best.share + 1e-9:
                 best = attempt
-            if share >= 1.0:
+            if share >= 1.0 or rnd == cfg.rounds:
                 break
-            _tighten(tight, nodes, reports, sol, cfg)
+            repaired: set[int] = set()
+            if cfg.repair and cfg.check_nodes:
+                repaired = _repair(world, kin, action, nodes, phases, reports, qs, X_OG, sol, tight, cfg)
+                _log.debug("  repaired %d of %d failing nodes", len(repaired), sum(not r.feasible for r in reports))
+            _tighten(tight, nodes, reports, sol, cfg, repaired)
         if best is not None and best.share >= 1.0:
             break
     assert best is not None

@@ -46,7 +46,7 @@ until the pose has converged.  Generation is deterministic.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -55,6 +55,7 @@ from scipy.special import logsumexp
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
+from tai_drake.learning.articulation import Articulation
 from tai_drake.learning.trajectory import PHASES, Phase, PhaseTrajectory
 from tai_drake.poses import invert, mean_pose, wrap_angle
 
@@ -795,10 +796,12 @@ def estimate_grasp(reaches: Sequence[PhaseTrajectory], object_starts: np.ndarray
 
 @dataclass
 class ActionMotionModel:
-    """The three phase models of one action and the robot grasp ``X_OG`` (tool frame in the object frame)."""
+    """The three phase models of one action, the robot grasp ``X_OG`` (tool frame in the object frame) and,
+    for a door, the axis the demonstrations turned it about (``articulation``, learned, else None)."""
 
     phases: dict[str, PhaseMotionModel] = field(default_factory=lambda: {p: PhaseMotionModel() for p in PHASES})
     grasp_: np.ndarray = field(default_factory=lambda: np.eye(4))
+    articulation: Articulation | None = None
 
     def fit(
         self,
@@ -808,6 +811,7 @@ class ActionMotionModel:
         grasp: np.ndarray,
         *,
         rng: np.random.Generator,
+        articulation: Articulation | None = None,
     ) -> ActionMotionModel:
         """``demonstrations[i][phase]`` adapted trajectories; ``object_starts/goals`` (D, 4, 4) world poses."""
         O_s, O_g = np.asarray(object_starts, float), np.asarray(object_goals, float)
@@ -815,7 +819,14 @@ class ActionMotionModel:
             frames = np.stack([phase_frames(p, s, g) for s, g in zip(O_s, O_g, strict=True)])
             self.phases[p].fit([d[p] for d in demonstrations], frames, rng=rng)
         self.grasp_ = np.asarray(grasp, float).copy()
+        self.articulation = articulation
         return self
+
+    def on_arc(self, object_start: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
+        """An articulated object's pose moved onto its learned arc (unchanged for a free object)."""
+        if self.articulation is None:
+            return np.asarray(object_pose, float)
+        return self.articulation.project(object_start, object_pose)
 
     def carried_object(self, manipulate: PhaseTrajectory) -> np.ndarray:
         """``(F, 4, 4)`` object poses while grasped: ``X_WO = X_WG X_OG^-1``."""
@@ -833,8 +844,10 @@ class ActionMotionModel:
     ) -> dict[str, PhaseTrajectory]:
         """Reach to ``object_start @ grasp``, carry to ``object_goal @ grasp``, release; each phase starts where
         the previous one ended.  Every phase's clock starts at 0. ``orientations``: per phase, see
-        ``PhaseMotionModel.generate`` (default: all learned)."""
-        O_s, O_g = np.asarray(object_start, float), np.asarray(object_goal, float)
+        ``PhaseMotionModel.generate`` (default: all learned). An articulated object's goal and carried path are
+        kept on its learned arc."""
+        O_s = np.asarray(object_start, float)
+        O_g = self.on_arc(O_s, object_goal)
         targets = {Phase.REACH.value: O_s @ self.grasp_, Phase.MANIPULATE.value: O_g @ self.grasp_,
                    Phase.RELEASE.value: None}
         g, b = np.asarray(start_gripper, float), np.asarray(start_base, float)
@@ -842,14 +855,18 @@ class ActionMotionModel:
         for p in PHASES:
             traj = self.phases[p].generate(g, b, phase_frames(p, O_s, O_g), targets[p], dt=dt,
                                            orientation=(orientations or {}).get(p, "learned"))
+            if p == Phase.MANIPULATE.value and self.articulation is not None:
+                carried = self.articulation.project_path(O_s, traj.gripper @ invert(self.grasp_))
+                traj = replace(traj, gripper=carried @ self.grasp_)
             out[p] = traj
             g, b = traj.gripper[-1], traj.base[-1]
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        return {"grasp": self.grasp_.tolist(), "phases": {p: m.to_dict() for p, m in self.phases.items()}}
+        return {"grasp": self.grasp_.tolist(), "phases": {p: m.to_dict() for p, m in self.phases.items()},
+                "articulation": None if self.articulation is None else self.articulation.to_dict()}
 
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> ActionMotionModel:
         return ActionMotionModel({p: PhaseMotionModel.from_dict(m) for p, m in d["phases"].items()},
-                                 np.asarray(d["grasp"], float))
+                                 np.asarray(d["grasp"], float), Articulation.from_dict(d.get("articulation")))

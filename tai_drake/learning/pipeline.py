@@ -21,6 +21,7 @@ import numpy as np
 from tai_drake.demos.format import DemonstrationError, load_demonstration
 from tai_drake.demos.segmentation import segment_demonstration
 from tai_drake.learning.adaptation import adapt_action
+from tai_drake.learning.articulation import Articulation
 from tai_drake.learning.grasps import grasp_candidates
 from tai_drake.learning.learned import ActionSkill, LearnedTask, base_in_object
 from tai_drake.learning.motion import ActionMotionModel
@@ -35,10 +36,19 @@ Progress = Callable[[str], None]
 
 def _learning_modules():
     from tai_drake.demos import segmentation
-    from tai_drake.learning import adaptation, grasps, intention, motion, task_model, templates, trajectory
+    from tai_drake.learning import (
+        adaptation,
+        articulation,
+        grasps,
+        intention,
+        motion,
+        task_model,
+        templates,
+        trajectory,
+    )
     from tai_drake.world import kinematics, planning_world, pr2
 
-    return (segmentation, adaptation, grasps, intention, motion, task_model, templates, trajectory,
+    return (segmentation, adaptation, articulation, grasps, intention, motion, task_model, templates, trajectory,
             kinematics, planning_world, pr2)
 
 
@@ -122,7 +132,11 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
                 progress(f"adapted {obj}: {res.feasible_share:.0%} of nodes feasible ({res.solve_time:.1f} s)")
         starts = np.stack([a.state_before.pose(obj).GetAsMatrix4() for a in demos])
         goals = np.stack([a.state_after.pose(obj).GetAsMatrix4() for a in demos])
-        motion = ActionMotionModel().fit([r.phases for r in adapted], starts, goals, adapted[0].X_OG, rng=rng)
+        articulated = Articulation.fit([a.phases["manipulate"].object for a in demos])
+        if progress and articulated is not None:
+            progress(f"{obj} turns about a learned axis (fixed-point residual {1e3 * articulated.residual:.1f} mm)")
+        motion = ActionMotionModel().fit([r.phases for r in adapted], starts, goals, adapted[0].X_OG, rng=rng,
+                                         articulation=articulated)
         approach = np.mean([base_in_object(r.phases["reach"].base[0], s) for r, s in zip(adapted, starts,
                                                                                            strict=True)], axis=0)
         share = float(np.mean([r.feasible_share for r in adapted]))

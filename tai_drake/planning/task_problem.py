@@ -20,8 +20,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
+from scipy.spatial.transform import Rotation, Slerp
 
-from tai_drake.learning.learned import LearnedTask, base_in_world
+from tai_drake.learning.learned import LearnedTask
+from tai_drake.learning.motion import phase_frames
 from tai_drake.learning.templates import NOOP
 from tai_drake.planning.base_motion import plan_base_path
 from tai_drake.planning.motion_plan import RobotContext, StepMotion
@@ -30,7 +32,7 @@ from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepReali
 from tai_drake.poses import invert, to_rigid_transform, wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world import pr2
-from tai_drake.world.kinematics import Carried, Kinematics
+from tai_drake.world.kinematics import Carried, Kinematics, TrackResult
 from tai_drake.world.planning_world import PlanningWorld
 
 
@@ -55,6 +57,11 @@ class ProblemConfig:
     free_position_tol: float = 0.02
     approach_distance: float = 0.08  # m: the last part of a reach comes straight in along the tool's x axis
     free_angle_tol: float = float(np.deg2rad(6.0))
+    withdraw_distances: tuple[float, ...] = (0.15, 0.25)  # m the hand backs out with the object first
+    withdraw_rise: float = 0.012  # m lifted off the support before sliding out
+    pre_grasp_backoffs: tuple[float, ...] = (0.3, 0.15, 0.5, 0.0)  # m behind the grasp base the drive ends
+    settle_range: float = 0.08  # m: a sampled goal is settled onto a support within this height of it
+    speed_fraction: float = 0.5  # waypoints are timed so no joint exceeds this share of its URDF speed limit
 
 
 @dataclass
@@ -91,6 +98,9 @@ class DrakeTaskProblem:
         off = world._robot_offset
         self._q_tucked = q_tucked[off:off + len(self.q_start)].copy()
         self._q_tucked[world.torso_index] = self.q_start[world.torso_index]
+        self._v_max = self.config.speed_fraction * _position_speed_limits(world)
+        # the torso stays where it starts (the PR2's lifts at 1.3 cm/s): placing checks hold it there
+        self._torso = float(self.q_start[world.torso_index])
 
     # ----------------------------------------------------------------------------- description
 
@@ -126,27 +136,27 @@ class DrakeTaskProblem:
         goals = self.learned.task.sample_goals(state, action, template, self.config.goal_samples, rng=rng)
         out = []
         for g in goals:
-            X = self.settle(state, action, g.pose, self_template=(template == action))
+            X = self.settle(state, action, g.pose)
             out.append(GoalOption(state.with_object(action, X), g.probability, X))
         return out
 
-    def settle(self, state: State, action: str, X_goal: RigidTransform, *, self_template: bool) -> RigidTransform:
+    def settle(self, state: State, action: str, X_goal: RigidTransform) -> RigidTransform:
         """Put a sampled goal where a robot would actually leave the object.
 
         Goal samples carry kernel noise in every dimension, also in those the demonstrations never varied:
-        an upright object stays upright (roll and pitch of the sample dropped), an object moved relative to
-        itself keeps its height (a door turns, it does not rise), and an object put down rests on what is
-        under it (its height settled by bisection over collision queries, within +-3 cm).
+        a door stays on the arc it was demonstrated to turn on (its learned articulation), an upright object
+        stays upright (roll and pitch of the sample dropped), and an object put down rests on what is under
+        it (its height settled by bisection over collision queries, within ``settle_range``).
         """
         X_now = state.pose(action)
+        skill = self.learned.skills.get(action)
+        if skill is not None and skill.motion.articulation is not None:  # a door turns on its learned axis
+            return to_rigid_transform(skill.motion.on_arc(X_now.GetAsMatrix4(), X_goal.GetAsMatrix4()))
         R_now = X_now.rotation().matrix()
         p = X_goal.translation().copy()
         R = X_goal.rotation().matrix()
         if R_now[2, 2] > np.cos(np.deg2rad(5.0)):  # upright now: keep it upright, keep the heading
             R = RotationMatrix.MakeZRotation(float(np.arctan2(R[1, 0], R[0, 0]))).matrix()
-        if self_template:
-            p[2] = X_now.translation()[2]
-            return RigidTransform(RotationMatrix(R), p)
         return self._rest_on_support(state, action, RigidTransform(RotationMatrix(R), p))
 
     def _rest_on_support(self, state: State, action: str, X: RigidTransform) -> RigidTransform:
@@ -159,12 +169,12 @@ class DrakeTaskProblem:
             w.set_object_pose(action, RigidTransform(X.rotation(), X.translation() + [0, 0, dz]))
             return bool(w.object_contacts([action], tolerance=tol))
 
-        lo, hi = -0.03, 0.03
+        lo, hi = -self.config.settle_range, self.config.settle_range
         if penetrates(hi):
             return X  # blocked even when raised: leave it, check_goal will reject it
         if not penetrates(lo):
             return X  # nothing under it within reach of the settle: leave it, check_goal decides
-        for _ in range(12):  # 60 mm / 2^12 ~ 0.015 mm
+        for _ in range(14):  # 160 mm / 2^14 ~ 0.01 mm
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if penetrates(mid) else (lo, mid)
         return RigidTransform(X.rotation(), X.translation() + [0, 0, hi + 1e-4])
@@ -220,7 +230,7 @@ class DrakeTaskProblem:
                     return False, f"grasp base not drivable ({path.reason})"
         w.set_state(child, robot_base=False)
         res = self.kin.reachable(self.grasp_pose(action, child), carried=Carried(action, X_GO),
-                                 rng=np.random.default_rng(0))
+                                 rng=np.random.default_rng(0), torso=self._torso)
         if not res.success:
             return False, f"place unreachable ({res.reason})"
         return True, ""
@@ -250,10 +260,11 @@ class DrakeTaskProblem:
             reasons.append(f"{strategy}: {reason}")
         return False, "; ".join(reasons), None
 
-    def _stand_base(self, state: State, X_WG: RigidTransform, carried: Carried | None = None) -> BasePose | None:
+    def _stand_base(self, state: State, X_WG: RigidTransform, carried: Carried | None = None, *,
+                    hold_torso: bool = False) -> BasePose | None:
         self.world.set_state(state, robot_base=False)
         res = self.kin.reachable(X_WG, carried=carried, rng=np.random.default_rng(0),
-                                 back_offs=(0.0, 0.1, 0.2))
+                                 back_offs=(0.0, 0.1, 0.2), torso=self._torso if hold_torso else None)
         return res.base(self.world) if res.success else None
 
     def _shared_stand(self, before: State, after: State, G_grasp: np.ndarray, G_place: np.ndarray,
@@ -294,6 +305,8 @@ class DrakeTaskProblem:
             start = len(path)
             t = times[-1] if times else 0.0
             for qi, dti in zip(qs, dts, strict=True):
+                if path:  # slow down where a waypoint asks more than the joints' speed limits allow
+                    dti = max(dti, float(np.max(np.abs(qi - path[-1]) / self._v_max)))
                 t += dti
                 times.append(t)
                 path.append(qi)
@@ -306,22 +319,24 @@ class DrakeTaskProblem:
         q_ready = q.copy()
         q_ready[w.arm_indices[self.side]] = w.q_nominal[w.arm_indices[self.side]]
         if np.max(np.abs(q_ready - q)) > 1e-3:
-            s = np.linspace(0, 1, cfg.retract_steps + 1)[1:]
-            qs = q[None] + s[:, None] * (q_ready - q)[None]
-            for qi in qs:
-                reason = kin.collision_reason(qi)
-                if reason:
-                    return False, f"retract: {reason}", None
+            qs, reason = self._retract(q, q_ready)
+            if reason:
+                return False, f"retract: {reason}", None
             append("retract", qs, np.full(len(qs), 0.15))
+            q_ready = qs[-1].copy()
         # 2. drive to where the skill starts (learned), or to a base from which IK reaches the grasp (stand)
         stand = None
         if strategy == "stand":
             stand = self._shared_stand(before, after, O_start @ X_OG, O_goal @ X_OG, q, torso)
             if stand is None:
                 return False, "no stand pose reaches the grasp", None
-            approach = stand.as_array()
+            target = stand
         else:
-            approach = base_in_world(skill.approach_base, O_start)
+            target = self._learned_grasp_base(skill, O_start, O_goal, q_ready)
+        pre = self._pre_pose(before, target, q_ready)
+        if pre is None:
+            return False, "drive: no collision-free base before the grasp", None
+        approach = pre.as_array()
         start_base = BasePose.from_array(q_ready[w.base_indices])
         goal_base = BasePose.from_array(approach)
         if (np.hypot(approach[0] - start_base.x, approach[1] - start_base.y) > 0.02
@@ -352,7 +367,9 @@ class DrakeTaskProblem:
             traj = phases[name]
             X = [to_rigid_transform(T) for T in traj.gripper[1:]]
             here = BasePose.from_array(q_here[w.base_indices])
-            if stand is not None and (name == "reach" or stand_place is not None):
+            if stand is not None and name == "reach":  # in from the pre-grasp base while the arm reaches
+                bases = _ease_bases(BasePose.from_array(q_here[w.base_indices]), stand, len(X))
+            elif stand is not None and stand_place is not None:
                 bases = [stand] * len(X)
             else:  # the learned base motion, re-anchored to where the base actually is
                 bases = _reanchored_bases(traj.base, here)
@@ -363,14 +380,27 @@ class DrakeTaskProblem:
             elif name == "manipulate":
                 # deviate as necessary: carry higher if the object scrapes by; stand still if the learned
                 # base motion takes the gripper out of reach
-                for base_plan in (bases, [here] * len(X)):
-                    for lift in cfg.carry_lifts:
+                articulated = skill.motion.articulation is not None
+                for base_plan in (bases, "follow", [here] * len(X)):
+                    if isinstance(base_plan, str):
+                        base_plan = self._porter_bases(X, here, after, O_goal @ X_OG, obj)
+                        if base_plan is None:
+                            continue
+                    for lift in (0.0,) if articulated else cfg.carry_lifts:  # a door cannot be lifted
                         X_lift = X if lift == 0.0 else _lifted(X, lift)
-                        res = self._track_carry(X_lift, base_plan, torso, q_here, carried)
+                        res = self._track_carry(X_lift, base_plan, torso, q_here, carried, exact=articulated)
                         if res.all_feasible:
                             break
                     if res.all_feasible:
                         break
+                if not res.all_feasible and not articulated:
+                    out = self._withdraw_then_carry(skill, O_start, O_goal, traj.gripper[0], q_here, torso, carried,
+                                                    after)
+                    if out is None:
+                        out = self._withdraw_drive_place(skill, O_start, O_goal, traj.gripper[0], q_here, torso,
+                                                         carried, before, after)
+                    if out is not None:
+                        X, res = out
             else:
                 w.set_state(after, robot_base=False)
                 res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
@@ -394,6 +424,168 @@ class DrakeTaskProblem:
         motion = StepMotion(obj, self.side, np.asarray(times), qarr, t_grasp, t_release, X_GO, segments,
                             grip, qarr[:, w.base_indices], {})
         return True, "", motion
+
+    def _withdraw_then_carry(self, skill, O_start, O_goal, G_grasp, q0, torso, carried: Carried, after: State):
+        """Slide the object out the way the hand came in, then carry it as learned from there.
+
+        A box taken from a shelf must leave along the shelf before it may turn toward its goal; the learned
+        carry bends toward the goal from the start (the goal frame pulls) and a cabinet with 5 cm of
+        headroom leaves no room to lift over its edge. The hand first rises ``withdraw_rise`` and backs out
+        along its approach axis, base still; then the manipulation model is regenerated with the object's
+        start frame where the withdrawal left it.
+        Returns (waypoints, tracking result) of the first variant that is feasible, else None.
+        """
+        w, cfg = self.world, self.config
+        X0 = to_rigid_transform(G_grasp)
+        here = BasePose.from_array(q0[w.base_indices])
+        for back in cfg.withdraw_distances:
+            W = _withdraw(X0, back, cfg.withdraw_rise)
+            first = self._track_relaxed(W, [here] * len(W), torso, q0, carried, {})
+            if not first.all_feasible:
+                continue
+            q_mid = first.q[-1].copy()
+            O_out = W[-1].GetAsMatrix4() @ invert(skill.grasp)  # the carry starts over from out here
+            rest = skill.motion.phases["manipulate"].generate(
+                W[-1].GetAsMatrix4(), q_mid[w.base_indices], phase_frames("manipulate", O_out, O_goal),
+                O_goal @ skill.grasp, dt=cfg.dt)
+            X_rest = [to_rigid_transform(T) for T in rest.gripper[1:]]
+            porter = self._porter_bases(X_rest, here, after, O_goal @ skill.grasp, carried.name)
+            for bases in (_reanchored_bases(rest.base, here), porter, [here] * len(X_rest)):
+                if bases is None:
+                    continue
+                second = self._track_carry(X_rest, bases, torso, q_mid, carried)
+                if second.all_feasible:
+                    return W + X_rest, TrackResult(np.vstack([first.q, second.q]),
+                                                   np.concatenate([first.feasible, second.feasible]),
+                                                   first.reasons + second.reasons)
+        return None
+
+    def _withdraw_drive_place(self, skill, O_start, O_goal, G_grasp, q0, torso, carried: Carried,
+                              before: State, after: State):
+        """Withdraw the object, drive with it held (2-D A* with the object in the collision model) to a
+        base behind one from which IK reaches the place, and set it down from there (an arc over what is
+        in between, the base easing in): a carry too long or too cluttered for the learned base motion
+        becomes transport plus a short placing motion. The goal itself is still the learned one."""
+        w, cfg = self.world, self.config
+        X0 = to_rigid_transform(G_grasp)
+        here = BasePose.from_array(q0[w.base_indices])
+        X_place = O_goal @ skill.grasp
+        place = self._stand_base(after, to_rigid_transform(X_place), carried, hold_torso=True)
+        if place is None:
+            return None
+        for back in cfg.withdraw_distances:
+            W = _withdraw(X0, back, cfg.withdraw_rise)
+            w.set_state(before, robot_base=False)
+            first = self._track_relaxed(W, [here] * len(W), torso, q0, carried, {})
+            if not first.all_feasible:
+                continue
+            q_mid = first.q[-1].copy()
+            c, s_ = np.cos(place.yaw), np.sin(place.yaw)
+            for pre_back in cfg.pre_grasp_backoffs:
+                pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
+                bp = plan_base_path(w, before, here, pre, q_mid, carried=carried)
+                if not bp.feasible:
+                    continue
+                drive = np.array([w.robot_q(b, torso, template=q_mid) for b in bp.sample(cfg.drive_dt)[1:]])
+                q_pre = drive[-1] if len(drive) else q_mid
+                G_pre = w.tool_pose(self.side, q_pre)
+                X_rest = _placing_path(G_pre, to_rigid_transform(X_place), cfg.dt)
+                w.set_state(after, robot_base=False)
+                second = self._track_carry(X_rest, _ease_bases(pre, place, len(X_rest)), torso, q_pre, carried)
+                if not second.all_feasible:
+                    continue
+                n_drive = len(drive)
+                return W + [G_pre] * n_drive + X_rest, TrackResult(
+                    np.vstack([first.q] + ([drive] if n_drive else []) + [second.q]),
+                    np.concatenate([first.feasible, np.ones(n_drive, bool), second.feasible]),
+                    first.reasons + [""] * n_drive + second.reasons)
+        return None
+
+    def _porter_bases(self, X, here: BasePose, after: State, G_place: np.ndarray, obj: str
+                      ) -> list[BasePose] | None:
+        """Carry with the base walking along under the hand (``_following_bases``), easing over the last
+        half into a base from which IK reaches the place (None when there is none)."""
+        place = self._stand_base(after, to_rigid_transform(G_place), Carried(obj, RigidTransform(
+            invert(self.learned.skills[obj].grasp))), hold_torso=True)
+        if place is None:
+            return None
+        follow = _following_bases(X, here)
+        n = len(follow)
+        out = []
+        for i, b in enumerate(follow):
+            a = np.clip((i / max(1, n - 1) - 0.5) / 0.35, 0.0, 1.0)
+            a = a * a * (3.0 - 2.0 * a)
+            dyaw = wrap_angle(place.yaw - b.yaw)
+            out.append(BasePose(b.x + a * (place.x - b.x), b.y + a * (place.y - b.y), float(wrap_angle(b.yaw + a * dyaw))))
+        return out
+
+    def _learned_grasp_base(self, skill, O_start: np.ndarray, O_goal: np.ndarray, q: np.ndarray) -> BasePose:
+        """Where the learned reach brings the base, relative to the object (the reach ends at the grasp)."""
+        w = self.world
+        reach = skill.motion.phases["reach"].generate(
+            w.tool_pose(self.side, q).GetAsMatrix4(), q[w.base_indices], phase_frames("reach", O_start, O_goal),
+            O_start @ skill.grasp, dt=0.1, orientation="slerp")
+        return BasePose.from_array(reach.base[-1])
+
+    def _pre_pose(self, state: State, target: BasePose, q_ready: np.ndarray) -> BasePose | None:
+        """A base pose ``pre_grasp_backoffs`` behind ``target`` (along its heading) that is free with the arm
+        in its carry configuration: the drive ends there and the reach brings the base in. Driving right up
+        to the grasp base with the arm held out in front would push the hand into a cabinet or a table."""
+        w = self.world
+        w.set_state(state, robot_base=False)
+        c, s_ = np.cos(target.yaw), np.sin(target.yaw)
+        for back in self.config.pre_grasp_backoffs:
+            pre = BasePose(target.x - back * c, target.y - back * s_, target.yaw)
+            w.set_robot_positions(w.robot_q(pre, float(q_ready[w.torso_index]), template=q_ready))
+            if not w.robot_contacts():
+                return pre
+        return None
+
+    def _retract(self, q: np.ndarray, q_ready: np.ndarray) -> tuple[np.ndarray, str]:
+        """Joint-space path from ``q`` to the carry configuration, every configuration collision checked.
+
+        Straight in joint space when that is free; else first away from what the hand is next to (the door
+        it just let go of swings toward the robot): the gripper backs out along its approach axis, or the
+        base backs up, or both, and the arm folds from there. Returns the waypoints, or the first collision.
+        """
+        w, kin, cfg = self.world, self.kin, self.config
+
+        def interpolate(qa: np.ndarray, qb: np.ndarray, steps: int) -> tuple[np.ndarray, str]:
+            qs = qa[None] + np.linspace(0, 1, steps + 1)[1:, None] * (qb - qa)[None]
+            for qi in qs:
+                reason = kin.collision_reason(qi)
+                if reason:
+                    return qs, reason
+            return qs, ""
+
+        qs, first = interpolate(q, q_ready, cfg.retract_steps)
+        if not first:
+            return qs, ""
+        X0 = w.tool_pose(self.side, q)
+        here = BasePose.from_array(q[w.base_indices])
+        for back_hand, back_base in ((0.1, 0.0), (0.0, 0.25), (0.1, 0.25)):
+            path, qa = [], q.copy()
+            if back_hand > 0.0:
+                X = _retreat(X0, cfg.dt, back=back_hand, up=0.0, n=10)
+                res = kin.track(X, [here] * len(X), float(q[w.torso_index]), qa)
+                if not res.all_feasible:
+                    continue
+                path.append(res.q)
+                qa = res.q[-1].copy()
+            if back_base > 0.0:
+                qb = qa.copy()
+                qb[w.base_indices[:2]] -= back_base * np.array([np.cos(here.yaw), np.sin(here.yaw)])
+                seg, reason = interpolate(qa, qb, 5)
+                if reason:
+                    continue
+                path.append(seg)
+                qa = qb
+            target = q_ready.copy()
+            target[w.base_indices] = qa[w.base_indices]
+            seg, reason = interpolate(qa, target, cfg.retract_steps)
+            if not reason:
+                return np.vstack(path + [seg]), ""
+        return qs, first
 
     def _track_with_contact_window(self, X, bases, torso, q0, obj, *, at_end: bool):
         """Track, letting the gripper touch its own object near the grasp (reach end / release start).
@@ -442,9 +634,12 @@ class DrakeTaskProblem:
         first.reasons = first.reasons + second.reasons
         return first
 
-    def _track_carry(self, X, bases, torso, q0, carried: Carried):
-        """Carry loosely on the learned path in the middle, exactly over the last 20 % (the placing)."""
+    def _track_carry(self, X, bases, torso, q0, carried: Carried, *, exact: bool = False):
+        """Carry loosely on the learned path in the middle, exactly over the last 20 % (the placing); a door
+        (``exact``) is held on its arc all the way: off the arc the gripper would pull against the hinge."""
         n = len(X)
+        if exact:
+            return self._track_relaxed(X, bases, torso, q0, carried, {})
         split = int(round(0.8 * n))
         loose = {"position_tol": self.config.free_position_tol, "angle_tol": self.config.free_angle_tol}
         first = self._track_relaxed(X[:split], bases[:split], torso, q0, carried, loose)
@@ -518,6 +713,65 @@ def _retreat(X_grasp: RigidTransform, dt: float, back: float = 0.12, up: float =
     return [RigidTransform(X_grasp.rotation(), p0 - back * ai * x + [0.0, 0.0, up * bi]) for ai, bi in zip(a, b, strict=True)]
 
 
+def _placing_path(X_from: RigidTransform, X_to: RigidTransform, dt: float, speed: float = 0.1,
+                  arc: float = 0.08) -> list[RigidTransform]:
+    """From ``X_from`` to ``X_to`` at about ``speed`` m/s: smoothstep in position with an ``arc`` m rise in
+    the middle (over a table edge or a bowl rim), the orientation turned along the geodesic."""
+    p0, p1 = X_from.translation(), X_to.translation()
+    n = max(10, int(np.ceil(np.linalg.norm(p1 - p0) / (speed * dt))))
+    R = Rotation.from_matrix(np.stack([X_from.rotation().matrix(), X_to.rotation().matrix()]))
+    slerp = Slerp([0.0, 1.0], R)
+    s = np.linspace(0.0, 1.0, n + 1)[1:]
+    a = s * s * (3.0 - 2.0 * s)
+    rise = arc * np.sin(np.pi * np.clip(s / 0.8, 0.0, 1.0))  # down at the place for the last 20 %
+    Rs = slerp(a).as_matrix()
+    return [RigidTransform(RotationMatrix(Ri), (1 - ai) * p0 + ai * p1 + [0.0, 0.0, ri])
+            for Ri, ai, ri in zip(Rs, a, rise, strict=True)]
+
+
+def _withdraw(X_grasp: RigidTransform, back: float, rise: float, step: float = 0.005) -> list[RigidTransform]:
+    """Up by ``rise``, then straight back ``back`` along the tool's approach (x) axis, orientation held."""
+    p0 = X_grasp.translation()
+    x = X_grasp.rotation().matrix()[:, 0]
+    n_up = max(2, int(np.ceil(rise / 0.002)))
+    n_back = max(2, int(np.ceil(back / step)))
+    s_up = np.linspace(0.0, 1.0, n_up + 1)[1:]
+    s_back = np.linspace(0.0, 1.0, n_back + 1)[1:]
+    s_back = s_back * s_back * (3.0 - 2.0 * s_back)
+    up = [p0 + [0.0, 0.0, rise * a] for a in s_up]
+    out = [p0 + [0.0, 0.0, rise] - back * a * x for a in s_back]
+    return [RigidTransform(X_grasp.rotation(), p) for p in up + out]
+
+
+def _heading(X: RigidTransform) -> float:
+    """Heading of a tool pose in the floor plane: of its x (approach) axis, or of its y axis if x is vertical."""
+    R = X.rotation().matrix()
+    axis = R[:, 0] if np.hypot(R[0, 0], R[1, 0]) > 0.3 else R[:, 1]
+    return float(np.arctan2(axis[1], axis[0]))
+
+
+def _following_bases(X: list[RigidTransform], start: BasePose) -> list[BasePose]:
+    """Base poses that keep the base where it is relative to the hand (in the floor plane) along a path:
+    the arm stays folded as at the grasp and the base carries the object -- a porter's walk, for carries
+    longer than the learned base motion re-anchored to the robot's own start reaches."""
+    if not X:
+        return []
+    h0 = _heading(X[0])
+    p0 = X[0].translation()
+    c, s = np.cos(-h0), np.sin(-h0)
+    dx, dy = start.x - p0[0], start.y - p0[1]
+    off = np.array([c * dx - s * dy, s * dx + c * dy])  # base position in the hand's planar frame
+    dyaw = wrap_angle(start.yaw - h0)
+    out = []
+    for Xi in X:
+        h = _heading(Xi)
+        p = Xi.translation()
+        ch, sh = np.cos(h), np.sin(h)
+        out.append(BasePose(p[0] + ch * off[0] - sh * off[1], p[1] + sh * off[0] + ch * off[1],
+                            float(wrap_angle(h + dyaw))))
+    return out
+
+
 def _reanchored_bases(base: np.ndarray, start: BasePose) -> list[BasePose]:
     """A learned base path (x, y, yaw rows; first row its start) moved rigidly to begin at ``start``."""
     b0 = base[0]
@@ -561,3 +815,26 @@ def _straight_final_approach(X: list[RigidTransform], X_grasp: RigidTransform, b
         a = a * a * (3.0 - 2.0 * a)
         out.append(RigidTransform(R_g, pre.translation() + a * back * x))
     return out
+
+
+def _position_speed_limits(world: PlanningWorld) -> np.ndarray:
+    """URDF speed limit of every robot position (rad/s or m/s; the PR2's joints are all 1-DoF)."""
+    plant = world.plant
+    v_max = np.full(len(world.q_nominal), np.inf)
+    for j in plant.GetJointIndices(world.robot):
+        joint = plant.get_joint(j)
+        for k in range(joint.num_positions()):
+            limit = joint.velocity_upper_limits()[k] if joint.num_velocities() > k else np.inf
+            i = joint.position_start() + k - world._robot_offset
+            if 0 <= i < len(v_max) and np.isfinite(limit) and limit > 0:
+                v_max[i] = limit
+    return v_max
+
+
+def _ease_bases(start: BasePose, end: BasePose, n: int, share: float = 0.6) -> list[BasePose]:
+    """``n`` base poses from ``start`` to ``end`` (smoothstep over the first ``share``, then at ``end``)."""
+    s = np.clip(np.arange(1, n + 1) / max(1.0, share * n), 0.0, 1.0)
+    s = s * s * (3.0 - 2.0 * s)
+    dyaw = wrap_angle(end.yaw - start.yaw)
+    return [BasePose(start.x + si * (end.x - start.x), start.y + si * (end.y - start.y),
+                     float(wrap_angle(start.yaw + si * dyaw))) for si in s]

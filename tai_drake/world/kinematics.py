@@ -19,10 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import SnoptSolver, Solve, SolverOptions
+from scipy.spatial.transform import Rotation, Slerp
 
 from tai_drake.poses import planar, rotation_distance, wrap_angle, yaw_of
 from tai_drake.state import BasePose
@@ -75,6 +76,9 @@ class TrackResult:
 
 class Kinematics:
     """IK and tracking for one arm of the PR2 in a ``PlanningWorld`` (the other arm stays where it is)."""
+
+    max_joint_step = 0.25  # rad of arm joint between consecutive tracked waypoints before continuation
+    continuation_steps = 8  # Cartesian substeps of a continuation
 
     def __init__(self, world: PlanningWorld, side: str | None = None):
         self.world = world
@@ -285,11 +289,12 @@ class Kinematics:
     def reachable(self, X_WG: RigidTransform, *, carried: Carried | None = None,
                   rng: np.random.Generator | None = None, q_seed: np.ndarray | None = None,
                   yaw_offsets: Sequence[float] = (0.0, 0.5, -0.5),
-                  back_offs: Sequence[float] = (0.0, 0.2)) -> IkResult:
+                  back_offs: Sequence[float] = (0.0, 0.2), torso: float | None = None) -> IkResult:
         """Is there a collision-free base pose and arm configuration with the tool at ``X_WG``?
 
         Seeds: the base that puts the nominal tool pose on the target, turned by ``yaw_offsets`` and backed
         off along its heading by ``back_offs`` (a seed inside furniture rarely converges out of it).
+        ``torso``: hold the torso lift there (else it is free).
         """
         w = self.world
         last = IkResult(False, w.robot_positions(), "unreachable")
@@ -299,7 +304,7 @@ class Kinematics:
                 seed = (w.q_nominal if q_seed is None else q_seed).copy()
                 yaw = b.yaw + dyaw
                 seed[w.base_indices] = [b.x - back * np.cos(yaw), b.y - back * np.sin(yaw), yaw]
-                res = self.solve(X_WG, q_seed=seed, carried=carried, rng=rng, restarts=1)
+                res = self.solve(X_WG, q_seed=seed, carried=carried, rng=rng, restarts=1, torso=torso)
                 if res.success:
                     return res
                 last = res
@@ -321,7 +326,9 @@ class Kinematics:
         out = np.zeros((len(X_WG), len(q)))
         ok = np.zeros(len(X_WG), bool)
         reasons: list[str] = []
+        X_prev = self.world.tool_pose(self.side, q) if len(X_WG) else None
         for i, (X, b) in enumerate(zip(X_WG, bases, strict=True)):
+            q_prev = q.copy()
             q[w.base_indices] = b.as_array()
             q[w.torso_index] = torso
             q, converged = self._newton(q, X)
@@ -332,6 +339,9 @@ class Kinematics:
                 if res.success:
                     q = res.q
                     dp, da = res.position_error, res.angle_error
+            if np.max(np.abs(q[self._arm] - q_prev[self._arm])) > self.max_joint_step:
+                q, dp, da = self._continue(q_prev, X_prev, X, b, torso, q, dp, da)
+            X_prev = X
             reason = ""
             if dp > position_tol or da > angle_tol:
                 reason = f"unreachable ({dp * 1000:.0f} mm, {np.degrees(da):.0f} deg off)"
@@ -347,6 +357,29 @@ class Kinematics:
                 reasons.extend(["not reached"] * (len(X_WG) - i - 1))
                 break
         return TrackResult(out, ok, reasons)
+
+    def _continue(self, q_prev, X_prev, X, base, torso, q_jump, dp_jump, da_jump):
+        """A waypoint whose solution jumped (an IK branch switch, or the wrist passing its singularity):
+        walk to it from the previous configuration in small Cartesian steps instead, and keep the
+        continuous solution when it reaches the pose. A jump left in the path would be executed as a
+        fast joint-space swing that takes the gripper off its path (with a door in hand: against the hinge)."""
+        n = self.continuation_steps
+        q = q_prev.copy()
+        q[self.world.base_indices] = base.as_array()
+        q[self.world.torso_index] = torso
+        p0, p1 = X_prev.translation(), X.translation()
+        slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([X_prev.rotation().matrix(),
+                                                                 X.rotation().matrix()])))
+        for s in np.linspace(0.0, 1.0, n + 1)[1:]:
+            target = RigidTransform(RotationMatrix(slerp([s]).as_matrix()[0]), (1 - s) * p0 + s * p1)
+            q, _ = self._newton(q, target, iters=20)
+            self.world.counts.ik += 1
+        dp, da = self.pose_error(q, X)
+        if (dp <= max(dp_jump, 1e-3) + 1e-4 and da <= max(da_jump, np.deg2rad(0.5)) + 1e-4
+                and np.max(np.abs(q[self._arm] - q_prev[self._arm]))
+                < np.max(np.abs(q_jump[self._arm] - q_prev[self._arm]))):
+            return q, dp, da
+        return q_jump, dp_jump, da_jump
 
     def _newton(self, q: np.ndarray, X_WG: RigidTransform, iters: int = 12, damping: float = 1e-3
                 ) -> tuple[np.ndarray, bool]:
@@ -384,8 +417,6 @@ def _rotvec(R: np.ndarray) -> np.ndarray:
     axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     s = np.linalg.norm(axis)
     if s < 1e-9:  # angle ~ pi
-        from scipy.spatial.transform import Rotation
-
         return Rotation.from_matrix(R).as_rotvec()
     return axis / s * angle
 

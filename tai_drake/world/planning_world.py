@@ -71,6 +71,7 @@ class PlanningWorld:
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
         self.models: ScenarioModels = add_scenario_models(plant, scenario, hinged=False)
         plant.Finalize()
+        self.hinged = _filter_hinged_pairs(plant, scene_graph, scenario, self.models)
         self.plant: MultibodyPlant = plant
         self.scene_graph: SceneGraph = scene_graph
         self.diagram = builder.Build()
@@ -248,7 +249,10 @@ class PlanningWorld:
         return best
 
     def is_supported(self, name: str, *, gap: float = 0.015) -> bool:
-        """Rests on something: another body (not the robot) within ``gap`` at or below its centre."""
+        """Rests on something: another body (not the robot) within ``gap`` at or below its centre; a door
+        hangs on its hinge."""
+        if name in self.hinged:
+            return True
         self.counts.distance += 1
         z_centre = self._centre_height(name)
         mine = set(self._geoms_of_object[name])
@@ -306,3 +310,21 @@ class PlanningWorld:
         b = state.base
         lines.append(f"robot base at ({b.x:+.3f}, {b.y:+.3f}, yaw {np.degrees(b.yaw):+.1f} deg), torso {state.torso:.3f} m")
         return "\n".join(lines)
+
+
+def _filter_hinged_pairs(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario,
+                         models: ScenarioModels) -> frozenset[str]:
+    """Doors never collide with the furniture they hang on, as in the simulator, where Drake filters the
+    pair a joint connects (the hinge knuckle gives that clearance: a free slab turned about its edge would
+    sweep its inner corner ~1 cm through the carcass). The planner still learns nothing of the hinge."""
+    hinged = []
+    for o in scenario.objects:
+        if o.hinge is None or o.name not in models.object_bodies:
+            continue
+        parent = plant.GetModelInstanceByName(o.hinge.parent)
+        door = GeometrySet(plant.GetCollisionGeometriesForBody(models.object_bodies[o.name]))
+        carrier = GeometrySet([g for b in plant.GetBodyIndices(parent)
+                               for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))])
+        scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(door, carrier))
+        hinged.append(o.name)
+    return frozenset(hinged)

@@ -57,12 +57,14 @@ READY_ARM: dict[str, tuple[float, ...]] = {
     "r": tuple(float(v) for v in _READY_RIGHT),
     "l": tuple(float(v) for v in _READY_RIGHT * _MIRROR),
 }
-# The idle arm while the other one works: folded down beside its own shoulder (all its links stay on its
-# own side, |y| in [0.27, 0.36] m, x <= 0.36 m from the base centre), so the working arm's upper arm can sweep
-# across the front of the body without meeting the idle gripper, as it would with the classic tuck.
+# The idle arm while the other one works: hanging beside its own shoulder, turned out to the side with the
+# forearm folded up (links at x in [-0.11, 0.31] m from the base centre -- inside the base's front edge at
+# 0.334 m -- and |y| <= 0.49 m), so the base can drive right up to a table or cabinet without the idle arm
+# meeting it first, and the working arm's upper arm can sweep across the front of the body, which the
+# classic tuck (idle forearm across the front) would block.
 PARKED_ARM = {
-    "l": (0.8, 1.3, 0.8, -2.0, 0.0, -1.2, 0.0),
-    "r": (-0.8, 1.3, -0.8, -2.0, 0.0, -1.2, 0.0),
+    "l": (1.2, 1.35, 0.8, -2.25, 0.0, -1.0, 0.0),
+    "r": (-1.2, 1.35, -0.8, -2.25, 0.0, -1.0, 0.0),
 }
 
 NAMED_CONFIGURATIONS = ("zero", "tucked", "ready")
