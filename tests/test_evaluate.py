@@ -7,6 +7,7 @@ real files) around a stub trial function, so they finish in seconds; one slow te
 import json
 import math
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -37,7 +38,9 @@ RELS = ("inside(small_box, box)", "beside(lid, box)", "resting_on(lid, table)")
 
 
 def stub_trial(ctx, spec: TrialSpec, start):
-    """A deterministic stand-in for the search: the outcome follows from the start state and the seed."""
+    """A deterministic stand-in for the search: the outcome follows from the start state and the seed. It takes
+    a moment, as a trial does, so a second worker process gets trials before the first has drained the queue."""
+    time.sleep(0.05)
     if spec.index == 5:
         raise RuntimeError("stub failure in trial 5")
     u = np.random.default_rng(spec.planning_seed).random(4)

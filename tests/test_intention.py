@@ -90,7 +90,9 @@ def test_demo_finals_high_random_and_starts_low():
     s_start = model.score_many(starts)
     s_rand = model.score_many(randoms)
     best = max(s_final.max(), s_start.max(), s_rand.max())
-    assert np.all(s_final >= 0.9 * best)
+    # near the best of all: a demonstration's free objects (the cup) match only their own kernel, and free
+    # relations weigh about half a tight one, so the demonstrations' own scores spread by ~15 %
+    assert np.all(s_final >= 0.85 * best)
     assert s_start.max() < 0.2 * s_final.min()
     assert np.percentile(s_rand, 99) < 0.2 * s_final.min()
     assert np.all((s_rand >= 0) & (s_rand <= 1)) and np.all(s_final <= 1.0 + 1e-12)
@@ -110,8 +112,11 @@ def test_static_pairs_excluded_and_consistent_relation_weighs_more():
     assert set(model.excluded_) == {("table", "box"), ("box", "table")}
     assert ("small", "box") in model.relations_ and ("box", "table") not in model.relations_
     w = model.weights_
-    assert w[("small", "box")] > 10 * w[("cup", "box")]
-    assert w[("small", "box")] > 10 * w[("cup", "table")]
+    assert w[("small", "box")] > 1.5 * w[("cup", "box")]
+    assert w[("small", "box")] > 1.5 * w[("cup", "table")]
+    # no single relation dominates through the eps_H shift (entropies are in units of the tracking noise)
+    assert max(w.values()) < 5 * min(w.values())
+    assert all(model.entropies_[r] - model.bandwidth_rule.log_noise_volume() > 0 for r in w)
     assert w[("lid", "box")] > w[("cup", "box")]  # bimodal but tight beats free
     assert model.entropies_[("small", "box")] < model.entropies_[("lid", "box")] < model.entropies_[("cup", "box")]
     assert np.isclose(model.eta_ * sum(w.values()), 1.0)

@@ -25,7 +25,8 @@ def test_task1_complete_plan_satisfies_the_teachers_intention(scenarios, worlds,
     assert [s.action for s in plan.steps][:1] == ["lid"]  # the lid comes off before the small box goes in
     assert {s.action for s in plan.steps} == {"lid", "small_box"}
     assert all(out.success_relations.values()), out.success_relations
-    assert plan.psi_final > plan.psi_start + 0.3
+    # as good as the demonstrations themselves (their median Psi), not just above the completeness threshold
+    assert plan.psi_final > 0.8 * learned_models("task1_box_lid").task.reference_score() > plan.psi_start
     for step in plan.steps:  # every waypoint was tracked and checked on the robot model
         m = step.payload
         assert m is not None and len(m.q) > 10
@@ -33,10 +34,9 @@ def test_task1_complete_plan_satisfies_the_teachers_intention(scenarios, worlds,
 
 
 TASK2_OPEN = pytest.mark.xfail(
-    run=False, reason="open (issues 5/6): the door step is realised and executes in simulation, but with the "
-    "paper's entropy weights (eps_H shift) the cabinet-door relation gets weight 100 and cereal-bowl 1.2, so "
-    "placing the cereal raises Psi by ~0.01 < the action cost and the door alone already counts as complete; "
-    "see the closing note")
+    run=False, reason="open (issues 5/6): the cereal step is not yet realisable from the cabinet shelf onto the "
+    "table (the carried box scrapes the cabinet or the open door; withdraw-drive-place rarely finds a free "
+    "place base); the planner returns the partial plan 'open the cabinet'; see the closing note")
 
 
 @pytest.mark.slow
@@ -86,8 +86,6 @@ def test_task2_opens_the_cabinet_before_taking_the_cereal(scenarios, worlds, lea
     assert out.plan.complete
 
 
-@pytest.mark.slow
-@TASK2_OPEN
 def test_task2_with_ungraspable_cereal_is_the_partial_open_the_cabinet(scenarios, worlds, learned_models):
     out = _plan(scenarios, worlds, learned_models, "task2_cabinet_cereal",
                 problem_hook=lambda p: p.exclude_action("cereal"))

@@ -202,12 +202,13 @@ def two_targets_world(**kw) -> PointWorld:
     return PointWorld(**(base | kw))
 
 
-def run(world: PointWorld, seed: int = 0, iterations: int = 400, max_depth: int = 3):
+def run(world: PointWorld, seed: int = 0, iterations: int = 400, max_depth: int = 3, repeat_actions: bool = True):
+    """The exact-semantics tests let an object move twice in a row (brute force enumerates that too)."""
     return solve(
         world,
         iterations=iterations,
         rng=np.random.default_rng(seed),
-        config=SearchConfig(max_depth=max_depth),
+        config=SearchConfig(max_depth=max_depth, repeat_actions=repeat_actions),
     )
 
 
@@ -260,6 +261,19 @@ def test_prefers_the_shorter_plan_and_never_adds_useless_moves():
     assert detours, "the detour A(self) -> A(self) should have been generated"
     assert all(n.psi - 2 * COST < plan.objective for n in detours)
     assert brute_force(world, depth=3)[2] == (("A", "T1"),)
+
+
+def test_default_never_moves_the_same_object_twice_in_a_row():
+    """A second consecutive move of one object is dominated by moving it there directly (one action cost):
+    by default the search does not expand it, so no branch of the tree repeats an action."""
+    world = reach_world()
+    result = run(world, iterations=300, repeat_actions=False)
+    assert result.plan.actions == (("A", "T1"),)
+    for n in result.tree.nodes(NodeKind.ACTION):
+        acts = [m.action for m in result.tree.path(n) if m.kind == NodeKind.ACTION and m.action]
+        assert all(a != b for a, b in itertools.pairwise(acts)), acts
+    with_repeats = run(world, iterations=300, repeat_actions=True)
+    assert sum(with_repeats.stats.nodes_by_kind.values()) > sum(result.stats.nodes_by_kind.values())
 
 
 def test_start_already_optimal_gives_the_empty_complete_plan():
@@ -406,7 +420,7 @@ def test_temperature_schedule_goes_from_uniform_to_greedy():
 
 def test_incremental_use_and_stats():
     world = stack_world()
-    search = TreeSearch(world, rng=np.random.default_rng(0), config=SearchConfig(max_depth=3))
+    search = TreeSearch(world, rng=np.random.default_rng(0), config=SearchConfig(max_depth=3, repeat_actions=True))
     search.run(20)
     first = search.retrieve()
     search.run(300)
@@ -455,7 +469,8 @@ def test_exhausted_tree_matches_brute_force(offsets, blocked, seed):
         offsets=offsets,
         step_oracle=lambda s: "blocked" if (s.action, s.template) in blocked else None,
     )
-    res = solve(world, iterations=10_000, rng=np.random.default_rng(seed), config=SearchConfig(max_depth=2))
+    res = solve(world, iterations=10_000, rng=np.random.default_rng(seed),
+                config=SearchConfig(max_depth=2, repeat_actions=True))
     assert res.stats.stop_reason == "solved"
     obj, psi, _ = brute_force(world, depth=2)
     assert res.plan.objective == pytest.approx(obj, abs=1e-9)

@@ -9,11 +9,16 @@ at the end of the demonstrations::
 * The kernel is Gaussian in ``d^2 = |dp|^2 / s_t^2 + theta^2 / s_r^2`` (``dp`` the position difference in o_l's
   frame, ``theta`` the geodesic angle between the two relative rotations), scaled to 1 at zero distance, so
   ``p`` and hence Psi lie in [0, 1].
-* ``w = 1 / (eps_H + H)``, ``eps_H = 0.01 - min(0, H_min)``, ``eta = 1 / sum(w)`` exactly as the paper; ``H`` is the
-  Monte-Carlo entropy (nats, metres and radians) of the relation's KDE read as a normalised Gaussian mixture in
-  R^3 x (rotation tangent R^3). A consequence of the paper's ``eps_H = 0.01``: the minimum-entropy relation gets
-  weight 100 while one 1 nat less consistent gets ~1, so Psi is dominated by the most consistent relation(s)
-  (e.g. small box in box ~0.5-0.8 of the total). Entropy noise therefore matters; see :func:`mixture_entropy`.
+* ``w = 1 / (eps_H + H)``, ``eps_H = 0.01 - min(0, H_min)``, ``eta = 1 / sum(w)`` as the paper; ``H`` is the
+  Monte-Carlo entropy of the relation's KDE read as a normalised Gaussian mixture in R^3 x (rotation tangent R^3),
+  measured in units of the demonstrations' tracking noise (the bandwidth floors, 1.5 cm and 5 deg:
+  ``H = H_SI - log(s_t^3 s_r^3)``; ``entropies_`` keeps ``H_SI`` in nats of metres and radians). Differential
+  entropy depends on the units. In metres and radians our tight relations have H ~ -11 nats, and the
+  ``eps_H`` shift then gives the single most consistent relation weight 100 and one 0.8 nats less consistent
+  weight 1.2 (in Task 2, cabinet door|cabinet vs cereal|bowl: placing the cereal changed Psi by 0.01, less
+  than an action's cost). In noise units every entropy is positive (no relation can be observed tighter than
+  the noise), ``eps_H`` is the small safeguard the paper meant, and weights fall ~1/H: a tight relation weighs
+  2-3x a free one. Entropy noise: see :func:`mixture_entropy`.
 
 Pairs where neither object ever moved (furniture vs furniture) are excluded: their relation is identical in every
 demonstration *because nothing touched them*, so it would get the lowest entropy, the largest weight and a constant,
@@ -68,6 +73,11 @@ class BandwidthRule:
     min_rotation: float = float(np.deg2rad(5.0))
     max_translation: float = 0.10
     max_rotation: float = float(np.deg2rad(30.0))
+
+    def log_noise_volume(self) -> float:
+        """``log`` of the pose-noise cell ``s_t^3 s_r^3`` at the floors: subtracted from an entropy (nats in
+        metres and radians) it gives the entropy in units of the demonstrations' tracking noise."""
+        return float(3.0 * np.log(self.min_translation) + 3.0 * np.log(self.min_rotation))
 
     def __call__(self, T: np.ndarray) -> Bandwidth:
         """Bandwidth for a demonstrated set of relative poses ``(N, 4, 4)``; N = 1 gives the floors."""
@@ -267,7 +277,8 @@ class IntentionModel:
         demos = np.swapaxes(relative(T[:, l_idx], T[:, k_idx]), 0, 1)  # (R, N, 4, 4)
         bws = [self.bandwidth_rule(d) for d in demos]
         H = np.array([mixture_entropy(d, b, rng, self.n_entropy_samples) for d, b in zip(demos, bws, strict=True)])
-        self._set(names, relations, [p for p in pairs if p not in relations], demos, bws, H, entropy_weights(H))
+        H_noise = H - self.bandwidth_rule.log_noise_volume()
+        self._set(names, relations, [p for p in pairs if p not in relations], demos, bws, H, entropy_weights(H_noise))
         return self
 
     def _set(self, names, relations, excluded, demos, bandwidths, entropies, weights) -> None:

@@ -66,6 +66,10 @@ class SearchConfig:
     tau_min: float = 1e-3
     max_depth: int = 6
     tie_tolerance: float = 1e-12
+    # Moving the object that was just moved again is dominated: a single move straight to the second pose
+    # reaches the same state for one action cost (and the goal sampling offers such poses too). Without this
+    # the search fills its depth with small re-adjustments of the most heavily weighted object.
+    repeat_actions: bool = False
     # Wall-clock limit of plan retrieval (realising steps is the dear part). When it runs out, the best
     # prefix proven feasible so far is returned: a partial plan that stops where realisation stopped.
     retrieve_budget: float | None = None
@@ -358,7 +362,7 @@ class TreeSearch:
         state = leaf.state
         self._add(leaf, NodeKind.NOOP, state, action=p.noop, psi=leaf.psi, value=leaf.psi, solved=True)
         for action in p.actions(state):
-            if action == p.noop:
+            if action == p.noop or (not self.config.repeat_actions and action == leaf.action):
                 continue
             t_node = self._add(leaf, NodeKind.TEMPLATE, state, action=action)
             for template in p.templates(action):
