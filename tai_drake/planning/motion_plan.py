@@ -24,7 +24,7 @@ class RobotContext:
 class StepMotion:
     """Joint trajectory of one step: drive to the object, reach, grasp, manipulate, release, retreat.
 
-    ``segments`` maps a segment name (``retract``, ``drive``, ``reach``, ``manipulate``, ``release``) to the
+    ``segments`` maps a segment name (``retract``, ``drive``, ``reach``, ``manipulate``, ``open``, ``release``) to the
     half-open index range of its waypoints. ``X_GO`` is the held object's pose in the tool frame between
     ``t_grasp`` and ``t_release``.
     """

@@ -60,6 +60,7 @@ class ProblemConfig:
     withdraw_distances: tuple[float, ...] = (0.15, 0.25)  # m the hand backs out with the object first
     withdraw_rise: float = 0.012  # m lifted off the support before sliding out
     pre_grasp_backoffs: tuple[float, ...] = (0.3, 0.15, 0.5, 0.0)  # m behind the grasp base the drive ends
+    release_dwell: float = 0.5  # s the hand holds still after letting go, before the retreat
     settle_range: float = 0.08  # m: a sampled goal is settled onto a support within this height of it
     speed_fraction: float = 0.5  # waypoints are timed so no joint exceeds this share of its URDF speed limit
 
@@ -402,12 +403,22 @@ class DrakeTaskProblem:
                     if out is not None:
                         X, res = out
             else:
+                # hold still while the fingers open (their URDF speed takes ~0.4 s): a retreat that starts at
+                # once drags the still-closed fingers along a handle and pulls the released door with it
+                n_open = int(np.ceil(cfg.release_dwell / cfg.dt))
+                if n_open:
+                    append("open", np.repeat(q_here[None], n_open, axis=0), np.full(n_open, cfg.dt))
                 w.set_state(after, robot_base=False)
-                res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
-                if not res.all_feasible:  # deviate as necessary: back straight out along the approach, then up
-                    X = _retreat(to_rigid_transform(traj.gripper[0]), cfg.dt)
-                    bases = [BasePose.from_array(q_here[w.base_indices])] * len(X)
+                straight = _retreat(to_rigid_transform(traj.gripper[0]), cfg.dt)
+                still = [BasePose.from_array(q_here[w.base_indices])] * len(straight)
+                # fingers around a door's handle bar leave it only along the approach axis: a door, free on
+                # its hinge once let go, would be dragged along by any sideways part of the learned retreat
+                options = ([(straight, still), (X, bases)] if skill.motion.articulation is not None
+                           else [(X, bases), (straight, still)])
+                for X, bases in options:  # deviate as necessary: back straight out along the approach, then up
                     res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
+                    if res.all_feasible:
+                        break
             if not res.all_feasible:
                 i = res.first_failure
                 return False, f"{name} waypoint {i + 1}/{len(X)}: {res.reasons[i]}", None
