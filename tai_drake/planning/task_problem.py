@@ -44,7 +44,10 @@ class ProblemConfig:
     action_cost: float = 0.02  # constant cost per action (Psi is in [0, 1])
     complete_fraction: float = 0.5  # complete plan: Psi(s_T) >= this x the demonstrations' own median Psi
     object_tolerance: float = 3e-3  # m: object-object penetration still counted as resting contact
-    carried_tolerance: float = 8e-3  # m: carried object vs scenery (doors sit 5 mm from their frames)
+    # m: carried object vs scenery forgiven while carrying. Doors no longer touch their frames (that pair is
+    # filtered, as in the simulator); 8 mm here let a lid be set down pressed into the box rim in planning,
+    # which the simulator then refused (the arm pushed off its path by 0.1 rad).
+    carried_tolerance: float = 2e-3
     contact_fraction: float = 0.5  # share of reach end / release start where touching the object is the grasp
     dt: float = 0.05  # s between generated waypoints
     drive_dt: float = 0.1  # s between base-path waypoints
@@ -686,7 +689,7 @@ class DrakeTaskProblem:
         return out
 
     def _relax_carried(self, res, X, carried: Carried):
-        """Forgive carried-object touches shallower than ``carried_tolerance`` (a door brushing its frame)."""
+        """Forgive carried-object touches shallower than ``carried_tolerance`` (resting contact as it is set down)."""
         w = self.world
         tol = self.config.carried_tolerance
         for i, ok in enumerate(res.feasible):
