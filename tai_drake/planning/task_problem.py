@@ -651,9 +651,33 @@ class DrakeTaskProblem:
     def _track_carry(self, X, bases, torso, q0, carried: Carried, *, exact: bool = False):
         """Carry loosely on the learned path in the middle, exactly over the last 20 % (the placing); a door
         (``exact``) is held on its arc all the way: off the arc the gripper would pull against the hinge."""
-        n = len(X)
         if exact:
             return self._track_relaxed(X, bases, torso, q0, carried, {})
+        return self._clear_in_transit(self._track_carry_free(X, bases, torso, q0, carried), carried)
+
+    def _clear_in_transit(self, res, carried: Carried):
+        """Between lifting off and setting down (the middle 80 % of a carry) the object must not touch anything
+        at all: a resting-contact allowance there lets a lid slide across the box rim in planning, which the
+        simulator's compliant contact turns into tens of newtons pushing the arm off its path. A path that
+        grazes fails here, and the caller's higher carries (``carry_lifts``) get their turn."""
+        w = self.world
+        n = len(res.q)
+        for i in range(int(0.1 * n), int(0.9 * n)):
+            if not res.feasible[i]:
+                break
+            w.set_robot_positions(res.q[i])
+            w.set_object_pose(carried.name, self.kin.tool.CalcPoseInWorld(w.plant_context) @ carried.X_GO)
+            hits = w.object_contacts([carried.name], tolerance=0.0)
+            if hits:
+                res.feasible[i:] = False
+                res.reasons[i] = f"carried {carried.name} grazes {hits[0].a if hits[0].b == carried.name else hits[0].b}"
+                for k in range(i + 1, n):
+                    res.reasons[k] = "not reached"
+                break
+        return res
+
+    def _track_carry_free(self, X, bases, torso, q0, carried: Carried):
+        n = len(X)
         split = int(round(0.8 * n))
         loose = {"position_tol": self.config.free_position_tol, "angle_tol": self.config.free_angle_tol}
         first = self._track_relaxed(X[:split], bases[:split], torso, q0, carried, loose)
