@@ -469,9 +469,7 @@ class DrakeTaskProblem:
                     continue
                 second = self._track_carry(X_rest, bases, torso, q_mid, carried)
                 if second.all_feasible:
-                    return W + X_rest, TrackResult(np.vstack([first.q, second.q]),
-                                                   np.concatenate([first.feasible, second.feasible]),
-                                                   first.reasons + second.reasons)
+                    return W + X_rest, _joined(first, second)
         return None
 
     def _withdraw_drive_place(self, skill, O_start, O_goal, G_grasp, q0, torso, carried: Carried,
@@ -509,10 +507,8 @@ class DrakeTaskProblem:
                 if not second.all_feasible:
                     continue
                 n_drive = len(drive)
-                return W + [G_pre] * n_drive + X_rest, TrackResult(
-                    np.vstack([first.q] + ([drive] if n_drive else []) + [second.q]),
-                    np.concatenate([first.feasible, np.ones(n_drive, bool), second.feasible]),
-                    first.reasons + [""] * n_drive + second.reasons)
+                driven = TrackResult(drive.reshape(n_drive, -1), np.ones(n_drive, bool), [""] * n_drive)
+                return W + [G_pre] * n_drive + X_rest, _joined(first, driven, second)
         return None
 
     def _porter_bases(self, X, here: BasePose, after: State, G_place: np.ndarray, obj: str
@@ -643,10 +639,7 @@ class DrakeTaskProblem:
         q_mid = first.q[-1] if split > 0 else q0
         second = self.kin.track(X[split:], bases[split:], torso, q_mid,
                                 ignore_collisions_with=(obj,) if at_end else (), **({} if at_end else free_tol))
-        first.q = np.vstack([first.q, second.q]) if split > 0 else second.q
-        first.feasible = np.concatenate([first.feasible, second.feasible])
-        first.reasons = first.reasons + second.reasons
-        return first
+        return _joined(first, second)
 
     def _track_carry(self, X, bases, torso, q0, carried: Carried, *, exact: bool = False):
         """Carry loosely on the learned path in the middle, exactly over the last 20 % (the placing); a door
@@ -685,10 +678,7 @@ class DrakeTaskProblem:
             return first
         q_mid = first.q[-1] if split > 0 else q0
         second = self._track_relaxed(X[split:], bases[split:], torso, q_mid, carried, {})
-        first.q = np.vstack([first.q, second.q]) if split > 0 else second.q
-        first.feasible = np.concatenate([first.feasible, second.feasible])
-        first.reasons = first.reasons + second.reasons
-        return first
+        return _joined(first, second)
 
     def _track_relaxed(self, X, bases, torso, q0, carried: Carried, tol: dict):
         """Track while carrying; a forgiven shallow touch of the carried object does not end the tracking."""
@@ -728,6 +718,13 @@ class DrakeTaskProblem:
                 res.feasible[i] = True
                 res.reasons[i] = ""
         return res
+
+
+def _joined(*parts: TrackResult) -> TrackResult:
+    """Consecutive tracked segments as one result (empty segments add nothing)."""
+    parts = tuple(p for p in parts if len(p.q))
+    return TrackResult(np.vstack([p.q for p in parts]), np.concatenate([p.feasible for p in parts]),
+                       [r for p in parts for r in p.reasons])
 
 
 def _lifted(X: list[RigidTransform], height: float) -> list[RigidTransform]:
