@@ -79,6 +79,30 @@ def test_ik_base_free_reaches_far_side_of_table(worlds, xyz):
     assert k.collision_reason(res.q) == ""  # the base does not drive into the table
 
 
+@pytest.mark.parametrize("turn_deg", [0.0, 90.0, 150.0, 180.0, -120.0])
+def test_top_grasp_is_reached_from_the_robots_side_of_the_table(worlds, turn_deg):
+    """A top grasp fixes the hand's heading only up to the wrist roll: the base faces the target from
+    where the robot is, whatever way the fingers point (a grasp turned 180 deg once put the base on the
+    far side of the table, a drive round it that the base planner gave up on)."""
+    w = worlds["task1_box_lid"]
+    w.set_state(w.scenario.initial())
+    k = Kinematics(w)
+    R = RotationMatrix.MakeZRotation(np.radians(turn_deg)) @ TOP_DOWN
+    X = RigidTransform(R, [0.75, -0.22, 0.85])
+    robot_xy = np.array([0.0, 0.0])
+    seed = k.base_seed(X, facing_from=robot_xy)
+    to_target = np.arctan2(-0.22, 0.75)
+    assert abs(np.angle(np.exp(1j * (seed.yaw - to_target)))) < 1e-9
+    res = k.reachable(X, rng=np.random.default_rng(0), facing_from=robot_xy)
+    assert res.success, res.reason
+    base = res.base(w)
+    assert base.x < 0.45  # the table's near edge is at x = 0.45 m
+    dp, da = k.pose_error(res.q, X)
+    assert dp < 1e-3 and np.degrees(da) < 1.0
+    # without a robot position the heading comes from the hand's z axis (deterministic, not noise)
+    assert abs(np.angle(np.exp(1j * (k.base_seed(X).yaw - np.arctan2(R.matrix()[1, 2], R.matrix()[0, 2]))))) < 1e-9
+
+
 def test_out_of_reach_pose_is_reported_unreachable(worlds):
     w = worlds["task1_box_lid"]
     k = Kinematics(w)

@@ -53,7 +53,9 @@ class ProblemConfig:
     drive_dt: float = 0.1  # s between base-path waypoints
     retract_steps: int = 10
     check_drive: bool = True  # lazy check: the grasp base can be driven to from the start (2-D A*)
-    strategies: tuple[str, ...] = ("learned", "stand")
+    # learned: the skill's base and hand motion; stand: the base where IK reaches the grasp, the learned hand
+    # motion; direct: that base, a joint-space move to a pre-grasp and a straight approach (reach only)
+    strategies: tuple[str, ...] = ("learned", "stand", "direct")
     carry_lifts: tuple[float, ...] = (0.0, 0.05, 0.10)  # m: extra height mid-carry tried when the path collides
     # Away from the object (first part of a reach, end of a retreat) the gripper only has to stay near the
     # learned path; near the grasp it must be on it. Collisions are always checked on the actual joints.
@@ -98,6 +100,7 @@ class DrakeTaskProblem:
         self.counts = ProblemCounts()
         self._threshold = self.config.complete_fraction * learned.task.reference_score()
         self._excluded: set[str] = set()
+        self._grasp_checks: dict[tuple[str, bytes], tuple[np.ndarray | None, str]] = {}
         q_tucked = pr2.named_positions(world.plant, "tucked", side_active=self.side)
         off = world._robot_offset
         self._q_tucked = q_tucked[off:off + len(self.q_start)].copy()
@@ -216,28 +219,43 @@ class DrakeTaskProblem:
         for name in w.movable:
             if not w.is_supported(name):
                 return False, f"unsupported ({name})"
-        skill = self.learned.skills[action]
-        X_GO = RigidTransform(invert(skill.grasp))
-        w.set_state(parent, robot_base=False)
-        with w.carrying(action, self.side):
-            res = self.kin.reachable(self.grasp_pose(action, parent), rng=np.random.default_rng(0))
-        if not res.success:
-            return False, f"grasp unreachable ({res.reason})"
-        if self.config.check_drive:
-            # the grasp base must be reachable by driving from where the robot started, in this state
-            # (free space is what a closed room door takes away; IK alone would put the base behind it)
-            grasp_base = res.base(w)
-            start_base = self._start.base
-            if np.hypot(grasp_base.x - start_base.x, grasp_base.y - start_base.y) > 0.05:
-                path = plan_base_path(w, parent, start_base, grasp_base, self._q_tucked)
-                if not path.feasible:
-                    return False, f"grasp base not drivable ({path.reason})"
+        X_GO = RigidTransform(invert(self.learned.skills[action].grasp))
+        key = (action, np.round(parent.matrices(), 5).tobytes())
+        if key not in self._grasp_checks:  # every goal child of an action node shares its parent's grasp
+            self._grasp_checks[key] = self._check_grasp(parent, action)
+        grasp_xy, why = self._grasp_checks[key]
+        if grasp_xy is None:
+            return False, why
         w.set_state(child, robot_base=False)
         res = self.kin.reachable(self.grasp_pose(action, child), carried=Carried(action, X_GO),
-                                 rng=np.random.default_rng(0), torso=self._torso)
+                                 rng=np.random.default_rng(0), torso=self._torso, facing_from=grasp_xy)
         if not res.success:
             return False, f"place unreachable ({res.reason})"
         return True, ""
+
+    def _check_grasp(self, parent: State, action: str) -> tuple[np.ndarray | None, str]:
+        """The grasp base (x, y, yaw) in ``parent``, or None and why there is none."""
+        w = self.world
+        w.set_robot_positions(self.q_start)
+        w.set_state(parent, robot_base=False)
+        with w.carrying(action, self.side):
+            res = self.kin.reachable(self.grasp_pose(action, parent), rng=np.random.default_rng(0),
+                                     facing_from=self._start.base.as_array())
+        if not res.success:
+            return None, f"grasp unreachable ({res.reason})"
+        if self.config.check_drive:
+            # the grasp base must be reachable by driving from where the robot started, in this state
+            # (free space is what a closed room door takes away; IK alone would put the base behind it).
+            # The drive ends behind it, as in the realisation: the arm held in front would be in the table.
+            pre = self._pre_pose(parent, res.base(w), self._q_tucked)
+            if pre is None:
+                return None, "grasp base not drivable (no free base before the grasp)"
+            start_base = self._start.base
+            if np.hypot(pre.x - start_base.x, pre.y - start_base.y) > 0.05:
+                path = plan_base_path(w, parent, start_base, pre, self._q_tucked)
+                if not path.feasible:
+                    return None, f"grasp base not drivable ({path.reason})"
+        return res.q[w.base_indices].copy(), ""
 
     # ----------------------------------------------------------------------------- realisation
 
@@ -265,18 +283,20 @@ class DrakeTaskProblem:
         return False, "; ".join(reasons), None
 
     def _stand_base(self, state: State, X_WG: RigidTransform, carried: Carried | None = None, *,
-                    hold_torso: bool = False) -> BasePose | None:
+                    hold_torso: bool = False, facing_from: np.ndarray | None = None) -> BasePose | None:
         self.world.set_state(state, robot_base=False)
         res = self.kin.reachable(X_WG, carried=carried, rng=np.random.default_rng(0),
-                                 back_offs=(0.0, 0.1, 0.2), torso=self._torso if hold_torso else None)
+                                 back_offs=(0.0, 0.1, 0.2), torso=self._torso if hold_torso else None,
+                                 facing_from=facing_from)
         return res.base(self.world) if res.success else None
 
     def _shared_stand(self, before: State, after: State, G_grasp: np.ndarray, G_place: np.ndarray,
                       q_seed: np.ndarray, torso: float) -> BasePose | None:
         """A base pose from which both the grasp and the place are reachable, else one reaching the grasp."""
         X_grasp, X_place = to_rigid_transform(G_grasp), to_rigid_transform(G_place)
-        first = self._stand_base(before, X_grasp)
-        candidates = [first, self._stand_base(after, X_place)]
+        here = q_seed[self.world.base_indices]
+        first = self._stand_base(before, X_grasp, facing_from=here)
+        candidates = [first, self._stand_base(after, X_place, facing_from=here)]
         for b in candidates:
             if b is None:
                 continue
@@ -330,7 +350,7 @@ class DrakeTaskProblem:
             q_ready = qs[-1].copy()
         # 2. drive to where the skill starts (learned), or to a base from which IK reaches the grasp (stand)
         stand = None
-        if strategy == "stand":
+        if strategy in ("stand", "direct"):
             stand = self._shared_stand(before, after, O_start @ X_OG, O_goal @ X_OG, q, torso)
             if stand is None:
                 return False, "no stand pose reaches the grasp", None
@@ -375,9 +395,20 @@ class DrakeTaskProblem:
                 bases = _ease_bases(BasePose.from_array(q_here[w.base_indices]), stand, len(X))
             elif stand is not None and stand_place is not None:
                 bases = [stand] * len(X)
-            else:  # the learned base motion, re-anchored to where the base actually is
-                bases = _reanchored_bases(traj.base, here)
-            if name == "reach":
+            else:  # the learned base motion, re-anchored to where the base actually is, kept off furniture
+                w.set_state(before if name == "reach" else after, robot_base=False)
+                bases = self._clear_bases(_reanchored_bases(traj.base, here), q_here)
+            if name == "reach" and strategy == "direct":
+                w.set_state(before, robot_base=False)
+                X, res, base = self._direct_reach(q_here, stand, torso, to_rigid_transform(O_start @ X_OG), obj)
+                if res.all_feasible and base is not stand:  # the place is judged from where the reach ended
+                    stand = base
+                    w.set_state(after, robot_base=False)
+                    with w.carrying(obj, self.side):
+                        ok_place = kin.solve(to_rigid_transform(O_goal @ X_OG), base=stand, torso=torso,
+                                             q_seed=res.q[-1], collision_free=False, restarts=1).success
+                    stand_place = stand if ok_place else None
+            elif name == "reach":
                 X = _straight_final_approach(X, to_rigid_transform(O_start @ X_OG), cfg.approach_distance)
                 w.set_state(before, robot_base=False)
                 res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=True)
@@ -482,7 +513,8 @@ class DrakeTaskProblem:
         X0 = to_rigid_transform(G_grasp)
         here = BasePose.from_array(q0[w.base_indices])
         X_place = O_goal @ skill.grasp
-        place = self._stand_base(after, to_rigid_transform(X_place), carried, hold_torso=True)
+        place = self._stand_base(after, to_rigid_transform(X_place), carried, hold_torso=True,
+                                 facing_from=here.as_array())
         if place is None:
             return None
         for back in cfg.withdraw_distances:
@@ -516,7 +548,7 @@ class DrakeTaskProblem:
         """Carry with the base walking along under the hand (``_following_bases``), easing over the last
         half into a base from which IK reaches the place (None when there is none)."""
         place = self._stand_base(after, to_rigid_transform(G_place), Carried(obj, RigidTransform(
-            invert(self.learned.skills[obj].grasp))), hold_torso=True)
+            invert(self.learned.skills[obj].grasp))), hold_torso=True, facing_from=here.as_array())
         if place is None:
             return None
         follow = _following_bases(X, here)
@@ -528,6 +560,33 @@ class DrakeTaskProblem:
             dyaw = wrap_angle(place.yaw - b.yaw)
             out.append(BasePose(b.x + a * (place.x - b.x), b.y + a * (place.y - b.y), float(wrap_angle(b.yaw + a * dyaw))))
         return out
+
+    def _clear_bases(self, bases: list[BasePose], q: np.ndarray, max_back: float = 0.1, step: float = 0.01
+                     ) -> list[BasePose]:
+        """A learned base path backed off along its heading where the base itself would touch the furniture
+        (a re-anchored demonstration brushes a table edge by millimetres): the arm reaches the little extra.
+        Offsets are spread over their neighbours so the base path stays smooth."""
+        w = self.world
+        back = np.zeros(len(bases))
+        for i in sorted(set(range(0, len(bases), 5)) | {len(bases) - 1}):  # the spread covers the rest
+            b = bases[i]
+            ux, uy = np.cos(b.yaw), np.sin(b.yaw)
+            back[i] = max_back
+            for k in range(int(round(max_back / step)) + 1):
+                w.set_robot_positions(w.robot_q(BasePose(b.x - k * step * ux, b.y - k * step * uy, b.yaw),
+                                                float(q[w.torso_index]), template=q))
+                if not any(_BASE_LINK in (hit.a, hit.b) for hit in w.robot_contacts()):
+                    back[i] = k * step
+                    break
+        if not back.any():
+            return bases
+        n = len(back)
+        # a max over +-10 then a mean over +-5 waypoints: every checked waypoint's offset holds for its
+        # unchecked neighbours, and the base eases into and out of it
+        wide = np.array([back[max(0, i - 10):i + 11].max() for i in range(n)])
+        smooth = np.array([wide[max(0, i - 5):i + 6].mean() for i in range(n)])
+        return [BasePose(b.x - d * np.cos(b.yaw), b.y - d * np.sin(b.yaw), b.yaw) for b, d in zip(bases, smooth,
+                                                                                                   strict=True)]
 
     def _learned_grasp_base(self, skill, O_start: np.ndarray, O_goal: np.ndarray, q: np.ndarray) -> BasePose:
         """Where the learned reach brings the base, relative to the object (the reach ends at the grasp)."""
@@ -551,6 +610,86 @@ class DrakeTaskProblem:
                 return pre
         return None
 
+    def _joint_path(self, qa: np.ndarray, qb: np.ndarray, steps: int) -> tuple[np.ndarray, str]:
+        """``steps`` configurations from ``qa`` (excluded) to ``qb``, straight in joint space, each collision
+        checked: the waypoints (up to the first collision) and that collision ("" when free)."""
+        qs = qa[None] + np.linspace(0, 1, steps + 1)[1:, None] * (qb - qa)[None]
+        for i, qi in enumerate(qs):
+            reason = self.kin.collision_reason(qi)
+            if reason:
+                return qs[:i + 1], reason
+        return qs, ""
+
+    def _direct_reach(self, q: np.ndarray, stand: BasePose, torso: float, X_grasp: RigidTransform, obj: str
+                      ) -> tuple[list[RigidTransform], TrackResult, BasePose]:
+        """The reach as a manipulation textbook does it, when the learned one scrapes past something: the
+        base moves in while the arm moves in joint space to a pre-grasp ``approach_distance`` behind the
+        grasp (IK, collision free), then the hand comes straight in along its approach axis.
+
+        Bases tried: squarely facing the grasp from where the robot is (the arm straight ahead sweeps
+        least past the object's neighbours), backed off 0 / 10 / 20 cm, then ``stand``. Returns the hand
+        poses, the joint path and the base it ends at."""
+        w, kin, cfg = self.world, self.kin, self.config
+        X_pre = RigidTransform(X_grasp.rotation(), X_grasp.translation()
+                               - cfg.approach_distance * X_grasp.rotation().matrix()[:, 0])
+        here = q[w.base_indices]
+        facing = kin.base_seed(X_grasp, facing_from=here)
+        ux, uy = np.cos(facing.yaw), np.sin(facing.yaw)
+        bases = [BasePose(facing.x - d * ux, facing.y - d * uy, facing.yaw) for d in (0.0, 0.1, 0.2)] + [stand]
+        fail: tuple[list[RigidTransform], TrackResult, BasePose] | None = None
+        for base in bases:
+            pre = kin.solve(X_pre, base=base, torso=torso, q_seed=q, restarts=1, rng=np.random.default_rng(0))
+            if not pre.success:
+                if fail is None:
+                    fail = ([X_pre], TrackResult(q[None].copy(), np.zeros(1, bool), [f"pre-grasp: {pre.reason}"]),
+                            base)
+                continue
+            q_pre = pre.q.copy()
+            q_pre[w.base_indices[2]] = here[2] + wrap_angle(q_pre[w.base_indices[2]] - here[2])
+            qs, why = self._joint_path_via(q, q_pre, X_pre, base, torso)
+            X_moves = [w.tool_pose(self.side, qi) for qi in qs]
+            if why:  # the joint path stops at its first collision
+                ok = np.arange(len(qs)) < len(qs) - 1
+                fail = (X_moves, TrackResult(qs, ok, ["" if o else why for o in ok]), base)
+                continue
+            moved = TrackResult(qs, np.ones(len(qs), bool), [""] * len(qs))
+            n_in = max(2, int(np.ceil(cfg.approach_distance / 0.005)))
+            X_in = [_interpolated(X_pre, X_grasp, (i + 1) / n_in) for i in range(n_in)]
+            w.set_robot_positions(q_pre)
+            final = self._track_with_contact_window(X_in, [base] * n_in, torso, q_pre, obj, at_end=True)
+            out = (X_moves + X_in, _joined(moved, final), base)
+            if final.all_feasible:
+                return out
+            fail = out
+        return fail
+
+    def _joint_path_via(self, q: np.ndarray, q_pre: np.ndarray, X_pre: RigidTransform, base: BasePose,
+                        torso: float) -> tuple[np.ndarray, str]:
+        """Straight in joint space to ``q_pre``, else through a configuration with the hand above the
+        pre-grasp (the straight line swings the upper arm through what stands beside the object)."""
+        w = self.world
+        for rise in (0.0, 0.12, 0.25):
+            via = [q_pre]
+            if rise > 0.0:
+                X_up = RigidTransform(X_pre.rotation(), X_pre.translation() + [0.0, 0.0, rise])
+                up = self.kin.solve(X_up, base=base, torso=torso, q_seed=q_pre, restarts=1,
+                                    rng=np.random.default_rng(0))
+                if not up.success:
+                    continue
+                q_up = up.q.copy()
+                q_up[w.base_indices] = q_pre[w.base_indices]  # the same base, its yaw unwrapped alike
+                via = [q_up, q_pre]
+            parts, qa, why = [], q, ""
+            for qb in via:
+                seg, why = self._joint_path(qa, qb, max(5, int(np.ceil(np.max(np.abs(qb - qa)) / 0.05))))
+                parts.append(seg)
+                if why:
+                    break
+                qa = qb
+            if not why:
+                return np.vstack(parts), ""
+        return np.vstack(parts), why
+
     def _retract(self, q: np.ndarray, q_ready: np.ndarray) -> tuple[np.ndarray, str]:
         """Joint-space path from ``q`` to the carry configuration, every configuration collision checked.
 
@@ -559,15 +698,7 @@ class DrakeTaskProblem:
         base backs up, or both, and the arm folds from there. Returns the waypoints, or the first collision.
         """
         w, kin, cfg = self.world, self.kin, self.config
-
-        def interpolate(qa: np.ndarray, qb: np.ndarray, steps: int) -> tuple[np.ndarray, str]:
-            qs = qa[None] + np.linspace(0, 1, steps + 1)[1:, None] * (qb - qa)[None]
-            for qi in qs:
-                reason = kin.collision_reason(qi)
-                if reason:
-                    return qs, reason
-            return qs, ""
-
+        interpolate = self._joint_path
         qs, first = interpolate(q, q_ready, cfg.retract_steps)
         if not first:
             return qs, ""
@@ -718,6 +849,14 @@ class DrakeTaskProblem:
                 res.feasible[i] = True
                 res.reasons[i] = ""
         return res
+
+
+_BASE_LINK = "pr2/base_link"
+
+
+def _interpolated(X_a: RigidTransform, X_b: RigidTransform, a: float) -> RigidTransform:
+    """The pose ``a`` of the way from ``X_a`` to ``X_b`` (straight line, same orientation as ``X_b``)."""
+    return RigidTransform(X_b.rotation(), (1.0 - a) * X_a.translation() + a * X_b.translation())
 
 
 def _joined(*parts: TrackResult) -> TrackResult:

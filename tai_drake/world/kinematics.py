@@ -163,6 +163,10 @@ class Kinematics:
         if torso is not None:
             q0[w.torso_index] = torso
         seeds = [q0]
+        if base is not None:
+            rolled = self._rolled_seed(X_WG, base, q0, position_tol)
+            if rolled is not None:
+                seeds.insert(0, rolled)
         rng = rng or np.random.default_rng(0)
         for _ in range(restarts):
             q = q0.copy()
@@ -272,15 +276,29 @@ class Kinematics:
 
     # ------------------------------------------------------------------------------ seeds, reachability
 
-    def base_seed(self, X_WG: RigidTransform) -> BasePose:
-        """Base pose that puts the nominal (ready) tool pose onto the target, projected to the floor."""
+    def base_seed(self, X_WG: RigidTransform, facing_from: np.ndarray | None = None) -> BasePose:
+        """Base pose that puts the nominal (ready) tool pose onto the target, projected to the floor.
+
+        A tool pointing down (a top grasp) leaves the heading free: the wrist roll turns the hand to any
+        heading about the vertical. The base then faces the target from ``facing_from`` (x, y: where the
+        robot is) when given, else along the tool's z axis; the heading of an x axis pointing down is
+        numerical noise and sent the base round to the far side of a table.
+        """
         w = self.world
         q = w.q_nominal.copy()
         q[w.base_indices] = 0.0
         X_BG = w.tool_pose(self.side, q)
         X_WB = X_WG @ X_BG.inverse()
-        # keep the heading of the approach, projected to the ground
-        yaw = yaw_of(X_WB) if abs(X_WB.rotation().matrix()[2, 2]) > 0.3 else yaw_of(X_WG)
+        R_WG = X_WG.rotation().matrix()
+        if abs(X_WB.rotation().matrix()[2, 2]) > 0.3:  # keep the heading of the approach, on the ground
+            yaw = yaw_of(X_WB)
+        elif abs(R_WG[2, 0]) > 0.7 and facing_from is not None:
+            d = X_WG.translation()[:2] - np.asarray(facing_from, float)[:2]
+            yaw = float(np.arctan2(d[1], d[0])) if np.hypot(*d) > 1e-6 else yaw_of(X_WB)
+        elif abs(R_WG[2, 0]) > 0.7:
+            yaw = float(np.arctan2(R_WG[1, 2], R_WG[0, 2]))
+        else:
+            yaw = yaw_of(X_WG)
         # place the base so the ready tool point lands on the target with that heading
         X_flat = planar(0, 0, yaw)
         p = X_WG.translation() - X_flat.rotation().matrix() @ X_BG.translation()
@@ -289,16 +307,31 @@ class Kinematics:
     def reachable(self, X_WG: RigidTransform, *, carried: Carried | None = None,
                   rng: np.random.Generator | None = None, q_seed: np.ndarray | None = None,
                   yaw_offsets: Sequence[float] = (0.0, 0.5, -0.5),
-                  back_offs: Sequence[float] = (0.0, 0.2), torso: float | None = None) -> IkResult:
+                  back_offs: Sequence[float] = (0.0, 0.2), torso: float | None = None,
+                  facing_from: np.ndarray | None = None) -> IkResult:
         """Is there a collision-free base pose and arm configuration with the tool at ``X_WG``?
 
         Seeds: the base that puts the nominal tool pose on the target, turned by ``yaw_offsets`` and backed
         off along its heading by ``back_offs`` (a seed inside furniture rarely converges out of it).
-        ``torso``: hold the torso lift there (else it is free).
+        ``torso``: hold the torso lift there (else it is free). ``facing_from``: see ``base_seed``.
         """
         w = self.world
         last = IkResult(False, w.robot_positions(), "unreachable")
-        b = self.base_seed(X_WG)
+        b = self.base_seed(X_WG, facing_from)
+        X_c = self._unturned(X_WG, b.yaw)
+        if X_c is not None:
+            # a top grasp turned about the vertical: reach it unturned (the hand's z axis along the heading),
+            # then, base fixed there, turn the hand with the wrist roll (``solve`` seeds that)
+            for back in back_offs:
+                seed = (w.q_nominal if q_seed is None else q_seed).copy()
+                seed[w.base_indices] = [b.x - back * np.cos(b.yaw), b.y - back * np.sin(b.yaw), b.yaw]
+                res = self.solve(X_c, q_seed=seed, carried=carried, rng=rng, restarts=1, torso=torso)
+                if res.success:
+                    res = self.solve(X_WG, base=res.base(w), torso=float(res.q[w.torso_index]), q_seed=res.q,
+                                     carried=carried, rng=rng, restarts=1)
+                    if res.success:
+                        return res
+                last = res
         for back in back_offs:
             for dyaw in yaw_offsets:
                 seed = (w.q_nominal if q_seed is None else q_seed).copy()
@@ -309,6 +342,50 @@ class Kinematics:
                     return res
                 last = res
         return last
+
+    def _rolled_seed(self, X_WG: RigidTransform, base: BasePose, q0: np.ndarray, position_tol: float
+                     ) -> np.ndarray | None:
+        """For a top grasp turned about the vertical away from the base's heading, a seed with the hand
+        reached unturned and then turned by the wrist roll (a local solver does not find a half turn of
+        the wrist by itself). None when the grasp is not a top grasp or hardly turned."""
+        X_c = self._unturned(X_WG, base.yaw)
+        if X_c is None:
+            return None
+        R, Rc = X_WG.rotation().matrix(), X_c.rotation().matrix()
+        turn = float(wrap_angle(np.arctan2(R[1, 2], R[0, 2]) - np.arctan2(Rc[1, 2], Rc[0, 2])))
+        wrist = self.world.arm_indices[self.side][6]
+        q, converged = self._newton(q0, X_c, iters=30)
+        self.world.counts.ik += 1
+        if not converged or self.pose_error(q, X_c)[0] > position_tol:
+            q, converged = self._solve_program(X_c, q0, True, float(q0[self.world.torso_index]), False, 0.0, None)
+            self.world.counts.ik += 1
+            if not converged or self.pose_error(q, X_c)[0] > position_tol:
+                return None
+        for roll in (-turn, turn):
+            q_r = q.copy()
+            q_r[wrist] += roll
+            dp, da = self.pose_error(q_r, X_WG)
+            if dp < 1e-3 and da < 1e-2:
+                return q_r
+        return None
+
+    @staticmethod
+    def _unturned(X_WG: RigidTransform, yaw: float, min_turn: float = np.deg2rad(20.0)) -> RigidTransform | None:
+        """A top grasp (tool x axis down) turned about its approach axis so that the hand's z axis points
+        along ``yaw``, the way the arm reaches down straight ahead; None for other grasps or when the
+        grasp is within ``min_turn`` of that already."""
+        R = X_WG.rotation().matrix()
+        if abs(R[2, 0]) <= 0.7:
+            return None
+        turn = float(wrap_angle(np.arctan2(R[1, 2], R[0, 2]) - yaw))
+        if abs(turn) <= min_turn:
+            return None
+        for sign in (1.0, -1.0):
+            X_c = RigidTransform(X_WG.rotation() @ RotationMatrix.MakeXRotation(sign * turn), X_WG.translation())
+            Rc = X_c.rotation().matrix()
+            if abs(wrap_angle(np.arctan2(Rc[1, 2], Rc[0, 2]) - yaw)) < 1e-3:
+                return X_c
+        return None
 
     # ------------------------------------------------------------------------------ tracking
 

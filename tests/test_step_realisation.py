@@ -1,0 +1,77 @@
+"""Realising one plan step on the PR2 when the learned motion does not fit the scene as it is.
+
+Real Drake world of Task 1; the learned model is the shipped one (or relearned once per session).
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from tai_drake.improvise import make_problem
+from tai_drake.planning.plan import PlanStep
+from tai_drake.state import BasePose
+
+TASK = "task1_box_lid"
+
+
+def _lid_off(state):
+    """The start state with the lid put down on the table beside the box (as the first step leaves it)."""
+    lid = state.pose("lid")
+    return state.with_object("lid", RigidTransform(lid.rotation(), [0.70, 0.42, 0.72]))
+
+
+@pytest.mark.slow
+def test_direct_reach_grasps_a_turned_small_box_without_touching_its_neighbours(scenarios, worlds, learned_models):
+    """The textbook reach (joint-space move to a pre-grasp, straight approach) as the only strategy: the
+    small box turned by -35 deg (the partial plans of the Task 1 evaluation had it near there) is
+    grasped from the robot's side of the table, every waypoint collision checked, the hand at the grasp
+    within 5 mm / 3 deg when the fingers close."""
+    s, w = scenarios[TASK], worlds[TASK]
+    learned = learned_models(TASK)
+    before = _lid_off(s.initial())
+    X_box = before.pose("small_box")
+    turned = RigidTransform(RotationMatrix.MakeZRotation(np.radians(-35.0)), X_box.translation())
+    before = before.with_object("small_box", turned)
+    box = before.pose("box")
+    goal = RigidTransform(box.rotation(), box.translation() + [0.0, 0.0, 0.01])  # as the teacher left it
+    after = before.with_object("small_box", goal)
+    problem = make_problem(s, learned, w, before)
+    problem.config = dataclasses.replace(problem.config, strategies=("direct",))
+    w.set_state(before, robot_base=False)
+    assert not w.object_contacts(["small_box"])
+    real = problem.realize_step(None, PlanStep("small_box", "box", goal, before, after))
+    assert real.feasible, real.reason
+    m = real.payload
+    i_grasp = int(np.searchsorted(m.times, m.t_grasp))
+    X_grasp = turned @ RigidTransform(learned.skills["small_box"].grasp)
+    X_hand = w.tool_pose(m.side, m.q[i_grasp])
+    assert np.linalg.norm(X_hand.translation() - X_grasp.translation()) < 0.005
+    R_err = X_hand.rotation().inverse() @ X_grasp.rotation()
+    assert np.degrees(R_err.ToAngleAxis().angle()) < 3.0
+    reach = slice(*m.segments["reach"])
+    assert np.all(m.q[reach, w.base_indices[0]] < 0.45)  # the base stays on the robot's side of the table
+
+
+def test_learned_base_path_is_kept_off_the_table_edge(scenarios, worlds, learned_models):
+    """A re-anchored base path that runs the base 6 cm into a table leg is backed off along its heading
+    until the base touches nothing, smoothly (neighbouring waypoints move < 2 cm apart), and the part
+    of the path that was clear is left where it was."""
+    s, w = scenarios[TASK], worlds[TASK]
+    problem = make_problem(s, learned_models(TASK), w, s.initial())
+    w.set_state(s.initial(), robot_base=False)
+    q = problem.q_start.copy()
+    # the base's front edge is 0.334 m ahead of its centre and passes under the table top; the near left
+    # leg's face is at x = 0.475 m, y = 0.65 m
+    xs = np.linspace(-0.3, 0.20, 51)
+    bases = [BasePose(float(x), 0.65, 0.0) for x in xs]
+    cleared = problem._clear_bases(bases, q)
+    moved = np.array([b.x - c.x for b, c in zip(bases, cleared, strict=True)])
+    assert moved.max() > 0.04
+    assert np.all(moved >= -1e-12) and np.all(moved <= 0.1 + 1e-9)
+    assert np.all(moved[xs < -0.1] == 0.0)
+    assert np.max(np.abs(np.diff([c.x for c in cleared]))) < 0.02
+    for c in cleared:
+        w.set_robot_positions(w.robot_q(c, float(q[w.torso_index]), template=q))
+        assert not [hit for hit in w.robot_contacts() if "pr2/base_link" in (hit.a, hit.b)], c
