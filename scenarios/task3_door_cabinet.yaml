@@ -27,7 +27,7 @@ objects:
   model: package://tai_drake/models/objects/room_door.sdf
   hinge: {parent: room, frame: door_hinge, lower_deg: 0, upper_deg: 110}
 - {name: cereal, model: package://tai_drake/models/objects/cereal.sdf}
-- {name: bowl, model: package://tai_drake/models/objects/bowl.sdf}
+- {name: bowl, model: package://tai_drake/models/objects/bowl.sdf, symmetry: z}
 initial_state:
   robot: {base: [-1.9, 0.0, 0.0], torso: 0.2}
   objects:

@@ -87,6 +87,27 @@ def relative(T_WA: np.ndarray, T_WB: np.ndarray) -> np.ndarray:
     return invert(T_WA) @ np.asarray(T_WB, float)
 
 
+def without_spin(T: np.ndarray) -> np.ndarray:
+    """The pose of a body symmetric about its own z axis (a bowl, a cylinder) with that spin removed.
+
+    Such a body has no heading of its own: any rotation about its z axis describes it equally well, and a
+    tracker's arbitrary choice must not end up in relative poses. The canonical frame keeps the origin and
+    the z axis and turns x toward the world's x axis (toward its y axis when z is along world x).
+    Broadcast over leading dimensions; idempotent and invariant to ``T @ Rz(theta)``.
+    """
+    T = np.array(T, float)
+    z = T[..., :3, 2]
+    ref = np.zeros_like(z)
+    ref[..., 0] = 1.0
+    along_x = np.abs(z[..., 0]) > 0.9
+    ref[along_x] = [0.0, 1.0, 0.0]
+    x = ref - np.sum(ref * z, axis=-1, keepdims=True) * z
+    x /= np.linalg.norm(x, axis=-1, keepdims=True)
+    y = np.cross(z, x)
+    T[..., :3, 0], T[..., :3, 1] = x, y
+    return T
+
+
 def rotation_angle(R: np.ndarray) -> np.ndarray:
     """Geodesic angle (rad) of rotation matrices ``(..., 3, 3)``."""
     tr = np.trace(R, axis1=-2, axis2=-1)

@@ -71,6 +71,8 @@ class ObjectSpec:
     model: str = ""  # package:// URL (or a path relative to the scenario file) of a one-body SDFormat model
     fixed: bool = False  # furniture: welded where the initial state puts it, never moved by an action
     hinge: HingeSpec | None = None
+    # "z": the body looks the same turned about its own z axis (a bowl): its heading is not part of the task
+    symmetry: str = ""
 
 
 @dc.dataclass
@@ -417,6 +419,8 @@ def validate_scenario(s: Scenario, raw: dict | None = None) -> None:
             raise ScenarioError(f, f"objects[{i}].model", f"model file not readable: {o.model!r} ({model})")
         if o.hinge is not None and o.hinge.parent not in names:
             raise ScenarioError(f, f"objects[{i}].hinge.parent", f"unknown object {o.hinge.parent!r}")
+        if o.symmetry not in ("", "z"):
+            raise ScenarioError(f, f"objects[{i}].symmetry", f"{o.symmetry!r}: expected 'z' or nothing")
     validate_initial_state(s.initial_state, names, "initial_state", f)
 
     for name, rng in s.sampling.objects.items():

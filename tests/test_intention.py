@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from sklearn.neighbors import KernelDensity
 
 from tai_drake.learning.intention import (
@@ -21,7 +21,7 @@ from tai_drake.learning.intention import (
     moved_objects,
     relation_kde,
 )
-from tai_drake.poses import from_pq, matrices_from_pq, planar
+from tai_drake.poses import from_pq, matrices_from_pq, planar, without_spin
 from tai_drake.state import State
 
 TABLE_Z = 0.75
@@ -253,3 +253,20 @@ def test_kde_is_bounded_and_peaks_at_a_demonstration(q, p):
     # a single demonstration: the kernel is exactly 1 there and symmetric in its arguments
     assert relation_kde(demos[:1], demos[:1], b)[0] == pytest.approx(1.0, abs=1e-12)
     assert relation_kde(query, demos[:1], b)[0] == pytest.approx(relation_kde(demos[:1], query, b)[0], abs=1e-12)
+
+
+@given(st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi), st.floats(-np.pi / 2, np.pi / 2), st.floats(-np.pi, np.pi),
+       st.lists(st.floats(-2.0, 2.0), min_size=3, max_size=3))
+@settings(max_examples=150, deadline=None)
+def test_without_spin_is_a_canonical_frame_of_a_z_symmetric_body(spin, roll, pitch, yaw, xyz):
+    """Same frame for every spin about the body's z axis; origin and z axis kept; a proper rotation;
+    idempotent."""
+    X = RigidTransform(RollPitchYaw(roll, pitch, yaw), xyz).GetAsMatrix4()
+    S = RigidTransform(RotationMatrix.MakeZRotation(spin)).GetAsMatrix4()
+    C = without_spin(X)
+    np.testing.assert_allclose(without_spin(X @ S), C, atol=1e-9)
+    np.testing.assert_allclose(C[:3, 3], X[:3, 3], atol=1e-12)
+    np.testing.assert_allclose(C[:3, 2], X[:3, 2], atol=1e-12)
+    np.testing.assert_allclose(C[:3, :3].T @ C[:3, :3], np.eye(3), atol=1e-9)
+    assert np.linalg.det(C[:3, :3]) == pytest.approx(1.0, abs=1e-9)
+    np.testing.assert_allclose(without_spin(C), C, atol=1e-12)

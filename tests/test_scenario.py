@@ -1,5 +1,6 @@
 """Scenario files: the shipped ones load; each kind of bad input stops with a message naming file and field."""
 
+import dataclasses
 import subprocess
 import sys
 
@@ -128,3 +129,19 @@ def test_cli_bad_input_exits_2_without_traceback(tmp_path):
     out = subprocess.run([sys.executable, "-m", "tai_drake.run", str(SCENARIOS / "missing.yaml")],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and "not found" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_unknown_symmetry(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["objects"][1].update(symmetry="x"))
+    e = _error(p)
+    assert e.field == "objects[1].symmetry" and "'z'" in e.problem
+
+
+def test_declared_symmetry_reaches_the_learner_and_its_cache_key():
+    from tai_drake.learning.pipeline import learning_inputs
+
+    s = load_scenario(scenario_path("task2_cabinet_cereal"))
+    inputs = learning_inputs(s)
+    assert inputs.symmetric == ("bowl",)
+    undeclared = dataclasses.replace(inputs, symmetric=())
+    assert undeclared.digest() != inputs.digest()  # a model learned without it is not reused

@@ -140,3 +140,69 @@ def test_same_seed_same_fit():
     a = TaskModel().fit(finals, examples, starts, rng=np.random.default_rng(3))
     b = TaskModel().fit(finals, examples, starts, rng=np.random.default_rng(3))
     assert a.to_dict() == b.to_dict()
+
+
+# -- objects symmetric about their z axis (a bowl: its tracked heading is arbitrary)
+
+CEREAL_BESIDE_BOWL = np.array([-0.2, 0.0, 0.0])  # world-aligned: on the robot's side of the bowl
+
+
+def _spun(X: RigidTransform, angle: float) -> RigidTransform:
+    return X @ RigidTransform(RotationMatrix.MakeZRotation(angle))
+
+
+@cache
+def symmetric_data(n=6, seed=3):
+    """The teacher stands the cereal 20 cm on the -x side of the bowl; the bowl's heading is tracker noise."""
+    rng = np.random.default_rng(seed)
+    starts, finals, examples = [], [], []
+    for _ in range(n):
+        s0 = start_state(rng)
+        bowl = s0.pose("bowl")
+        s0 = s0.with_object("bowl", _spun(bowl, rng.uniform(-np.pi, np.pi)))
+        cereal = RigidTransform(RotationMatrix.MakeZRotation(rng.uniform(-0.1, 0.1)),
+                                bowl.translation() + CEREAL_BESIDE_BOWL + 0.003 * rng.standard_normal(3))
+        s1 = s0.with_object("cereal", cereal)
+        starts.append(s0)
+        finals.append(s1)
+        examples.append(ActionExample("cereal", s0, s1))
+    return tuple(starts), tuple(finals), tuple(examples)
+
+
+@cache
+def symmetric_fits() -> tuple[TaskModel, TaskModel]:
+    starts, finals, examples = symmetric_data()
+    plain = TaskModel().fit(finals, examples, starts, rng=np.random.default_rng(0))
+    sym = TaskModel(symmetric=["bowl"]).fit(finals, examples, starts, rng=np.random.default_rng(0))
+    return plain, sym
+
+
+def test_symmetric_reference_goals_ignore_its_heading():
+    """Declared symmetric, the bowl's arbitrary heading no longer turns the goal around it: every cereal
+    goal drawn relative to the bowl, whatever way a new bowl is spun, lies within 3 cm of the demonstrated
+    spot; undeclared, the demonstrations' headings scatter the goals round the bowl (> 10 cm off)."""
+    plain, sym = symmetric_fits()
+    rng = np.random.default_rng(7)
+    state = symmetric_data()[0][0]
+    for spin in (0.0, 1.3, -2.5):
+        s = state.with_object("bowl", _spun(state.pose("bowl"), spin))
+        target = s.pose("bowl").translation() + CEREAL_BESIDE_BOWL
+        goals = sym.sample_goals(s, "cereal", "bowl", 30, rng=rng)
+        assert goals
+        errors = [np.linalg.norm(g.pose.translation() - target) for g in goals]
+        assert max(errors) < 0.03, errors
+    scattered = plain.sample_goals(state, "cereal", "bowl", 30, rng=rng)
+    assert max(np.linalg.norm(g.pose.translation() - state.pose("bowl").translation() - CEREAL_BESIDE_BOWL)
+               for g in scattered) > 0.10
+
+
+def test_symmetric_object_spin_leaves_psi_unchanged_and_survives_save(tmp_path):
+    plain, sym = symmetric_fits()
+    final = symmetric_data()[1][0]
+    spun = final.with_object("bowl", _spun(final.pose("bowl"), 2.0))
+    assert sym.score(spun) == pytest.approx(sym.score(final), rel=1e-9, abs=1e-12)
+    assert sym.score(final) > 0.5 * sym.reference_score()
+    assert abs(plain.score(spun) - plain.score(final)) > 1e-3  # the declaration is what makes it invariant
+    back = TaskModel.load(sym.save(tmp_path / "sym.json"))
+    assert back.symmetric == ("bowl",)
+    assert back.score(spun) == pytest.approx(sym.score(spun), rel=1e-12)

@@ -59,6 +59,7 @@ _LEARNING_CODE = _learning_modules()
 class LearningInputs:
     task_files: tuple[Path, ...]
     action_files: tuple[Path, ...]
+    symmetric: tuple[str, ...] = ()  # objects symmetric about their z axis (the scenario says so)
 
     def digest(self) -> str:
         h = hashlib.sha256(LEARNER_VERSION.encode())
@@ -69,6 +70,8 @@ class LearningInputs:
             for f in group:
                 h.update(f.name.encode())
                 h.update(f.read_bytes())
+        if self.symmetric:
+            h.update(b"|symmetric|" + ",".join(self.symmetric).encode())
         return h.hexdigest()[:16]
 
 
@@ -81,7 +84,7 @@ def learning_inputs(scenario: Scenario) -> LearningInputs:
     if not actions:
         raise ScenarioError(scenario.source, "demonstrations.actions",
                             f"no demonstration files match {scenario.demonstrations.actions}")
-    return LearningInputs(task, actions)
+    return LearningInputs(task, actions, tuple(sorted(o.name for o in scenario.objects if o.symmetry == "z")))
 
 
 def cache_dir() -> Path:
@@ -110,7 +113,7 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
     action_demos = task_demos if inputs.action_files == inputs.task_files else _segment_files(
         inputs.action_files, progress)
     examples = [a for d in action_demos for a in d.actions]
-    task = TaskModel().fit([d.final_state for d in task_demos], examples,
+    task = TaskModel(symmetric=inputs.symmetric).fit([d.final_state for d in task_demos], examples,
                            initial_states=[d.initial_state for d in task_demos], rng=rng)
     t_task = time.perf_counter() - t0
     skills: dict[str, ActionSkill] = {}

@@ -1,5 +1,9 @@
 """The learned task T = <O, A, Psi>: the intention likelihood and the action library, saved as one JSON file.
 
+Objects declared symmetric about their z axis (``symmetric``) enter every state spin-free
+(:func:`tai_drake.poses.without_spin`): a bowl's arbitrary heading in the demonstrations would otherwise
+be learned as part of "next to the bowl" and turn every goal around with it.
+
 ``extras`` is a hook for the action motion models (learned elsewhere): JSON-able dicts stored verbatim under their
 key, so they travel with the task model without this module knowing their structure.
 """
@@ -24,12 +28,14 @@ from tai_drake.learning.templates import (
     DEFAULT_CLUSTERING,
     DEFAULT_N_GOAL_SAMPLES,
     NOOP,
+    ActionExample,
     ActionExampleLike,
     ActionLibrary,
     Goal,
     GoalClustering,
     Template,
 )
+from tai_drake.poses import to_rigid_transform, without_spin
 from tai_drake.state import State
 
 FORMAT = "tai_drake.task_model"
@@ -40,11 +46,21 @@ class TaskModel:
     """Psi plus the action library, fitted from the demonstrations' final states and their segmented actions."""
 
     def __init__(self, bandwidth_rule: BandwidthRule = DEFAULT_BANDWIDTH_RULE,
-                 n_entropy_samples: int = DEFAULT_ENTROPY_SAMPLES, clustering: GoalClustering = DEFAULT_CLUSTERING):
+                 n_entropy_samples: int = DEFAULT_ENTROPY_SAMPLES, clustering: GoalClustering = DEFAULT_CLUSTERING,
+                 symmetric: Sequence[str] = ()):
         self.bandwidth_rule = bandwidth_rule
         self.n_entropy_samples = int(n_entropy_samples)
         self.clustering = clustering
+        self.symmetric = tuple(sorted(symmetric))
         self.extras: dict[str, dict] = {}
+
+    def canonical(self, state: State) -> State:
+        """``state`` with the symmetric objects' spin removed (the state every model method sees)."""
+        out = state
+        for name in self.symmetric:
+            if name in state.objects:
+                out = out.with_object(name, to_rigid_transform(without_spin(state.pose(name).GetAsMatrix4())))
+        return out
 
     def fit(
         self,
@@ -55,6 +71,10 @@ class TaskModel:
         rng: np.random.Generator,
     ) -> TaskModel:
         """Objects of the action examples count as moved (plus any seen moving from ``initial_states``)."""
+        c = self.canonical
+        final_states = [c(s) for s in final_states]
+        initial_states = None if initial_states is None else [c(s) for s in initial_states]
+        action_examples = [ActionExample(a.object, c(a.state_before), c(a.state_after)) for a in action_examples]
         self.library = ActionLibrary.fit(action_examples, self.bandwidth_rule, self.clustering)
         self.intention = IntentionModel(self.bandwidth_rule, self.n_entropy_samples).fit(
             final_states, initial_states, moved=self.library.manipulated or None, rng=rng)
@@ -77,13 +97,13 @@ class TaskModel:
 
     def sample_goals(self, state: State, action: str, template: Template | str,
                      n_samples: int = DEFAULT_N_GOAL_SAMPLES, *, rng: np.random.Generator) -> list[Goal]:
-        return self.library.sample_goals(state, action, template, n_samples, rng=rng)
+        return self.library.sample_goals(self.canonical(state), action, template, n_samples, rng=rng)
 
     def score(self, state: State) -> float:
-        return self.intention.score(state)
+        return self.intention.score(self.canonical(state))
 
     def score_many(self, states: Sequence[State]) -> np.ndarray:
-        return self.intention.score_many(states)
+        return self.intention.score_many([self.canonical(s) for s in states])
 
     def reference_score(self) -> float:
         """Median Psi of the demonstrations' own final states: a plan scoring about this much is as complete as
@@ -100,6 +120,7 @@ class TaskModel:
             "library": self.library.to_dict(),
             "reference_score": self._reference,
             "n_entropy_samples": self.n_entropy_samples,
+            "symmetric": list(self.symmetric),
             "extras": self.extras,
         }
 
@@ -109,7 +130,8 @@ class TaskModel:
             raise ValueError(f"not a {FORMAT} v{FORMAT_VERSION} document: {d.get('format')!r} v{d.get('version')!r}")
         intention = IntentionModel.from_dict(d["intention"])
         library = ActionLibrary.from_dict(d["library"])
-        m = cls(intention.bandwidth_rule, int(d["n_entropy_samples"]), library.clustering)
+        m = cls(intention.bandwidth_rule, int(d["n_entropy_samples"]), library.clustering,
+                symmetric=[str(n) for n in d.get("symmetric", [])])
         m.intention, m.library = intention, library
         m._reference = float(d["reference_score"])
         m.extras = {str(k): dict(v) for k, v in d["extras"].items()}
