@@ -27,11 +27,6 @@ Terms (weights in ``AdaptationConfig``):
   ``X_WO_i X_OG`` exactly (bounding-box equalities), so the object moves as demonstrated (doors: the arc);
 - base speed (hard, linear): per segment an octagon circumscribing the ``v_base * dt`` disc shrunk by
   ``cos(pi/8)`` (so the true speed is <= v_base), and ``|dyaw| <= yaw_rate * dt``;
-- furniture (hard, linear, softened by the SCP slack): each robot part (``robot_parts``: base square, upper
-  body with the parked left arm) stays ``footprint_margin`` outside each nearby furniture footprint, on the
-  side the robot works from (``_footprint_rows``); where the teacher stood inside furniture (leaning over a
-  table), ``b_nom`` there is the base that has the gripper target straight ahead of the shoulder at the
-  nominal reach, facing along a horizontal approach (``_standing_bases``), and that side is the one nearest it;
 - reachable ring (hard, ``RingModel``): horizontal shoulder-gripper distance in ``[r_min, r_max]`` (interpolated
   between the side- and top-approach bands by the approach's downward component), the gripper's bearing from
   the shoulder within ``[bearing_min, bearing_max]`` of the base heading, gripper height above the shoulder pan
@@ -177,16 +172,17 @@ class AdaptationConfig:
     approach_length: float = 0.10  # m: the reach ends / the release starts straight along the tool x axis ...
     approach_share: float = 0.3  # ... over this share of the phase (pre-grasp reached at 1 - share)
     w_ready: float = 1e5  # per m^2 / rad^2 off the ready start (stiff: ~0.1 mm against the follow terms)
-    # the PR2 seen from above (base_footprint frame, measured on our model at torso 0.15-0.31): the base square
-    # up to 0.35 m, and above it torso, shoulders and the parked LEFT arm, which is held forward (forearm and
-    # gripper up to 0.31 m ahead of the base centre at y 0.29-0.49, 0.54-1.0 m high: it hits a table top
-    # when the base slides under it). Each part: centre offset (x, y), half sizes (x, y), height range; an
-    # obstacle only counts against the parts whose height range it overlaps (the base may slide under a
-    # table top as far as the upper body lets it). Measured with the shipped demonstrations (mean/min share,
-    # bench_adaptation_shares.py) against no parts: lid 0.96/0.90 -> 0.97/0.92, small_box 0.85/0.76 ->
-    # 0.86/0.80, cabinet_door (Task 2) 0.97/0.93 -> 1.0/1.0, cereal (Task 2) 0.54/0.26 -> 0.66/0.53.
-    robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = (
-        ((0.0, 0.0), (0.334, 0.334), (0.0, 0.35)), ((-0.015, 0.08), (0.325, 0.41), (0.35, 1.6)))
+    # the PR2 seen from above (base_footprint frame, measured on our model at torso 0.2): the base square
+    # up to 0.35 m, and above it torso + shoulders (the shoulder pan cylinders reach down to 0.50 m and 0.08 m
+    # ahead of the base centre; the shoulder lift links 0.18 m ahead only above 0.90 m, where the furniture
+    # here has no tops). Each part: centre offset (x, y), half sizes (x, y), height range; an obstacle only
+    # counts against the parts whose height range it overlaps (the base may slide under a table top).
+    # Default: the base square only. Adding the upper body ``((-0.12, 0.0), (0.22, 0.32), (0.35, 1.55))``
+    # keeps the shoulders off table tops but then the lid's top grasp is out of the ring (0.13 m) and the
+    # nominal LEFT arm (held forward) hits the table instead: measured lid shares 0.47-1.0 either way.
+    # Off by default (empty): a table leg's half-plane also keeps the base from sliding under the top
+    # (lid demo 0: 0.92 -> 0.47); cereal demo 0 rose 0.13 -> 0.54 with ``((0, 0), (0.334, 0.334), (0, 0.35))``.
+    robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = ()
     footprint_margin: float = 0.03  # m kept between the base square and furniture footprints
     footprint_range: float = 2.0  # m: footprints farther than this from the teacher's torso are ignored
     tighten_push: float = 0.03  # m beyond the penetration depth the base backs off per round on such hits
@@ -358,8 +354,7 @@ class _Targets:
     cuts: tuple[tuple[int, np.ndarray, float], ...] = ()
     ready_start: tuple[np.ndarray, float] | None = None  # ready tool (x, y) in the base frame, z above the torso
     footprints: tuple[_Footprint, ...] = ()
-    torso_xy: np.ndarray | None = None  # (N, 2) the teacher's torso (footprints farther away are ignored)
-    stand_xy: np.ndarray | None = None  # (N, 2) where the robot works from: which side of the furniture to keep to
+    torso_xy: np.ndarray | None = None  # (N, 2) the teacher's torso: which side of the furniture to keep to
     base_ik: np.ndarray | None = None  # (N, 3) IK-verified base poses of repaired nodes (nan elsewhere)
     grip_ik: np.ndarray | None = None  # (N, 3) the gripper positions those solutions reach
     torso_fixed: float | None = None  # the torso the repairs were verified at
@@ -468,39 +463,6 @@ def _base_nominal(nodes: _Nodes, G: np.ndarray, ring: RingModel, man: np.ndarray
     return np.column_stack([base_xy, nodes.torso_yaw])
 
 
-def _inside_footprints(xy: np.ndarray, footprints: Sequence[_Footprint], cfg: AdaptationConfig) -> np.ndarray:
-    """(N,) bool: points inside a footprint that some robot part's height range overlaps (the teacher leant
-    over a table or stood where a robot cannot: his torso there says nothing about where the robot can be)."""
-    out = np.zeros(len(xy), bool)
-    for fp in footprints:
-        if not any(fp.z_range[1] >= z0 and fp.z_range[0] <= z1 for _, _, (z0, z1) in cfg.robot_parts):
-            continue
-        d = (xy - fp.centre) @ fp.axes
-        out |= np.all(np.abs(d) < fp.half, axis=1)
-    return out
-
-
-def _standing_bases(G: np.ndarray, torso_yaw: np.ndarray, cfg: AdaptationConfig) -> np.ndarray:
-    """(N, 3) the base that has each gripper target straight ahead of the shoulder at the nominal reach,
-    facing along the approach where it is horizontal (else the teacher's heading)."""
-    ring = cfg.ring
-    a = G[:, :2, 0]
-    horiz = np.linalg.norm(a, axis=1) >= cfg.heading_min_horizontal
-    yaw = np.where(horiz, np.arctan2(a[:, 1], a[:, 0]), torso_yaw)
-    yaw = torso_yaw + wrap_angle(yaw - torso_yaw)
-    _, _, r_nom = ring.bands(G[:, :3, 0])
-    c, s = np.cos(yaw), np.sin(yaw)
-    off = np.stack([ring.shoulder_xy[0] + r_nom, np.full(len(G), ring.shoulder_xy[1])], axis=1)
-    xy = G[:, :2, 3] - np.stack([c * off[:, 0] - s * off[:, 1], s * off[:, 0] + c * off[:, 1]], axis=1)
-    return np.column_stack([xy, yaw])
-
-
-def _shoulder_xy(B: np.ndarray, ring: RingModel) -> np.ndarray:
-    c, s = np.cos(B[:, 2]), np.sin(B[:, 2])
-    sx, sy = ring.shoulder_xy
-    return B[:, :2] + np.stack([c * sx - s * sy, s * sx + c * sy], axis=1)
-
-
 def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tightening,
              ready_B: np.ndarray | None = None, footprints: Sequence[_Footprint] = ()) -> _Targets:
     sl = nodes.phase_slices
@@ -527,12 +489,6 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tig
     ring = cfg.ring
     man = np.arange(sl["manipulate"].start, sl["manipulate"].stop)
     base_nom = _base_nominal(nodes, G, ring, man)
-    stand_xy = nodes.torso_xy.copy()
-    if cfg.robot_parts and footprints:
-        inside = _inside_footprints(nodes.torso_xy, footprints, cfg)
-        standing = _standing_bases(G, nodes.torso_yaw, cfg)
-        base_nom[inside] = standing[inside]
-        stand_xy[inside] = _shoulder_xy(standing[inside], ring)
     ready = None if ready_B is None else np.stack([_planar(b) @ ready_B for b in base_nom])
     t = nodes.times
     reach = np.arange(0, i_grasp + 1)
@@ -560,7 +516,7 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tig
         torso = 0.15 if cfg.torso_nominal is None else float(cfg.torso_nominal)  # ready_B was taken at this lift
         ready_start = (ready_B[:2, 3].copy(), float(ready_B[2, 3]) - torso)
     return _Targets(G, fixed, r_min, r_max, base_nom, head, X_HG_reach, X_HG_release, tight.torso_floor,
-                    tuple(tight.cuts), ready_start, tuple(footprints), nodes.torso_xy, stand_xy,
+                    tuple(tight.cuts), ready_start, tuple(footprints), nodes.torso_xy,
                     None if tight.base_ik is None else tight.base_ik.copy(),
                     None if tight.grip_ik is None else tight.grip_ik.copy(), tight.torso_fixed)
 
@@ -758,9 +714,8 @@ def _rot2(yaw: float) -> np.ndarray:
 def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[tuple]:
     """Base keep-out, linearised at the base iterate ``Bk``: per node and nearby footprint one half-plane.
 
-    The side is the one the robot works from (``_Targets.stand_xy``: the teacher's torso, or where he stood
-    inside the furniture the point the gripper is reached from): the footprint face whose outward normal ``n``
-    that point is farthest beyond (nearest face if it is inside). A robot part (rectangle, offset ``o``, half sizes
+    The side is the one the teacher stood on (his torso is outside the furniture): the footprint face whose
+    outward normal ``n`` the torso is farthest beyond. A robot part (rectangle, offset ``o``, half sizes
     ``hx, hy`` in the base frame) reaches ``f = hx |cos phi| + hy |sin phi| - (o_x cos phi - o_y sin phi)``
     beyond ``n . b`` (``phi`` = yaw - heading of ``n``); linearised in yaw:
     ``n . b - f'(yaw_k) yaw >= n . c + h_n + margin + f(yaw_k) - f'(yaw_k) yaw_k``. Exact at an SCP fixed point.
@@ -768,17 +723,15 @@ def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list
     rows = []
     if tg.torso_xy is None or not cfg.robot_parts or not tg.footprints:
         return rows
-    repaired = tg.repaired()
     for i, t_xy in enumerate(tg.torso_xy):
-        if repaired[i]:  # the IK solution placed the base collision free: nothing to keep it from
-            continue
         for fp in tg.footprints:
             d = fp.axes.T @ (t_xy - fp.centre)
             if np.linalg.norm(d) > cfg.footprint_range + np.linalg.norm(fp.half):
                 continue
-            if tg.stand_xy is not None:
-                d = fp.axes.T @ (tg.stand_xy[i] - fp.centre)
-            k = int(np.argmax(np.abs(d) - fp.half))  # outside: the face it is farthest beyond; inside: nearest
+            out = np.abs(d) - fp.half
+            k = int(np.argmax(out))
+            if out[k] <= 0.0:  # the teacher stood inside it (a door's swept leaf): no side to keep to
+                continue
             n = np.sign(d[k]) * fp.axes[:, k]
             phi = float(Bk[i, 2] - np.arctan2(n[1], n[0]))
             c, s_ = np.cos(phi), np.sin(phi)
@@ -1164,17 +1117,14 @@ def furniture_footprints(world, action: SegmentedActionLike, *, top_min: float =
     """Floor footprints of what the base must not drive into: every primitive of the fixed objects and of the
     hinged ones (doors) other than the acting object, posed as in ``state_before``, that spans heights the
     robot occupies (top above ``top_min``: no floor plates; bottom below ``bottom_max``: no lintels above the
-    PR2's ~1.4 m head). Table tops count: the shoulders and torso would hit them if the base slid under.
-    Objects a demonstration did not record (Task 3 learns from Task 2's, without the room) are posed as in
-    the scenario's initial state, as the node checks pose them."""
+    PR2's ~1.4 m head). Table tops count: the shoulders and torso would hit them if the base slid under."""
     names = [o.name for o in world.scenario.objects
              if (o.fixed or o.hinge is not None) and o.name != action.object]
-    before = _complete_state(world, action.state_before)  # as the node checks see the scene
     out = []
     for name in names:
-        if name not in before.objects:
+        if name not in action.state_before.objects:
             continue
-        X_WO = before.pose(name).GetAsMatrix4()
+        X_WO = action.state_before.pose(name).GetAsMatrix4()
         for prim in object_primitives(world, name):
             X = X_WO @ prim.X_BG.GetAsMatrix4()
             corners = (X_WO[:3, :3] @ prim.corners().T).T + X_WO[:3, 3]
