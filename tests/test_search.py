@@ -100,6 +100,9 @@ class PointWorld:
             out.append(GoalOption(state.with_object(action, X), prob, X))
         return out
 
+    def is_complete(self, state) -> bool:
+        return self.score(state) >= self.complete_threshold
+
     def score(self, state):
         return self.psi(positions(state))
 

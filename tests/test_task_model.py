@@ -206,3 +206,18 @@ def test_symmetric_object_spin_leaves_psi_unchanged_and_survives_save(tmp_path):
     back = TaskModel.load(sym.save(tmp_path / "sym.json"))
     assert back.symmetric == ("bowl",)
     assert back.score(spun) == pytest.approx(sym.score(spun), rel=1e-12)
+
+
+def test_object_scores_tell_which_action_is_left_undone(tmp_path):
+    """Door opened, cereal still in the cabinet: the door's part of the intention is met, the cereal's is
+    not (that is what makes the plan partial); a demonstration's final state meets both."""
+    model = fitted()
+    starts, finals, examples = data()
+    door_only = examples[0].state_after  # after the first action of the first demonstration
+    scores = model.object_scores(door_only)
+    assert set(scores) == {"door", "cereal"}
+    assert scores["door"] > 0.5 and scores["cereal"] < 0.1, scores
+    done = model.object_scores(finals[0])
+    assert min(done.values()) > 0.5, done
+    back = TaskModel.load(model.save(tmp_path / "m.json"))
+    assert back.object_scores(door_only) == pytest.approx(scores, rel=1e-12)

@@ -79,6 +79,8 @@ class TaskModel:
         self.intention = IntentionModel(self.bandwidth_rule, self.n_entropy_samples).fit(
             final_states, initial_states, moved=self.library.manipulated or None, rng=rng)
         self._reference = float(np.median(self.intention.score_many(final_states)))
+        raw = [self._object_sums(s) for s in final_states]
+        self._object_reference = {o: float(np.median([r[o] for r in raw])) for o in self.library.manipulated}
         return self
 
     # -- planner-facing API
@@ -105,6 +107,20 @@ class TaskModel:
     def score_many(self, states: Sequence[State]) -> np.ndarray:
         return self.intention.score_many([self.canonical(s) for s in states])
 
+    def _object_sums(self, state: State) -> dict[str, float]:
+        p = self.intention.relation_scores(state)
+        return {o: float(sum(w * p[r] for r, w in self.intention.weights_.items() if o in r))
+                for o in self.library.manipulated}
+
+    def object_scores(self, state: State) -> dict[str, float]:
+        """Per manipulated object, the weighted density of the relations it takes part in, as a share of the
+        demonstrations' median of the same: how far each action's part of the intention is met. Psi alone
+        is a sum, and a state that fully meets the heavier relations (a door opened) can pass a Psi
+        threshold while an object's relations (the cereal by the bowl) are not met at all."""
+        sums = self._object_sums(self.canonical(state))
+        return {o: (v / self._object_reference[o] if self._object_reference.get(o, 0.0) > 0.0 else 1.0)
+                for o, v in sums.items()}
+
     def reference_score(self) -> float:
         """Median Psi of the demonstrations' own final states: a plan scoring about this much is as complete as
         a demonstration; far below it is partial (the threshold is the planner's choice)."""
@@ -119,6 +135,7 @@ class TaskModel:
             "intention": self.intention.to_dict(),
             "library": self.library.to_dict(),
             "reference_score": self._reference,
+            "object_reference": self._object_reference,
             "n_entropy_samples": self.n_entropy_samples,
             "symmetric": list(self.symmetric),
             "extras": self.extras,
@@ -134,6 +151,7 @@ class TaskModel:
                 symmetric=[str(n) for n in d.get("symmetric", [])])
         m.intention, m.library = intention, library
         m._reference = float(d["reference_score"])
+        m._object_reference = {str(k): float(v) for k, v in d.get("object_reference", {}).items()}
         m.extras = {str(k): dict(v) for k, v in d["extras"].items()}
         return m
 

@@ -81,9 +81,8 @@ class TaskProblem(Protocol):
         """Name of the special no-op action a0 (never moves anything, never costs)."""
         ...
 
-    @property
-    def complete_threshold(self) -> float:
-        """Final Psi at or above which a plan counts as complete w.r.t. the learned model."""
+    def is_complete(self, state: State) -> bool:
+        """Does a plan ending in ``state`` accomplish the learned task (as opposed to a partial solution)?"""
         ...
 
     def actions(self, state: State) -> Sequence[str]:

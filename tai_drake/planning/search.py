@@ -540,7 +540,7 @@ class TreeSearch:
             psi_final=psi_final,
             total_cost=self.cost * len(steps),
             feasible=True,
-            complete=psi_final >= float(self.problem.complete_threshold),
+            complete=bool(self.problem.is_complete(path[-1].state if path else root.state)),
             stats=self.stats.as_dict(),
         )
 
