@@ -42,7 +42,8 @@ class ProblemConfig:
 
     goal_samples: int = 30  # S: relative poses drawn per goal expansion
     action_cost: float = 0.02  # constant cost per action (Psi is in [0, 1])
-    complete_fraction: float = 0.5  # complete plan: Psi(s_T) >= this x the demonstrations' own median Psi
+    # complete plan: Psi(s_T) >= this x the demonstrations' own median Psi, and each moved object's part too
+    complete_fraction: float = 0.5
     object_tolerance: float = 3e-3  # m: object-object penetration still counted as resting contact
     # m: carried object vs scenery forgiven while carrying. Doors no longer touch their frames (that pair is
     # filtered, as in the simulator); 8 mm here let a lid be set down pressed into the box rim in planning,
@@ -68,6 +69,7 @@ class ProblemConfig:
     release_dwell: float = 0.5  # s the hand holds still after letting go, before the retreat
     settle_range: float = 0.08  # m: a sampled goal is settled onto a support within this height of it
     speed_fraction: float = 0.5  # waypoints are timed so no joint exceeds this share of its URDF speed limit
+    max_stretch: float = 4.0  # a generated carry longer than this x the demonstrated one has a flipped reference
 
 
 @dataclass
@@ -123,9 +125,14 @@ class DrakeTaskProblem:
     def noop(self) -> str:
         return NOOP
 
-    @property
-    def complete_threshold(self) -> float:
-        return self._threshold
+    def is_complete(self, state: State) -> bool:
+        """Psi at least ``complete_fraction`` of the demonstrations' median, and so is every moved object's
+        own share of it (``TaskModel.object_scores``): a door opened and the cereal still on its shelf is
+        the partial solution "open the cabinet", however much the door relations weigh."""
+        task = self.learned.task
+        if task.score(state) < self._threshold:
+            return False
+        return all(v >= self.config.complete_fraction for v in task.object_scores(state).values())
 
     def exclude_action(self, name: str) -> None:
         """Make an action unavailable (e.g. an object the robot cannot grasp), for what-if studies."""
@@ -375,8 +382,14 @@ class DrakeTaskProblem:
         q_here = path[-1].copy()
         # 3. generate the action's motion from here
         start_gripper = w.tool_pose(self.side, q_here).GetAsMatrix4()
+        orientations = {"reach": "slerp", "release": "hold"}
         phases = skill.motion.generate_action(O_start, O_goal, start_gripper, q_here[w.base_indices], dt=cfg.dt,
-                                              orientations={"reach": "slerp", "release": "hold"})
+                                              orientations=orientations)
+        if phases["manipulate"].duration > cfg.max_stretch * skill.motion.phases["manipulate"].duration_:
+            # the frames' orientation predictions disagree by about a half turn (a goal turned far from the
+            # demonstrated ones) and their product flips: carry the hand's orientation along the geodesic
+            phases = skill.motion.generate_action(O_start, O_goal, start_gripper, q_here[w.base_indices],
+                                                  dt=cfg.dt, orientations={**orientations, "manipulate": "slerp"})
         stand_place = None
         if stand is not None:  # keep the base at the stand pose where the place is reachable from it too
             w.set_state(after, robot_base=False)
@@ -389,6 +402,7 @@ class DrakeTaskProblem:
         t_grasp = t_release = 0.0
         for name in ("reach", "manipulate", "release"):
             traj = phases[name]
+            also = ""  # why the fall-backs failed too
             X = [to_rigid_transform(T) for T in traj.gripper[1:]]
             here = BasePose.from_array(q_here[w.base_indices])
             if stand is not None and name == "reach":  # in from the pre-grasp base while the arm reaches
@@ -431,10 +445,13 @@ class DrakeTaskProblem:
                 if not res.all_feasible and not articulated:
                     out = self._withdraw_then_carry(skill, O_start, O_goal, traj.gripper[0], q_here, torso, carried,
                                                     after)
-                    if out is None:
-                        out = self._withdraw_drive_place(skill, O_start, O_goal, traj.gripper[0], q_here, torso,
-                                                         carried, before, after)
-                    if out is not None:
+                    if isinstance(out, str):
+                        out_drive = self._withdraw_drive_place(skill, O_start, O_goal, traj.gripper[0], q_here,
+                                                               torso, carried, before, after)
+                        if isinstance(out_drive, str):
+                            also = f" (withdraw, carry: {out}; withdraw, drive, place: {out_drive})"
+                        out = out_drive
+                    if not isinstance(out, str):
                         X, res = out
             else:
                 # hold still while the fingers open (their URDF speed takes ~0.4 s): a retreat that starts at
@@ -455,7 +472,7 @@ class DrakeTaskProblem:
                         break
             if not res.all_feasible:
                 i = res.first_failure
-                return False, f"{name} waypoint {i + 1}/{len(X)}: {res.reasons[i]}", None
+                return False, f"{name} waypoint {i + 1}/{len(X)}: {res.reasons[i]}{also}", None
             if name == "manipulate":
                 t_grasp = times[-1]
             append(name, res.q, np.full(len(res.q), cfg.dt))
@@ -478,37 +495,45 @@ class DrakeTaskProblem:
         headroom leaves no room to lift over its edge. The hand first rises ``withdraw_rise`` and backs out
         along its approach axis, base still; then the manipulation model is regenerated with the object's
         start frame where the withdrawal left it.
-        Returns (waypoints, tracking result) of the first variant that is feasible, else None.
+        Returns (waypoints, tracking result) of the first variant that is feasible, else why the last failed.
         """
         w, cfg = self.world, self.config
         X0 = to_rigid_transform(G_grasp)
         here = BasePose.from_array(q0[w.base_indices])
+        why = "no withdrawal distance"
         for back in cfg.withdraw_distances:
             W = _withdraw(X0, back, cfg.withdraw_rise)
-            first = self._track_relaxed(W, [here] * len(W), torso, q0, carried, {})
+            first = self._track_withdrawal(W, here, torso, q0, carried)
             if not first.all_feasible:
+                why = f"withdraw {back:.2f} m: {first.reasons[first.first_failure]}"
                 continue
+            here_out = BasePose.from_array(first.q[-1][w.base_indices])
             q_mid = first.q[-1].copy()
             O_out = W[-1].GetAsMatrix4() @ invert(skill.grasp)  # the carry starts over from out here
-            rest = skill.motion.phases["manipulate"].generate(
-                W[-1].GetAsMatrix4(), q_mid[w.base_indices], phase_frames("manipulate", O_out, O_goal),
-                O_goal @ skill.grasp, dt=cfg.dt)
+            model = skill.motion.phases["manipulate"]
+            args = (W[-1].GetAsMatrix4(), q_mid[w.base_indices], phase_frames("manipulate", O_out, O_goal),
+                    O_goal @ skill.grasp)
+            rest = model.generate(*args, dt=cfg.dt)
+            if rest.duration > cfg.max_stretch * model.duration_:  # a flipped reference, see _realize_with
+                rest = model.generate(*args, dt=cfg.dt, orientation="slerp")
             X_rest = [to_rigid_transform(T) for T in rest.gripper[1:]]
-            porter = self._porter_bases(X_rest, here, after, O_goal @ skill.grasp, carried.name)
-            for bases in (_reanchored_bases(rest.base, here), porter, [here] * len(X_rest)):
+            porter = self._porter_bases(X_rest, here_out, after, O_goal @ skill.grasp, carried.name)
+            for bases in (_reanchored_bases(rest.base, here_out), porter, [here_out] * len(X_rest)):
                 if bases is None:
                     continue
                 second = self._track_carry(X_rest, bases, torso, q_mid, carried)
                 if second.all_feasible:
                     return W + X_rest, _joined(first, second)
-        return None
+                why = f"carry after {back:.2f} m: {second.reasons[second.first_failure]}"
+        return why
 
     def _withdraw_drive_place(self, skill, O_start, O_goal, G_grasp, q0, torso, carried: Carried,
                               before: State, after: State):
         """Withdraw the object, drive with it held (2-D A* with the object in the collision model) to a
         base behind one from which IK reaches the place, and set it down from there (an arc over what is
         in between, the base easing in): a carry too long or too cluttered for the learned base motion
-        becomes transport plus a short placing motion. The goal itself is still the learned one."""
+        becomes transport plus a short placing motion. The goal itself is still the learned one.
+        Returns (waypoints, tracking result), else why the last variant failed."""
         w, cfg = self.world, self.config
         X0 = to_rigid_transform(G_grasp)
         here = BasePose.from_array(q0[w.base_indices])
@@ -516,19 +541,23 @@ class DrakeTaskProblem:
         place = self._stand_base(after, to_rigid_transform(X_place), carried, hold_torso=True,
                                  facing_from=here.as_array())
         if place is None:
-            return None
+            return "no base reaches the place"
+        why = "no withdrawal distance"
         for back in cfg.withdraw_distances:
             W = _withdraw(X0, back, cfg.withdraw_rise)
             w.set_state(before, robot_base=False)
-            first = self._track_relaxed(W, [here] * len(W), torso, q0, carried, {})
+            first = self._track_withdrawal(W, here, torso, q0, carried)
             if not first.all_feasible:
+                why = f"withdraw {back:.2f} m: {first.reasons[first.first_failure]}"
                 continue
             q_mid = first.q[-1].copy()
+            here_out = BasePose.from_array(q_mid[w.base_indices])
             c, s_ = np.cos(place.yaw), np.sin(place.yaw)
             for pre_back in cfg.pre_grasp_backoffs:
                 pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
-                bp = plan_base_path(w, before, here, pre, q_mid, carried=carried)
+                bp = plan_base_path(w, before, here_out, pre, q_mid, carried=carried)
                 if not bp.feasible:
+                    why = f"drive: {bp.reason}"
                     continue
                 drive = np.array([w.robot_q(b, torso, template=q_mid) for b in bp.sample(cfg.drive_dt)[1:]])
                 q_pre = drive[-1] if len(drive) else q_mid
@@ -537,11 +566,26 @@ class DrakeTaskProblem:
                 w.set_state(after, robot_base=False)
                 second = self._track_carry(X_rest, _ease_bases(pre, place, len(X_rest)), torso, q_pre, carried)
                 if not second.all_feasible:
+                    why = f"placing: {second.reasons[second.first_failure]}"
                     continue
                 n_drive = len(drive)
                 driven = TrackResult(drive.reshape(n_drive, -1), np.ones(n_drive, bool), [""] * n_drive)
                 return W + [G_pre] * n_drive + X_rest, _joined(first, driven, second)
-        return None
+        return why
+
+    def _track_withdrawal(self, W: list[RigidTransform], here: BasePose, torso: float, q0: np.ndarray,
+                          carried: Carried) -> TrackResult:
+        """Withdraw the held object along ``W`` with the base still, else with the base backing up under
+        the hand (the arm then keeps its shape: a box pulled out of a shelf from a base close to it, which
+        the arm alone cannot reach back far enough for, or which swings the elbow into the open door)."""
+        still = self._track_relaxed(W, [here] * len(W), torso, q0, carried, {})
+        if still.all_feasible:
+            return still
+        p0 = W[0].translation()
+        backing = [BasePose(here.x + X.translation()[0] - p0[0], here.y + X.translation()[1] - p0[1], here.yaw)
+                   for X in W]
+        moved = self._track_relaxed(W, backing, torso, q0, carried, {})
+        return moved if moved.all_feasible else still
 
     def _porter_bases(self, X, here: BasePose, after: State, G_place: np.ndarray, obj: str
                       ) -> list[BasePose] | None:
@@ -889,15 +933,21 @@ def _retreat(X_grasp: RigidTransform, dt: float, back: float = 0.12, up: float =
 
 def _placing_path(X_from: RigidTransform, X_to: RigidTransform, dt: float, speed: float = 0.1,
                   arc: float = 0.08) -> list[RigidTransform]:
-    """From ``X_from`` to ``X_to`` at about ``speed`` m/s: smoothstep in position with an ``arc`` m rise in
-    the middle (over a table edge or a bowl rim), the orientation turned along the geodesic."""
+    """From ``X_from`` to ``X_to`` at about ``speed`` m/s, the orientation turned along the geodesic: up by
+    ``arc`` m over the first 30 %, across by 70 %, then straight down onto the place. Coming in sideways at
+    the final height dragged a cereal box's bottom edge over the rim of the bowl it was to stand beside."""
     p0, p1 = X_from.translation(), X_to.translation()
-    n = max(10, int(np.ceil(np.linalg.norm(p1 - p0) / (speed * dt))))
+    n = max(10, int(np.ceil((np.linalg.norm(p1 - p0) + 2.0 * arc) / (speed * dt))))
     R = Rotation.from_matrix(np.stack([X_from.rotation().matrix(), X_to.rotation().matrix()]))
     slerp = Slerp([0.0, 1.0], R)
     s = np.linspace(0.0, 1.0, n + 1)[1:]
-    a = s * s * (3.0 - 2.0 * s)
-    rise = arc * np.sin(np.pi * np.clip(s / 0.8, 0.0, 1.0))  # down at the place for the last 20 %
+
+    def smooth(x):
+        x = np.clip(x, 0.0, 1.0)
+        return x * x * (3.0 - 2.0 * x)
+
+    a = smooth(s / 0.7)  # across while up
+    rise = arc * np.where(s <= 0.7, smooth(s / 0.3), 1.0 - smooth((s - 0.7) / 0.3))
     Rs = slerp(a).as_matrix()
     return [RigidTransform(RotationMatrix(Ri), (1 - ai) * p0 + ai * p1 + [0.0, 0.0, ri])
             for Ri, ai, ri in zip(Rs, a, rise, strict=True)]
