@@ -174,7 +174,7 @@ def run(scenario: Scenario, start: State, args) -> int:
         "success_relations": success_relations,
         "execution": None if execution is None else {
             "succeeded": bool(execution.succeeded), "diverged": bool(execution.diverged),
-            "reason": execution.reason,
+            "reason": execution.failure,
             "unplanned_contacts": [f"{c.robot_body} - {c.other}" for c in execution.contacts],
             "object_errors": {k: {"position_m": e.position, "angle_deg": e.angle_deg}
                               for k, e in execution.object_errors.items()},

@@ -75,3 +75,20 @@ def test_learned_base_path_is_kept_off_the_table_edge(scenarios, worlds, learned
     for c in cleared:
         w.set_robot_positions(w.robot_q(c, float(q[w.torso_index]), template=q))
         assert not [hit for hit in w.robot_contacts() if "pr2/base_link" in (hit.a, hit.b)], c
+
+
+def test_placing_path_comes_straight_down_onto_the_place():
+    """Up, across, then down: over the last 30 % of the path the hand only descends (no sideways drag over
+    a bowl's rim at the final height), and it ends exactly at the place."""
+    from tai_drake.planning.task_problem import _placing_path
+
+    X_from = RigidTransform(RotationMatrix.MakeZRotation(0.4), [0.3, -0.2, 0.95])
+    X_to = RigidTransform(RotationMatrix.MakeZRotation(-0.3), [0.8, 0.4, 0.80])
+    path = _placing_path(X_from, X_to, dt=0.05, arc=0.08)
+    p = np.array([X.translation() for X in path])
+    np.testing.assert_allclose(p[-1], X_to.translation(), atol=1e-9)
+    np.testing.assert_allclose(path[-1].rotation().matrix(), X_to.rotation().matrix(), atol=1e-9)
+    tail = p[int(0.7 * len(p)):]
+    assert np.max(np.linalg.norm(tail[:, :2] - X_to.translation()[:2], axis=1)) < 1e-3
+    assert np.all(np.diff(tail[:, 2]) <= 1e-12)
+    assert tail[0, 2] > X_to.translation()[2] + 0.075  # it arrives above the place by the arc's height

@@ -184,3 +184,23 @@ def test_rotation_distance_helper_agrees_with_drake():
     R2 = RotationMatrix(RollPitchYaw(-0.2, 0.4, 1.0))
     expect = R1.InvertAndCompose(R2).ToAngleAxis().angle()
     assert rotation_distance(R1.matrix(), R2.matrix()) == pytest.approx(expect, abs=1e-12)
+
+
+def test_a_box_on_a_bowls_rim_is_not_supported_but_on_the_table_it_is(worlds):
+    """The Task 2 goal that tipped over in simulation: the cereal box set down 12 cm from the bowl's centre
+    rested on the bowl's rim (7 cm above the table), its centre of mass over the table, not the bowl."""
+    w = worlds["task2_cabinet_cereal"]
+    s = w.scenario.initial()
+    bowl = s.pose("bowl").translation()
+    yaw36 = RotationMatrix.MakeZRotation(np.radians(36.0))
+    on_rim = RigidTransform(yaw36, [bowl[0] + 0.06, bowl[1] - 0.11, 0.7918])
+    w.set_state(s.with_object("cereal", on_rim), robot_base=False)
+    assert not w.object_contacts(["cereal"], tolerance=3e-3)
+    assert not w.is_supported("cereal")
+    on_table = RigidTransform(yaw36, [bowl[0] + 0.06, bowl[1] - 0.25, 0.7201])
+    w.set_state(s.with_object("cereal", on_table), robot_base=False)
+    assert w.is_supported("cereal")
+    # a lid spanning the box's rim rests on four walls, none of them under its centre
+    w1 = worlds["task1_box_lid"]
+    w1.set_state(w1.scenario.initial(), robot_base=False)
+    assert w1.is_supported("lid") and w1.is_supported("small_box")

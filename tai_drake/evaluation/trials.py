@@ -185,7 +185,7 @@ def improvise_trial(ctx: WorkerContext, spec: TrialSpec, start: State) -> TrialR
         psi_final_planned=_finite(plan.psi_final), psi_final_simulated=_finite(out.psi_simulated),
         success_relations={k: bool(v) for k, v in out.success_relations.items()},
         execution=None if ex is None else {"succeeded": bool(ex.succeeded), "diverged": bool(ex.diverged),
-                                           "reason": ex.reason},
+                                           "reason": ex.failure},
         queries=out.queries(ctx.world), start_state=_rounded_state(start),
         final_state=_rounded_state(out.final_state), plan_time_s=out.timings.get("plan_s"),
         simulate_time_s=out.timings.get("simulate_s"))

@@ -77,6 +77,25 @@ class ExecutionResult:
                         for e in self.object_errors.values()))
 
     @property
+    def failure(self) -> str:
+        """Why the execution did not succeed ("" when it did): the divergence, else what went wrong."""
+        if self.succeeded:
+            return ""
+        if self.reason:
+            return self.reason
+        why = []
+        if self.contacts:
+            why.append("unplanned contact " + ", ".join(f"{c.robot_body} - {c.other}" for c in self.contacts))
+        if self.knocked_over:
+            why.append("knocked over " + ", ".join(self.knocked_over))
+        off = [e for e in self.object_errors.values()
+               if e.position > self.position_tol or e.angle_deg > self.angle_tol_deg]
+        if off:
+            why.append("off the plan " + ", ".join(f"{e.name} ({e.position * 1000:.0f} mm, {e.angle_deg:.0f} deg)"
+                                                    for e in off))
+        return "; ".join(why)
+
+    @property
     def real_time_factor(self) -> float:
         return self.sim_time / self.wall_time if self.wall_time > 0 else math.inf
 
@@ -84,7 +103,7 @@ class ExecutionResult:
         return max(self.tracking_error_max[j] for j in pr2.arm_joints(side))
 
     def summary(self) -> str:
-        lines = [f"{'succeeded' if self.succeeded else 'FAILED'}: {self.reason or 'ran to the end'}; "
+        lines = [f"{'succeeded' if self.succeeded else 'FAILED'}: {self.failure or 'ran to the end'}; "
                  f"{self.sim_time:.2f} s simulated in {self.wall_time:.2f} s (x{self.real_time_factor:.2f})"]
         for e in self.object_errors.values():
             lines.append(f"  {e.name:14s} {e.position * 1000:6.1f} mm {e.angle_deg:5.1f} deg")

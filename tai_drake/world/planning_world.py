@@ -17,6 +17,7 @@ from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Role, Scen
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
+from scipy.spatial import ConvexHull, QhullError
 
 from tai_drake.scenario import Scenario
 from tai_drake.state import BasePose, State
@@ -249,26 +250,42 @@ class PlanningWorld:
         return best
 
     def is_supported(self, name: str, *, gap: float = 0.015) -> bool:
-        """Rests on something: another body (not the robot) within ``gap`` at or below its centre; a door
-        hangs on its hinge."""
+        """Rests on something, stably: another body (not the robot) within ``gap`` at or below its centre,
+        and under its centre of mass -- the point just below the contact right under the centre of mass is
+        inside a support, or the centre of mass lies within the hull of three or more contacts (a lid
+        across a box's rim). A box set down on the rim of a bowl beside it touches something below its
+        centre but falls over. A door hangs on its hinge."""
         if name in self.hinged:
             return True
         self.counts.distance += 1
-        z_centre = self._centre_height(name)
+        body = self.models.object_bodies[name]
+        com = self.plant.EvalBodyPoseInWorld(self.plant_context, body) @ body.default_com()
         mine = set(self._geoms_of_object[name])
+        query = self._query()
         t = time.perf_counter()
-        pairs = self._query().ComputeSignedDistancePairwiseClosestPoints(gap)
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(gap)
         self.counts.query_s += time.perf_counter() - t
+        below = []
         for d in pairs:
             if (d.id_A in mine) == (d.id_B in mine):
                 continue
             other, p_other = (d.id_B, d.p_BCb) if d.id_A in mine else (d.id_A, d.p_ACa)
             if self._kind[other] == ROBOT:
                 continue
-            X_WF = self._query().GetPoseInWorld(other)
-            if (X_WF @ p_other)[2] <= z_centre + 1e-6:
+            p_W = query.GetPoseInWorld(other) @ p_other
+            if p_W[2] <= com[2] + 1e-6:
+                below.append((other, p_W))
+        if not below:
+            return False
+        for other, p_W in below:
+            probe = np.array([com[0], com[1], p_W[2] - 0.002])
+            try:
+                near = query.ComputeSignedDistanceToPoint(probe, 0.004)
+            except RuntimeError:  # a shape the point query does not support: trust the contact
                 return True
-        return False
+            if any(sd.id_G == other and sd.distance <= 0.003 for sd in near):
+                return True
+        return _within_hull(com[:2], np.array([p[:2] for _, p in below]))
 
     def _centre_height(self, name: str) -> float:
         body = self.models.object_bodies[name]
@@ -328,3 +345,14 @@ def _filter_hinged_pairs(plant: MultibodyPlant, scene_graph: SceneGraph, scenari
         scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(door, carrier))
         hinged.append(o.name)
     return frozenset(hinged)
+
+
+def _within_hull(p: np.ndarray, points: np.ndarray) -> bool:
+    """Is the 2-D point inside the convex hull of three or more points (False when they are collinear)?"""
+    if len(points) < 3:
+        return False
+    try:
+        hull = ConvexHull(points)
+    except QhullError:
+        return False
+    return bool(np.all(hull.equations[:, :2] @ p + hull.equations[:, 2] <= 1e-9))
