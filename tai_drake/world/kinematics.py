@@ -292,11 +292,11 @@ class Kinematics:
         R_WG = X_WG.rotation().matrix()
         if abs(X_WB.rotation().matrix()[2, 2]) > 0.3:  # keep the heading of the approach, on the ground
             yaw = yaw_of(X_WB)
-        elif abs(R_WG[2, 0]) > 0.7 and facing_from is not None:
+        elif _points_down(R_WG) and facing_from is not None:
             d = X_WG.translation()[:2] - np.asarray(facing_from, float)[:2]
             yaw = float(np.arctan2(d[1], d[0])) if np.hypot(*d) > 1e-6 else yaw_of(X_WB)
-        elif abs(R_WG[2, 0]) > 0.7:
-            yaw = float(np.arctan2(R_WG[1, 2], R_WG[0, 2]))
+        elif _points_down(R_WG):
+            yaw = _hand_heading(R_WG)
         else:
             yaw = yaw_of(X_WG)
         # place the base so the ready tool point lands on the target with that heading
@@ -351,8 +351,7 @@ class Kinematics:
         X_c = self._unturned(X_WG, base.yaw)
         if X_c is None:
             return None
-        R, Rc = X_WG.rotation().matrix(), X_c.rotation().matrix()
-        turn = float(wrap_angle(np.arctan2(R[1, 2], R[0, 2]) - np.arctan2(Rc[1, 2], Rc[0, 2])))
+        turn = float(wrap_angle(_hand_heading(X_WG.rotation().matrix()) - _hand_heading(X_c.rotation().matrix())))
         wrist = self.world.arm_indices[self.side][6]
         q, converged = self._newton(q0, X_c, iters=30)
         self.world.counts.ik += 1
@@ -375,15 +374,14 @@ class Kinematics:
         along ``yaw``, the way the arm reaches down straight ahead; None for other grasps or when the
         grasp is within ``min_turn`` of that already."""
         R = X_WG.rotation().matrix()
-        if abs(R[2, 0]) <= 0.7:
+        if not _points_down(R):
             return None
-        turn = float(wrap_angle(np.arctan2(R[1, 2], R[0, 2]) - yaw))
+        turn = float(wrap_angle(_hand_heading(R) - yaw))
         if abs(turn) <= min_turn:
             return None
         for sign in (1.0, -1.0):
             X_c = RigidTransform(X_WG.rotation() @ RotationMatrix.MakeXRotation(sign * turn), X_WG.translation())
-            Rc = X_c.rotation().matrix()
-            if abs(wrap_angle(np.arctan2(Rc[1, 2], Rc[0, 2]) - yaw)) < 1e-3:
+            if abs(wrap_angle(_hand_heading(X_c.rotation().matrix()) - yaw)) < 1e-3:
                 return X_c
         return None
 
@@ -497,3 +495,12 @@ def _rotvec(R: np.ndarray) -> np.ndarray:
         return Rotation.from_matrix(R).as_rotvec()
     return axis / s * angle
 
+
+def _points_down(R_WG: np.ndarray) -> bool:
+    """A top grasp: the tool's approach (x) axis within ~45 deg of vertical."""
+    return bool(abs(R_WG[2, 0]) > 0.7)
+
+
+def _hand_heading(R_WG: np.ndarray) -> float:
+    """Heading of the tool's z axis on the ground: where a hand reaching down straight ahead points it."""
+    return float(np.arctan2(R_WG[1, 2], R_WG[0, 2]))

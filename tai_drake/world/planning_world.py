@@ -287,11 +287,6 @@ class PlanningWorld:
                 return True
         return _within_hull(com[:2], np.array([p[:2] for _, p in below]))
 
-    def _centre_height(self, name: str) -> float:
-        body = self.models.object_bodies[name]
-        X_WB = self.plant.EvalBodyPoseInWorld(self.plant_context, body)
-        return float((X_WB @ body.default_com())[2])
-
     @contextmanager
     def carrying(self, name: str, side: str | None = None) -> Iterator[None]:
         """While the gripper holds ``name``: the gripper-object contact is the grasp, not a collision."""
