@@ -318,7 +318,7 @@ class DrakeTaskProblem:
 
     def _realize_with(self, context: RobotContext | None, step: PlanStep, strategy: str
                       ) -> tuple[bool, str, StepMotion | None]:
-        w, kin, cfg = self.world, self.kin, self.config
+        w, cfg = self.world, self.config
         obj = step.action
         skill = self.learned.skills[obj]
         before, after = step.state_before, step.state_after
@@ -385,19 +385,11 @@ class DrakeTaskProblem:
         orientations = {"reach": "slerp", "release": "hold"}
         phases = skill.motion.generate_action(O_start, O_goal, start_gripper, q_here[w.base_indices], dt=cfg.dt,
                                               orientations=orientations)
-        if phases["manipulate"].duration > cfg.max_stretch * skill.motion.phases["manipulate"].duration_:
-            # the frames' orientation predictions disagree by about a half turn (a goal turned far from the
-            # demonstrated ones) and their product flips: carry the hand's orientation along the geodesic
+        if self._flipped(phases["manipulate"], skill.motion.phases["manipulate"]):
             phases = skill.motion.generate_action(O_start, O_goal, start_gripper, q_here[w.base_indices],
                                                   dt=cfg.dt, orientations={**orientations, "manipulate": "slerp"})
-        stand_place = None
-        if stand is not None:  # keep the base at the stand pose where the place is reachable from it too
-            w.set_state(after, robot_base=False)
-            X_place = to_rigid_transform(O_goal @ X_OG)
-            with w.carrying(obj, self.side):
-                ok_place = kin.solve(X_place, base=stand, torso=torso, q_seed=q_here, carried=None,
-                                     collision_free=False, restarts=1).success
-            stand_place = stand if ok_place else None
+        # keep the base at the stand pose where the place is reachable from it too
+        stand_place = self._placeable_from(stand, after, obj, O_goal @ X_OG, torso, q_here)
         carried = Carried(obj, RigidTransform(X_GO))
         t_grasp = t_release = 0.0
         for name in ("reach", "manipulate", "release"):
@@ -417,11 +409,7 @@ class DrakeTaskProblem:
                 X, res, base = self._direct_reach(q_here, stand, torso, to_rigid_transform(O_start @ X_OG), obj)
                 if res.all_feasible and base is not stand:  # the place is judged from where the reach ended
                     stand = base
-                    w.set_state(after, robot_base=False)
-                    with w.carrying(obj, self.side):
-                        ok_place = kin.solve(to_rigid_transform(O_goal @ X_OG), base=stand, torso=torso,
-                                             q_seed=res.q[-1], collision_free=False, restarts=1).success
-                    stand_place = stand if ok_place else None
+                    stand_place = self._placeable_from(stand, after, obj, O_goal @ X_OG, torso, res.q[-1])
             elif name == "reach":
                 X = _straight_final_approach(X, to_rigid_transform(O_start @ X_OG), cfg.approach_distance)
                 w.set_state(before, robot_base=False)
@@ -487,6 +475,23 @@ class DrakeTaskProblem:
                             grip, qarr[:, w.base_indices], {})
         return True, "", motion
 
+    def _placeable_from(self, base: BasePose | None, after: State, obj: str, G_place: np.ndarray, torso: float,
+                        q_seed: np.ndarray) -> BasePose | None:
+        """``base`` when IK reaches the place from it with the object held (collisions judged later), else None."""
+        if base is None:
+            return None
+        self.world.set_state(after, robot_base=False)
+        with self.world.carrying(obj, self.side):
+            ok = self.kin.solve(to_rigid_transform(G_place), base=base, torso=torso, q_seed=q_seed, carried=None,
+                                collision_free=False, restarts=1).success
+        return base if ok else None
+
+    def _flipped(self, carry, model) -> bool:
+        """A generated carry far longer than the demonstrated one: the frames' orientation predictions
+        disagree by about a half turn (a goal turned far from the demonstrated ones) and their product
+        flips, so the reference spins the hand; the caller regenerates it along the geodesic."""
+        return carry.duration > self.config.max_stretch * model.duration_
+
     def _withdraw_then_carry(self, skill, O_start, O_goal, G_grasp, q0, torso, carried: Carried, after: State):
         """Slide the object out the way the hand came in, then carry it as learned from there.
 
@@ -514,7 +519,7 @@ class DrakeTaskProblem:
             args = (W[-1].GetAsMatrix4(), q_mid[w.base_indices], phase_frames("manipulate", O_out, O_goal),
                     O_goal @ skill.grasp)
             rest = model.generate(*args, dt=cfg.dt)
-            if rest.duration > cfg.max_stretch * model.duration_:  # a flipped reference, see _realize_with
+            if self._flipped(rest, model):
                 rest = model.generate(*args, dt=cfg.dt, orientation="slerp")
             X_rest = [to_rigid_transform(T) for T in rest.gripper[1:]]
             porter = self._porter_bases(X_rest, here_out, after, O_goal @ skill.grasp, carried.name)
@@ -599,8 +604,7 @@ class DrakeTaskProblem:
         n = len(follow)
         out = []
         for i, b in enumerate(follow):
-            a = np.clip((i / max(1, n - 1) - 0.5) / 0.35, 0.0, 1.0)
-            a = a * a * (3.0 - 2.0 * a)
+            a = _smoothstep((i / max(1, n - 1) - 0.5) / 0.35)
             dyaw = wrap_angle(place.yaw - b.yaw)
             out.append(BasePose(b.x + a * (place.x - b.x), b.y + a * (place.y - b.y), float(wrap_angle(b.yaw + a * dyaw))))
         return out
@@ -742,8 +746,7 @@ class DrakeTaskProblem:
         base backs up, or both, and the arm folds from there. Returns the waypoints, or the first collision.
         """
         w, kin, cfg = self.world, self.kin, self.config
-        interpolate = self._joint_path
-        qs, first = interpolate(q, q_ready, cfg.retract_steps)
+        qs, first = self._joint_path(q, q_ready, cfg.retract_steps)
         if not first:
             return qs, ""
         X0 = w.tool_pose(self.side, q)
@@ -760,14 +763,14 @@ class DrakeTaskProblem:
             if back_base > 0.0:
                 qb = qa.copy()
                 qb[w.base_indices[:2]] -= back_base * np.array([np.cos(here.yaw), np.sin(here.yaw)])
-                seg, reason = interpolate(qa, qb, 5)
+                seg, reason = self._joint_path(qa, qb, 5)
                 if reason:
                     continue
                 path.append(seg)
                 qa = qb
             target = q_ready.copy()
             target[w.base_indices] = qa[w.base_indices]
-            seg, reason = interpolate(qa, target, cfg.retract_steps)
+            seg, reason = self._joint_path(qa, target, cfg.retract_steps)
             if not reason:
                 return np.vstack(path + [seg]), ""
         return qs, first
@@ -898,6 +901,12 @@ class DrakeTaskProblem:
 _BASE_LINK = "pr2/base_link"
 
 
+def _smoothstep(x):
+    """3x^2 - 2x^3 of ``x`` clipped to [0, 1]: starts and ends with zero slope."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
 def _interpolated(X_a: RigidTransform, X_b: RigidTransform, a: float) -> RigidTransform:
     """The pose ``a`` of the way from ``X_a`` to ``X_b`` (straight line, same orientation as ``X_b``)."""
     return RigidTransform(X_b.rotation(), (1.0 - a) * X_a.translation() + a * X_b.translation())
@@ -914,8 +923,7 @@ def _lifted(X: list[RigidTransform], height: float) -> list[RigidTransform]:
     """The same carry path raised by ``height`` in the middle: smooth ramps over the first and last 30 %."""
     n = len(X)
     s = np.linspace(0.0, 1.0, n)
-    ramp = np.clip(np.minimum(s, 1.0 - s) / 0.3, 0.0, 1.0)
-    bump = height * ramp * ramp * (3.0 - 2.0 * ramp)  # smoothstep: starts and ends with zero slope
+    bump = height * _smoothstep(np.minimum(s, 1.0 - s) / 0.3)  # starts and ends with zero slope
     return [RigidTransform(Xi.rotation(), Xi.translation() + [0.0, 0.0, b]) for Xi, b in zip(X, bump, strict=True)]
 
 
@@ -925,7 +933,7 @@ def _retreat(X_grasp: RigidTransform, dt: float, back: float = 0.12, up: float =
     p0 = X_grasp.translation()
     x = X_grasp.rotation().matrix()[:, 0]
     s = np.linspace(0.0, 1.0, n + 1)[1:]
-    w = s * s * (3.0 - 2.0 * s)
+    w = _smoothstep(s)
     a = np.clip(2.0 * w, 0.0, 1.0)
     b = np.clip(2.0 * w - 1.0, 0.0, 1.0)
     return [RigidTransform(X_grasp.rotation(), p0 - back * ai * x + [0.0, 0.0, up * bi]) for ai, bi in zip(a, b, strict=True)]
@@ -941,13 +949,8 @@ def _placing_path(X_from: RigidTransform, X_to: RigidTransform, dt: float, speed
     R = Rotation.from_matrix(np.stack([X_from.rotation().matrix(), X_to.rotation().matrix()]))
     slerp = Slerp([0.0, 1.0], R)
     s = np.linspace(0.0, 1.0, n + 1)[1:]
-
-    def smooth(x):
-        x = np.clip(x, 0.0, 1.0)
-        return x * x * (3.0 - 2.0 * x)
-
-    a = smooth(s / 0.7)  # across while up
-    rise = arc * np.where(s <= 0.7, smooth(s / 0.3), 1.0 - smooth((s - 0.7) / 0.3))
+    a = _smoothstep(s / 0.7)  # across while up
+    rise = arc * np.where(s <= 0.7, _smoothstep(s / 0.3), 1.0 - _smoothstep((s - 0.7) / 0.3))
     Rs = slerp(a).as_matrix()
     return [RigidTransform(RotationMatrix(Ri), (1 - ai) * p0 + ai * p1 + [0.0, 0.0, ri])
             for Ri, ai, ri in zip(Rs, a, rise, strict=True)]
@@ -961,7 +964,7 @@ def _withdraw(X_grasp: RigidTransform, back: float, rise: float, step: float = 0
     n_back = max(2, int(np.ceil(back / step)))
     s_up = np.linspace(0.0, 1.0, n_up + 1)[1:]
     s_back = np.linspace(0.0, 1.0, n_back + 1)[1:]
-    s_back = s_back * s_back * (3.0 - 2.0 * s_back)
+    s_back = _smoothstep(s_back)
     up = [p0 + [0.0, 0.0, rise * a] for a in s_up]
     out = [p0 + [0.0, 0.0, rise] - back * a * x for a in s_back]
     return [RigidTransform(X_grasp.rotation(), p) for p in up + out]
@@ -1026,8 +1029,7 @@ def _straight_final_approach(X: list[RigidTransform], X_grasp: RigidTransform, b
     i_blend, i_in = int(0.5 * n), int(0.75 * n)
     out = list(X[:i_blend])
     for i in range(i_blend, i_in):
-        a = (i - i_blend + 1) / (i_in - i_blend)
-        a = a * a * (3.0 - 2.0 * a)
+        a = _smoothstep((i - i_blend + 1) / (i_in - i_blend))
         Xi = X[i]
         R = Xi.rotation().matrix()
         dR = RotationMatrix(R.T @ R_g.matrix()).ToAngleAxis()
@@ -1035,8 +1037,7 @@ def _straight_final_approach(X: list[RigidTransform], X_grasp: RigidTransform, b
         out.append(RigidTransform(R_i, (1 - a) * Xi.translation() + a * pre.translation()))
     m = n - i_in
     for j in range(1, m + 1):
-        a = j / m
-        a = a * a * (3.0 - 2.0 * a)
+        a = _smoothstep(j / m)
         out.append(RigidTransform(R_g, pre.translation() + a * back * x))
     return out
 
@@ -1057,8 +1058,7 @@ def _position_speed_limits(world: PlanningWorld) -> np.ndarray:
 
 def _ease_bases(start: BasePose, end: BasePose, n: int, share: float = 0.6) -> list[BasePose]:
     """``n`` base poses from ``start`` to ``end`` (smoothstep over the first ``share``, then at ``end``)."""
-    s = np.clip(np.arange(1, n + 1) / max(1.0, share * n), 0.0, 1.0)
-    s = s * s * (3.0 - 2.0 * s)
+    s = _smoothstep(np.arange(1, n + 1) / max(1.0, share * n))
     dyaw = wrap_angle(end.yaw - start.yaw)
     return [BasePose(start.x + si * (end.x - start.x), start.y + si * (end.y - start.y),
                      float(wrap_angle(start.yaw + si * dyaw))) for si in s]
