@@ -108,6 +108,35 @@ def without_spin(T: np.ndarray) -> np.ndarray:
     return T
 
 
+def symmetric_relative(rel: np.ndarray, reference_symmetric: bool, object_symmetric: bool,
+                       on_axis: float = 0.01) -> np.ndarray:
+    """A relative pose ``rel = X_l^-1 X_k`` (o_k in o_l's frame) with what a z-symmetric body leaves undefined
+    taken out, so that relations to a bowl say what the teacher meant: "0.2 m from it, broad side facing it".
+
+    * o_l symmetric (about its own z): its frame is turned about z so that o_k lies on its +x half-plane. The
+      relation then keeps the distance, height and o_k's orientation toward o_l, and drops *where round* o_l
+      o_k stands, which neither o_l's (arbitrary) spin nor the world's axes can define. Within ``on_axis`` m
+      of o_l's axis the direction is undefined too; o_k's own x axis takes its place there.
+    * o_k symmetric: its spin relative to (the turned) o_l is removed (:func:`without_spin` in that frame).
+    Broadcast over leading dimensions; invariant to ``X_l Rz(a)`` (o_l symmetric), to ``X_k Rz(b)`` (o_k
+    symmetric) and, for a symmetric o_l, to o_k orbiting o_l's axis.
+    """
+    T = np.array(rel, float)
+    if reference_symmetric:  # first: o_k's spin is then taken relative to this turned frame
+        p = T[..., :3, 3]
+        far = np.hypot(p[..., 0], p[..., 1]) > on_axis
+        phi = np.where(far, np.arctan2(p[..., 1], p[..., 0]), np.arctan2(T[..., 1, 0], T[..., 0, 0]))
+        c, s = np.cos(phi), np.sin(phi)
+        Rz_inv = np.zeros(phi.shape + (3, 3))
+        Rz_inv[..., 0, 0], Rz_inv[..., 0, 1], Rz_inv[..., 1, 0], Rz_inv[..., 1, 1] = c, s, -s, c
+        Rz_inv[..., 2, 2] = 1.0
+        T[..., :3, :3] = Rz_inv @ T[..., :3, :3]
+        T[..., :3, 3] = np.einsum("...ij,...j->...i", Rz_inv, p)
+    if object_symmetric:
+        T = without_spin(T)
+    return T
+
+
 def rotation_angle(R: np.ndarray) -> np.ndarray:
     """Geodesic angle (rad) of rotation matrices ``(..., 3, 3)``."""
     tr = np.trace(R, axis1=-2, axis2=-1)

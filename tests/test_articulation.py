@@ -136,3 +136,22 @@ def test_generated_door_motion_stays_on_the_arc():
     hinge = (O_s @ np.append(art.pivot, 1.0))[:2]
     r = np.linalg.norm(phases["manipulate"].gripper[:, :2, 3] - hinge, axis=1)
     assert np.abs(r - r[0]).max() < 1e-3  # the handle stays on its circle
+
+
+@given(st.lists(st.floats(-np.pi, np.pi), min_size=1, max_size=5), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0),
+       st.floats(-np.pi, np.pi))
+@settings(max_examples=60, deadline=None)
+def test_vectorised_arc_poses_match_the_articulation(angles, px, py, tilt):
+    """``planning.goal_refinement.arc_poses`` (the door goal search's batch) equals ``Articulation.pose_at``
+    angle by angle, for any pivot and axis (1e-12)."""
+    from tai_drake.planning.goal_refinement import arc_poses
+
+    axis = np.array([np.sin(tilt) * 0.3, 0.0, 1.0])
+    axis /= np.linalg.norm(axis)
+    arc = Articulation(np.array([px, py, 0.2]), axis, 0.0, (-np.pi, np.pi))
+    X0 = np.eye(4)
+    X0[:3, :3] = Rotation.from_euler("z", 0.7).as_matrix()
+    X0[:3, 3] = [0.5, -1.0, 0.3]
+    P = arc_poses(X0, arc.pivot, arc.axis, np.array(angles))
+    for Pi, a in zip(P, angles, strict=True):
+        np.testing.assert_allclose(Pi, arc.pose_at(X0, a), atol=1e-12)

@@ -209,3 +209,49 @@ def test_carrying_the_cereal_box_from_the_cabinet_to_the_table(worlds, restore):
     p_box = (w.tool_pose(q=qg) @ carried.X_GO).translation()
     table = state.pose("table").translation()
     assert abs(p_box[0] - table[0]) < 0.4 and abs(p_box[1] - table[1]) < 0.7
+
+
+def test_a_carried_box_keeps_its_clearance(worlds, restore):
+    """``carried_clearance``: a base pose is free only if the carried box is that far from the furniture; the
+    same carry from the cabinet to the table keeps the box >= 4 cm from everything at every sample of the
+    path (signed distances, 1 mm tolerance)."""
+    from dataclasses import replace
+
+    from tai_drake.planning.base_motion import BaseMotionConfig
+
+    w = worlds["task2_cabinet_cereal"]
+    state = _opened(w.scenario.initial(), "cabinet_door", 95.0)
+    q = _q(w, state)
+    start = BasePose(-0.05, -0.7, 0.0)
+    goal = BasePose(0.85, 2.2, -math.pi / 2)
+    q[w.base_indices] = start.as_array()
+    X_WG = w.tool_pose(q=q)
+    X_WO = RigidTransform(RotationMatrix.MakeZRotation(math.pi / 2), X_WG.translation() - [0.0, 0.0, 0.14])
+    carried = Carried("cereal", X_WG.inverse() @ X_WO)
+    cfg = replace(BaseMotionConfig(), carried_clearance=0.04)
+    # the margin is what decides: a pose where the box is 4.1 cm from the cabinet passes a 3 cm margin, not 5
+    from tai_drake.planning.base_motion import BaseChecker
+
+    near = BasePose(0.1, -0.4, -0.3)
+    qn = q.copy()
+    qn[w.base_indices] = near.as_array()
+    X_near = w.tool_pose(q=qn) @ carried.X_GO
+    for margin, free in ((0.0, True), (0.03, True), (0.05, False)):
+        with BaseChecker(w, state, q, carried, replace(cfg, carried_clearance=margin)).active() as checker:
+            assert checker.free(near) is free, margin
+    w.set_state(state, robot_base=False)
+    w.set_object_pose("cereal", X_near)
+    with w.carrying("cereal"):
+        assert 0.03 < w.object_clearance("cereal", 0.1)[0] < 0.05
+    path = plan_base_path(w, state, start, goal, q, carried=carried, config=cfg)
+    assert path.feasible, path.reason
+    w.set_state(state, robot_base=False)
+    worst = np.inf
+    with w.carrying("cereal"):
+        for b in path.sample(0.05):
+            qi = q.copy()
+            qi[w.base_indices] = b.as_array()
+            w.set_robot_positions(qi)
+            w.set_object_pose("cereal", w.tool_pose() @ carried.X_GO)
+            worst = min(worst, w.object_clearance("cereal", 0.1)[0])
+    assert worst >= 0.04 - 1e-3, worst

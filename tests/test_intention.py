@@ -21,7 +21,7 @@ from tai_drake.learning.intention import (
     moved_objects,
     relation_kde,
 )
-from tai_drake.poses import from_pq, matrices_from_pq, planar, without_spin
+from tai_drake.poses import from_pq, matrices_from_pq, planar, symmetric_relative, without_spin
 from tai_drake.state import State
 
 TABLE_Z = 0.75
@@ -270,3 +270,28 @@ def test_without_spin_is_a_canonical_frame_of_a_z_symmetric_body(spin, roll, pit
     np.testing.assert_allclose(C[:3, :3].T @ C[:3, :3], np.eye(3), atol=1e-9)
     assert np.linalg.det(C[:3, :3]) == pytest.approx(1.0, abs=1e-9)
     np.testing.assert_allclose(without_spin(C), C, atol=1e-12)
+
+
+@given(st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi), st.floats(-np.pi, np.pi),
+       st.floats(0.05, 1.0), st.floats(-np.pi, np.pi), st.floats(-0.3, 0.3))
+@settings(max_examples=150, deadline=None)
+def test_relations_to_a_symmetric_body_drop_its_spin_and_the_bearing_round_it(a, b, orbit, yaw_l, r, bearing, dz):
+    """o_l (a bowl, upright, anywhere) symmetric: the relation of o_k (a box at distance r, bearing and own
+    yaw arbitrary) is the same for every spin of o_l and every orbit of o_k round o_l's axis; o_k symmetric
+    too: also for every spin of o_k. Neither symmetric: the plain relative pose. Tolerance 1e-9."""
+    X_l = RigidTransform(RotationMatrix.MakeZRotation(yaw_l), [0.4, -0.2, 0.7]).GetAsMatrix4()
+    k_in_l = RigidTransform(RollPitchYaw(0.1, -0.2, 0.7),
+                            [r * np.cos(bearing), r * np.sin(bearing), dz]).GetAsMatrix4()
+    X_k = X_l @ k_in_l
+    Rz = lambda t: RigidTransform(RotationMatrix.MakeZRotation(t)).GetAsMatrix4()  # noqa: E731
+    rel = np.linalg.inv(X_l) @ X_k
+    np.testing.assert_allclose(symmetric_relative(rel, False, False), rel, atol=1e-12)
+    base = symmetric_relative(rel, True, False)
+    spun_l = np.linalg.inv(X_l @ Rz(a)) @ X_k
+    orbited = np.linalg.inv(X_l) @ (X_l @ Rz(orbit) @ k_in_l)
+    np.testing.assert_allclose(symmetric_relative(spun_l, True, False), base, atol=1e-9)
+    np.testing.assert_allclose(symmetric_relative(orbited, True, False), base, atol=1e-9)
+    assert base[1, 3] == pytest.approx(0.0, abs=1e-9) and base[0, 3] == pytest.approx(r, abs=1e-9)
+    both = symmetric_relative(rel, True, True)
+    spun_both = np.linalg.inv(X_l @ Rz(a)) @ (X_l @ Rz(orbit) @ k_in_l @ Rz(b))
+    np.testing.assert_allclose(symmetric_relative(spun_both, True, True), both, atol=1e-9)

@@ -33,12 +33,6 @@ def test_task1_complete_plan_satisfies_the_teachers_intention(scenarios, worlds,
         assert np.all(np.diff(m.times) > 0)
 
 
-TASK2_OPEN = pytest.mark.xfail(
-    run=False, reason="open (issues 5/6): the cereal step is not yet realisable from the cabinet shelf onto the "
-    "table (the carried box scrapes the cabinet or the open door; withdraw-drive-place rarely finds a free "
-    "place base); the planner returns the partial plan 'open the cabinet'; see the closing note")
-
-
 @pytest.mark.slow
 def test_task2_door_step_keeps_the_door_on_its_hinge(scenarios, worlds, learned_models):
     """The learned door opening (no hinge model given: the axis is learned from the demonstrated door
@@ -77,13 +71,15 @@ def test_task2_door_step_keeps_the_door_on_its_hinge(scenarios, worlds, learned_
 
 
 @pytest.mark.slow
-@TASK2_OPEN
 def test_task2_opens_the_cabinet_before_taking_the_cereal(scenarios, worlds, learned_models):
+    """From the scenario's initial state: the door first, then the cereal beside the bowl; a complete plan
+    whose planned final state meets every success relation (which the planner never sees)."""
     out = _plan(scenarios, worlds, learned_models, "task2_cabinet_cereal")
     actions = [s.action for s in out.plan.steps]
     assert "cabinet_door" in actions and "cereal" in actions, out.plan.stats.get("pruned_by_reason")
     assert actions.index("cabinet_door") < actions.index("cereal")
-    assert out.plan.complete
+    assert out.plan.complete and out.plan.feasible
+    assert all(out.success_relations.values()), out.success_relations
 
 
 def test_task2_with_ungraspable_cereal_is_the_partial_open_the_cabinet(scenarios, worlds, learned_models):

@@ -17,11 +17,11 @@ def _run(*args, timeout=900):
                           text=True, timeout=timeout, cwd=ROOT)
 
 
-OPEN = pytest.mark.xfail(run=False, reason="open (issues 5-7): Task 2/3 skills are not yet realisable on the PR2")
+OPEN = pytest.mark.xfail(run=False, reason="open (issues 5-7): Task 3 not yet run end to end on the PR2")
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("task", [TASKS[0], pytest.param(TASKS[1], marks=OPEN), pytest.param(TASKS[2], marks=OPEN)])
+@pytest.mark.parametrize("task", [TASKS[0], TASKS[1], pytest.param(TASKS[2], marks=OPEN)])
 def test_cli_plans_each_task_and_writes_results(tmp_path, task):
     out = _run(scenario_path(task), "--no-simulate", "--iterations", "40", "--out", tmp_path, "--quiet")
     assert out.returncode == 0, out.stderr[-2000:]

@@ -84,8 +84,12 @@ def test_reference_score_separates_complete_and_partial_plans():
     m = fitted()
     starts, finals, _ = data()
     ref = m.reference_score()
-    assert ref == pytest.approx(float(np.median(m.score_many(list(finals)))))
-    assert 0.3 < ref <= 1.0  # free relations (the bowl vs the door) keep the demonstrations below 1
+    n = len(finals)  # leave-one-out: each final state scored without its own kernel (which is 1 at its centre)
+    loo = [m.intention.eta_ * sum(w * (n * p - 1.0) / (n - 1) for (r, p), w in zip(
+        m.intention.relation_scores(f).items(), m.intention.weights_.values(), strict=True)) for f in finals]
+    assert ref == pytest.approx(float(np.median(loo)), rel=1e-9)
+    assert ref < float(np.median(m.score_many(list(finals))))
+    assert 0.2 < ref <= 1.0  # free relations (the bowl vs the door) keep the demonstrations below 1
     # improvise on a new scene with the learned templates: open the door, then cereal next to the bowl
     rng = np.random.default_rng(42)
     s0 = start_state(rng)
@@ -221,3 +225,106 @@ def test_object_scores_tell_which_action_is_left_undone(tmp_path):
     assert min(done.values()) > 0.5, done
     back = TaskModel.load(model.save(tmp_path / "m.json"))
     assert back.object_scores(door_only) == pytest.approx(scores, rel=1e-12)
+
+
+@cache
+def ring_fit() -> tuple[TaskModel, tuple[State, ...]]:
+    """The teacher stands the cereal 20 cm from the bowl, broad side facing it, at a bearing set by the
+    bowl's arbitrary heading (as the simulated teacher of Task 2 does): 8 demonstrations, 8 bearings."""
+    rng = np.random.default_rng(11)
+    starts, finals, examples = [], [], []
+    for _ in range(8):
+        s0 = start_state(rng)
+        s0 = s0.with_object("bowl", _spun(s0.pose("bowl"), rng.uniform(-np.pi, np.pi)))
+        s1 = s0.with_object("cereal", _jitter(s0.pose("bowl") @ RigidTransform([0.0, 0.2, 0.0]), rng))
+        starts.append(s0)
+        finals.append(s1)
+        examples.append(ActionExample("cereal", s0, s1))
+    model = TaskModel(symmetric=["bowl"]).fit(finals, examples, starts, rng=np.random.default_rng(0))
+    return model, tuple(finals)
+
+
+def test_beside_a_symmetric_bowl_any_bearing_scores_like_a_demonstration():
+    """Relative to a symmetric bowl only distance, height and facing count: the cereal set beside the bowl
+    at bearings no demonstration used (every 45 deg) keeps >= 0.8 of the demonstrations' cereal share; 10 cm
+    too far out, or turned 45 deg away from facing the bowl, it keeps < 0.3."""
+    model, finals = ring_fit()
+    state = finals[0]
+    bowl = state.pose("bowl")
+    for bearing in np.deg2rad(np.arange(0, 360, 45) + 20):
+        beside = bowl @ RigidTransform(RotationMatrix.MakeZRotation(bearing)) @ RigidTransform([0.0, 0.2, 0.0])
+        assert model.object_scores(state.with_object("cereal", beside))["cereal"] >= 0.8, np.rad2deg(bearing)
+        far = bowl @ RigidTransform(RotationMatrix.MakeZRotation(bearing)) @ RigidTransform([0.0, 0.3, 0.0])
+        assert model.object_scores(state.with_object("cereal", far))["cereal"] < 0.3
+        turned = beside @ RigidTransform(RotationMatrix.MakeZRotation(np.pi / 4))
+        assert model.object_scores(state.with_object("cereal", turned))["cereal"] < 0.3
+
+
+def test_reference_is_what_a_new_demonstration_scores():
+    """Leave-one-out reference: a demonstration the model was not fitted on scores about the reference
+    (median over 8 folds within a factor 0.6-1.6 of it), and so does each object's share; scored with
+    their own kernels the demonstrations would sit at every relation's peak at once, above it (> 1.2x here)."""
+    rng = np.random.default_rng(5)
+    demos = [demo(rng) for _ in range(8)]
+    full = TaskModel().fit([d[1] for d in demos], [e for d in demos for e in d[2]], [d[0] for d in demos],
+                           rng=np.random.default_rng(0))
+    held, shares = [], []
+    for i in range(len(demos)):
+        rest = demos[:i] + demos[i + 1:]
+        m = TaskModel().fit([d[1] for d in rest], [e for d in rest for e in d[2]], [d[0] for d in rest],
+                            rng=np.random.default_rng(0))
+        held.append(m.score(demos[i][1]) / m.reference_score())
+        shares.append(min(m.object_scores(demos[i][1]).values()))
+    assert 0.6 <= np.median(held) <= 1.6, held
+    assert 0.6 <= np.median(shares) <= 1.6, shares
+    self_scored = np.median([full.score(d[1]) for d in demos])
+    assert self_scored > 1.2 * full.reference_score()
+
+
+def test_goal_refinement_climbs_psi_from_sampled_goals():
+    """``planning.goal_refinement``: the bowl template's clustered cereal goals (cluster means of samples
+    round the ring, so neither at 20 cm nor facing the bowl) climb to >= 0.8 of the demonstrations' cereal
+    share; no goal loses Psi; no goal moves more than the bound (0.12 m, 0.8 rad); same seed, same goals."""
+    from tai_drake.planning.goal_refinement import GoalRefinement, refine_goal
+    from tai_drake.poses import rotation_angle
+
+    model, finals = ring_fit()
+    state = finals[0].with_object("cereal", RigidTransform([5.0, 5.0, 0.0]))  # cereal away: goals only
+    goals = model.sample_goals(state, "cereal", "bowl", 30, rng=np.random.default_rng(2))
+    cfg = GoalRefinement()
+    before, after = [], []
+    for g in goals:
+        X, psi = refine_goal(state, "cereal", g.pose, model.score_placements, np.random.default_rng(4), cfg)
+        X2, _ = refine_goal(state, "cereal", g.pose, model.score_placements, np.random.default_rng(4), cfg)
+        np.testing.assert_array_equal(X.GetAsMatrix4(), X2.GetAsMatrix4())
+        assert psi == pytest.approx(model.score(state.with_object("cereal", X)), rel=1e-9)
+        assert psi >= model.score(g.state) - 1e-12
+        assert np.linalg.norm(X.translation()[:2] - g.pose.translation()[:2]) <= cfg.max_shift + 1e-9
+        assert rotation_angle((g.pose.rotation().inverse() @ X.rotation()).matrix()) <= cfg.max_turn + 1e-9
+        before.append(model.object_scores(g.state)["cereal"])
+        after.append(model.object_scores(state.with_object("cereal", X))["cereal"])
+    assert max(after) >= 0.8 and np.median(after) > np.median(before), (before, after)
+
+
+def test_door_goal_refinement_stays_on_the_arc():
+    """``planning.goal_refinement.refine_on_arc``: a sampled door goal moves only along the hinge arc (hinge
+    point fixed to 1e-9 m), by at most the bound, and never loses Psi."""
+    from tai_drake.planning.goal_refinement import refine_on_arc
+    from tai_drake.poses import rotation_angle
+
+    model = fitted()
+    starts, _, _ = data()
+    state = starts[0]
+    door = state.pose("door").GetAsMatrix4()
+    pivot, axis = HINGE.translation(), np.array([0.0, 0.0, 1.0])
+    hinge = door @ np.append(pivot, 1.0)
+    for g in model.sample_goals(state, "door", "door", rng=np.random.default_rng(3)):
+        rel = np.linalg.inv(door) @ g.pose.GetAsMatrix4()
+        angle = float(np.arctan2(rel[1, 0], rel[0, 0]))
+        on_arc = door @ HINGE.GetAsMatrix4() @ RigidTransform(RotationMatrix.MakeZRotation(angle)).GetAsMatrix4() \
+            @ HINGE.inverse().GetAsMatrix4()
+        X, psi = refine_on_arc(state, "door", door, pivot, axis, angle, model.score_placements, max_turn=0.2)
+        np.testing.assert_allclose(X.GetAsMatrix4() @ np.append(pivot, 1.0), hinge, atol=1e-9)
+        turn = rotation_angle(on_arc[:3, :3].T @ X.rotation().matrix())
+        assert turn <= 0.2 + 1e-9
+        assert psi >= model.score(state.with_object("door", RigidTransform(on_arc))) - 1e-12

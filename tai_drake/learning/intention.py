@@ -43,7 +43,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from scipy.special import logsumexp
 
-from tai_drake.poses import invert, relative, rotation_angle
+from tai_drake.poses import invert, relative, rotation_angle, symmetric_relative
 from tai_drake.state import State
 
 #: Monte-Carlo samples per relation for the entropy; the standard error is ~1.7 / sqrt(n) nats (6-D Gaussian),
@@ -241,6 +241,7 @@ class IntentionModel:
                  n_entropy_samples: int = DEFAULT_ENTROPY_SAMPLES):
         self.bandwidth_rule = bandwidth_rule
         self.n_entropy_samples = int(n_entropy_samples)
+        self.symmetric_: tuple[str, ...] = ()
 
     # -- fitting
 
@@ -250,12 +251,15 @@ class IntentionModel:
         initial_states: Sequence[State] | None = None,
         *,
         moved: Collection[str] | None = None,
+        symmetric: Collection[str] = (),
         rng: np.random.Generator,
     ) -> IntentionModel:
         """Learn relations, bandwidths, entropies and weights.
 
         ``moved`` (e.g. the objects of the action examples) is joined to the objects seen moving between
         ``initial_states`` and ``final_states``; if both are absent, motion is judged from the final states alone.
+        ``symmetric``: objects symmetric about their z axis; their relations are taken through
+        :func:`tai_drake.poses.symmetric_relative` (no spin, and no bearing round a symmetric reference).
         """
         if len(final_states) == 0:
             raise ValueError("need at least one final state")
@@ -274,12 +278,23 @@ class IntentionModel:
         idx = {n: i for i, n in enumerate(names)}
         k_idx = np.array([idx[k] for k, _ in relations])
         l_idx = np.array([idx[ref] for _, ref in relations])
-        demos = np.swapaxes(relative(T[:, l_idx], T[:, k_idx]), 0, 1)  # (R, N, 4, 4)
+        self.symmetric_ = tuple(sorted(set(symmetric) & set(names)))
+        demos = self._canonical(np.swapaxes(relative(T[:, l_idx], T[:, k_idx]), 0, 1), relations)  # (R, N, 4, 4)
         bws = [self.bandwidth_rule(d) for d in demos]
         H = np.array([mixture_entropy(d, b, rng, self.n_entropy_samples) for d, b in zip(demos, bws, strict=True)])
         H_noise = H - self.bandwidth_rule.log_noise_volume()
         self._set(names, relations, [p for p in pairs if p not in relations], demos, bws, H, entropy_weights(H_noise))
         return self
+
+    def _canonical(self, rel: np.ndarray, relations: Sequence[tuple[str, str]]) -> np.ndarray:
+        """Relation poses ``(R, ..., 4, 4)`` in relation order, symmetric objects' relations canonicalised."""
+        if not self.symmetric_:
+            return rel
+        rel = np.array(rel, float)
+        for r, (k, ref) in enumerate(relations):
+            if k in self.symmetric_ or ref in self.symmetric_:
+                rel[r] = symmetric_relative(rel[r], ref in self.symmetric_, k in self.symmetric_)
+        return rel
 
     def _set(self, names, relations, excluded, demos, bandwidths, entropies, weights) -> None:
         self.names_ = tuple(names)
@@ -300,14 +315,19 @@ class IntentionModel:
 
     # -- scoring
 
-    def relation_scores_matrices(self, T: np.ndarray) -> np.ndarray:
-        """``(M, R)`` KDE values of every relation for object poses ``(M, len(names_), 4, 4)``."""
+    def relation_scores_matrices(self, T: np.ndarray, only: np.ndarray | None = None) -> np.ndarray:
+        """``(M, R)`` KDE values of every relation for object poses ``(M, len(names_), 4, 4)``; ``only``
+        (relation indices) restricts the columns to those relations, in that order."""
         T = np.asarray(T, float)
-        out = np.empty((len(T), len(self.relations_)))
+        r = np.arange(len(self.relations_)) if only is None else np.asarray(only, int)
+        relations = [self.relations_[i] for i in r]
+        out = np.empty((len(T), len(r)))
         for a in range(0, len(T), _CHUNK):
             Tc = T[a:a + _CHUNK]
-            rel = invert(Tc[:, self._l_idx]) @ Tc[:, self._k_idx]
-            out[a:a + _CHUNK] = _kde(rel, self._demos, self._s_t, self._s_r)
+            rel = invert(Tc[:, self._l_idx[r]]) @ Tc[:, self._k_idx[r]]  # (M, R, 4, 4)
+            if self.symmetric_:
+                rel = np.swapaxes(self._canonical(np.swapaxes(rel, 0, 1), relations), 0, 1)
+            out[a:a + _CHUNK] = _kde(rel, self._demos[r], self._s_t[r], self._s_r[r])
         return out
 
     def score_matrices(self, T: np.ndarray) -> np.ndarray:
@@ -338,11 +358,13 @@ class IntentionModel:
             "weights": self._w.tolist(),
             "bandwidth_rule": asdict(self.bandwidth_rule),
             "n_entropy_samples": self.n_entropy_samples,
+            "symmetric": list(self.symmetric_),
         }
 
     @classmethod
     def from_dict(cls, d: Mapping) -> IntentionModel:
         m = cls(BandwidthRule(**d["bandwidth_rule"]), int(d["n_entropy_samples"]))
+        m.symmetric_ = tuple(d.get("symmetric", ()))
         m._set(d["names"], [tuple(r) for r in d["relations"]], [tuple(r) for r in d["excluded"]],
                np.array(d["demos"], float).reshape(-1, len(d["demos"][0]), 4, 4),
                [Bandwidth(float(t), float(r)) for t, r in d["bandwidths"]], d["entropies"], d["weights"])

@@ -2,7 +2,10 @@
 
 Objects declared symmetric about their z axis (``symmetric``) enter every state spin-free
 (:func:`tai_drake.poses.without_spin`): a bowl's arbitrary heading in the demonstrations would otherwise
-be learned as part of "next to the bowl" and turn every goal around with it.
+be learned as part of "next to the bowl" and turn every goal around with it. Psi goes further
+(:func:`tai_drake.poses.symmetric_relative`): relative to a symmetric object only the distance, height and
+orientation toward it count, not the bearing round it, which a handful of demonstrations would otherwise
+pin to a few spots on a ring (a cereal box set 30 deg round the bowl from every demonstration scored ~0).
 
 ``extras`` is a hook for the action motion models (learned elsewhere): JSON-able dicts stored verbatim under their
 key, so they travel with the task model without this module knowing their structure.
@@ -23,6 +26,7 @@ from tai_drake.learning.intention import (
     DEFAULT_ENTROPY_SAMPLES,
     BandwidthRule,
     IntentionModel,
+    stack_states,
 )
 from tai_drake.learning.templates import (
     DEFAULT_CLUSTERING,
@@ -77,10 +81,19 @@ class TaskModel:
         action_examples = [ActionExample(a.object, c(a.state_before), c(a.state_after)) for a in action_examples]
         self.library = ActionLibrary.fit(action_examples, self.bandwidth_rule, self.clustering)
         self.intention = IntentionModel(self.bandwidth_rule, self.n_entropy_samples).fit(
-            final_states, initial_states, moved=self.library.manipulated or None, rng=rng)
-        self._reference = float(np.median(self.intention.score_many(final_states)))
-        raw = [self._object_sums(s) for s in final_states]
-        self._object_reference = {o: float(np.median([r[o] for r in raw])) for o in self.library.manipulated}
+            final_states, initial_states, moved=self.library.manipulated or None, symmetric=self.symmetric, rng=rng)
+        # References by leave-one-out: each demonstration scored by the kernels of the others. Scored with
+        # its own kernel included, every demonstration is at a peak of every relation at once, which no new
+        # state can be (a cereal box perfectly beside a bowl elsewhere on the table got ~0.5 of that).
+        iw = self.intention
+        p = iw.relation_scores_matrices(stack_states(final_states, iw.names_))  # (N, R)
+        n = len(final_states)
+        if n > 1:
+            p = np.clip((n * p - 1.0) / (n - 1), 0.0, None)  # the kernel is 1 at its own centre
+        w = np.array([iw.weights_[r] for r in iw.relations_])
+        self._reference = float(np.median(iw.eta_ * (p @ w)))
+        part = {o: np.array([o in r for r in iw.relations_]) for o in self.library.manipulated}
+        self._object_reference = {o: float(np.median(p[:, m] @ w[m])) for o, m in part.items()}
         return self
 
     # -- planner-facing API
@@ -107,6 +120,23 @@ class TaskModel:
     def score_many(self, states: Sequence[State]) -> np.ndarray:
         return self.intention.score_many([self.canonical(s) for s in states])
 
+    def score_placements(self, state: State, obj: str, X_WO: np.ndarray) -> np.ndarray:
+        """Psi of ``state`` with ``obj`` at each of the poses ``(M, 4, 4)``, in one vectorised call (a goal
+        search scores hundreds of candidate placements of one object at a time)."""
+        iw = self.intention
+        names = iw.names_
+        X = np.asarray(X_WO, float)
+        if obj in self.symmetric:
+            X = without_spin(X)
+        T0 = self.canonical(state).matrices(names)
+        w = np.array([iw.weights_[r] for r in iw.relations_])
+        mine = np.array([i for i, r in enumerate(iw.relations_) if obj in r], int)
+        # only the relations of ``obj`` change: the others' part of Psi is scored once
+        rest = iw.score_matrices(T0[None])[0] - iw.eta_ * float(iw.relation_scores_matrices(T0[None], mine)[0] @ w[mine])
+        T = np.repeat(T0[None], len(X), axis=0)
+        T[:, names.index(obj)] = X
+        return rest + iw.eta_ * (iw.relation_scores_matrices(T, mine) @ w[mine])
+
     def _object_sums(self, state: State) -> dict[str, float]:
         p = self.intention.relation_scores(state)
         return {o: float(sum(w * p[r] for r, w in self.intention.weights_.items() if o in r))
@@ -122,8 +152,9 @@ class TaskModel:
                 for o, v in sums.items()}
 
     def reference_score(self) -> float:
-        """Median Psi of the demonstrations' own final states: a plan scoring about this much is as complete as
-        a demonstration; far below it is partial (the threshold is the planner's choice)."""
+        """Median Psi of the demonstrations' own final states, each scored by the other demonstrations' kernels
+        (leave-one-out): a plan scoring about this much is as complete as a demonstration; far below it is
+        partial (the threshold is the planner's choice)."""
         return self._reference
 
     # -- persistence

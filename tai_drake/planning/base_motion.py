@@ -32,7 +32,7 @@ import math
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.geometry import Box, Cylinder
@@ -42,7 +42,7 @@ from scipy.sparse.csgraph import dijkstra
 from tai_drake.poses import planar, wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried
-from tai_drake.world.planning_world import ROBOT, PlanningWorld
+from tai_drake.world.planning_world import ROBOT, Contact, PlanningWorld
 
 MIN_JERK_PEAK_SPEED = 1.875  # max ds/dtau of 10 tau^3 - 15 tau^4 + 6 tau^5
 MIN_JERK_PEAK_ACCEL = 10.0 / math.sqrt(3.0)  # max d2s/dtau2 of the same
@@ -69,6 +69,9 @@ class BaseMotionConfig:
     max_yaw_rate: float = 1.0  # rad/s
     max_accel: float = 0.5  # m/s^2
     max_yaw_accel: float = 1.0  # rad/s^2
+    # m a carried object keeps from the scene (0: not touching is enough): the arm lags the base in a turn,
+    # and a box swept 2 mm past a cabinet's corner in the plan hit it in the simulator
+    carried_clearance: float = 0.0  # (held to the clearance the path's ends have, if less)
 
 
 @dataclass(frozen=True, eq=False)
@@ -248,8 +251,14 @@ class BaseChecker:
 
     def _offending(self) -> list:
         name = self.carried.name if self.carried is not None else None
-        return [c for c in self.world.contacts(object_tolerance=self.config.object_tolerance)
-                if ROBOT in (c.kind_a, c.kind_b) or (name is not None and name in (c.a, c.b))]
+        bad = [c for c in self.world.contacts(object_tolerance=self.config.object_tolerance)
+               if ROBOT in (c.kind_a, c.kind_b) or (name is not None and name in (c.a, c.b))]
+        margin = self.config.carried_clearance
+        if not bad and name is not None and margin > 0.0:
+            d, what = self.world.object_clearance(name, margin)
+            if what:
+                bad = [Contact(name, what, margin - d, "object", "object")]
+        return bad
 
     def free(self, pose: BasePose) -> bool:
         key = (round(pose.x * 1e4), round(pose.y * 1e4), round(float(wrap_angle(pose.yaw)) * 1e4))
@@ -519,6 +528,15 @@ def plan_base_path(world: PlanningWorld, state: State, start: BasePose, goal: Ba
     """
     del rng
     t0 = time.perf_counter()
+    if carried is not None and config.carried_clearance > 0.0:
+        # a box just slid out of a shelf starts closer than the margin: the path may not come closer than
+        # its ends do, and must keep the margin where it can
+        ends = []
+        with BaseChecker(world, state, q_robot, carried, replace(config, carried_clearance=0.0)).active() as c:
+            for pose in (start, goal):
+                c._place(pose)
+                ends.append(world.object_clearance(carried.name, config.carried_clearance)[0])
+        config = replace(config, carried_clearance=max(0.0, min(config.carried_clearance, *ends) - 1e-3))
     checker = BaseChecker(world, state, q_robot, carried, config)
     with checker.active():
         for label, pose in (("start", start), ("goal", goal)):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -25,11 +25,12 @@ from scipy.spatial.transform import Rotation, Slerp
 from tai_drake.learning.learned import LearnedTask
 from tai_drake.learning.motion import phase_frames
 from tai_drake.learning.templates import NOOP
-from tai_drake.planning.base_motion import plan_base_path
+from tai_drake.planning.base_motion import BaseMotionConfig, plan_base_path
+from tai_drake.planning.goal_refinement import GoalRefinement, refine_goal, refine_on_arc
 from tai_drake.planning.motion_plan import RobotContext, StepMotion
 from tai_drake.planning.plan import PlanStep
 from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization
-from tai_drake.poses import invert, to_rigid_transform, wrap_angle
+from tai_drake.poses import invert, rotation_angle, to_rigid_transform, wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world import pr2
 from tai_drake.world.kinematics import Carried, Kinematics, TrackResult
@@ -65,11 +66,23 @@ class ProblemConfig:
     free_angle_tol: float = float(np.deg2rad(6.0))
     withdraw_distances: tuple[float, ...] = (0.15, 0.25)  # m the hand backs out with the object first
     withdraw_rise: float = 0.012  # m lifted off the support before sliding out
+    # before driving with a withdrawn object: hand raised by one of these (m) and drawn in to this far ahead
+    stow_rises: tuple[float, ...] = (0.15, 0.08, 0.25)
+    stow_reach: float = 0.45  # m ahead of the base centre
+    # driving with a held object: half the free drive's turn rate and accelerations; an arm holding a box
+    # out front while the base spun at 1 rad/s was thrown 0.1 rad off its path in the simulator
+    # and 2 cm between the box and the furniture; each check then costs a distance query (~5x a collision
+    # query), so the search gives up sooner (a carry that needs a long search seldom succeeds anyway)
+    carry_drive: BaseMotionConfig = BaseMotionConfig(max_speed=0.3, max_yaw_rate=0.5, max_accel=0.25,
+                                                     max_yaw_accel=0.5, carried_clearance=0.02,
+                                                     max_expansions=5000)
     pre_grasp_backoffs: tuple[float, ...] = (0.3, 0.15, 0.5, 0.0)  # m behind the grasp base the drive ends
     release_dwell: float = 0.5  # s the hand holds still after letting go, before the retreat
     settle_range: float = 0.08  # m: a sampled goal is settled onto a support within this height of it
     speed_fraction: float = 0.5  # waypoints are timed so no joint exceeds this share of its URDF speed limit
     max_stretch: float = 4.0  # a generated carry longer than this x the demonstrated one has a flipped reference
+    refinement: GoalRefinement = GoalRefinement()  # sampled goals climb Psi (``goal_refinement``)
+    arc_turn: float = 0.2  # rad: a door's goal climbs Psi along its arc within ~11 deg of the sampled angle
 
 
 @dataclass
@@ -147,11 +160,25 @@ class DrakeTaskProblem:
 
     def sample_goals(self, state: State, action: str, template: str, rng: np.random.Generator
                      ) -> Sequence[GoalOption]:
-        goals = self.learned.task.sample_goals(state, action, template, self.config.goal_samples, rng=rng)
-        out = []
+        task = self.learned.task
+        goals = task.sample_goals(state, action, template, self.config.goal_samples, rng=rng)
+        skill = self.learned.skills.get(action)
+        arc = None if skill is None else skill.motion.articulation
+        O_now = state.pose(action).GetAsMatrix4()
+        out: list[GoalOption] = []
         for g in goals:
-            X = self.settle(state, action, g.pose)
-            out.append(GoalOption(state.with_object(action, X), g.probability, X))
+            if arc is not None:  # a door's goal is an angle on its arc
+                X, _ = refine_on_arc(state, action, O_now, arc.pivot, arc.axis,
+                                     arc.angle_of(O_now, g.pose.GetAsMatrix4()), task.score_placements,
+                                     self.config.arc_turn)
+            else:
+                X, _ = refine_goal(state, action, g.pose, task.score_placements, rng, self.config.refinement)
+            X = self.settle(state, action, X)
+            twin = next((i for i, o in enumerate(out) if _same_place(o.goal_pose, X)), None)
+            if twin is None:
+                out.append(GoalOption(state.with_object(action, X), g.probability, X))
+            else:  # two clusters climbed to one placement: one goal with both probabilities
+                out[twin] = replace(out[twin], probability=out[twin].probability + g.probability)
         return out
 
     def settle(self, state: State, action: str, X_goal: RigidTransform) -> RigidTransform:
@@ -453,7 +480,7 @@ class DrakeTaskProblem:
                 # fingers around a door's handle bar leave it only along the approach axis: a door, free on
                 # its hinge once let go, would be dragged along by any sideways part of the learned retreat
                 options = ([(straight, still), (X, bases)] if skill.motion.articulation is not None
-                           else [(X, bases), (straight, still)])
+                           else [(X, bases), (straight, still), (straight, _backing_bases(straight, still[0]))])
                 for X, bases in options:  # deviate as necessary: back straight out along the approach, then up
                     res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
                     if res.all_feasible:
@@ -555,12 +582,19 @@ class DrakeTaskProblem:
             if not first.all_feasible:
                 why = f"withdraw {back:.2f} m: {first.reasons[first.first_failure]}"
                 continue
+            here_out = BasePose.from_array(first.q[-1][w.base_indices])
+            stowed = self._stow(W[-1], here_out, torso, first.q[-1], carried)
+            if isinstance(stowed, str):
+                why = f"stow after {back:.2f} m: {stowed}"
+                continue
+            X_stow, stow = stowed
+            first = _joined(first, stow)
+            W = W + X_stow
             q_mid = first.q[-1].copy()
-            here_out = BasePose.from_array(q_mid[w.base_indices])
             c, s_ = np.cos(place.yaw), np.sin(place.yaw)
             for pre_back in cfg.pre_grasp_backoffs:
                 pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
-                bp = plan_base_path(w, before, here_out, pre, q_mid, carried=carried)
+                bp = plan_base_path(w, before, here_out, pre, q_mid, carried=carried, config=cfg.carry_drive)
                 if not bp.feasible:
                     why = f"drive: {bp.reason}"
                     continue
@@ -578,6 +612,30 @@ class DrakeTaskProblem:
                 return W + [G_pre] * n_drive + X_rest, _joined(first, driven, second)
         return why
 
+    def _stow(self, X_from: RigidTransform, base: BasePose, torso: float, q0: np.ndarray, carried: Carried
+              ) -> tuple[list[RigidTransform], TrackResult] | str:
+        """Raise the withdrawn object and draw it in toward the body before driving with it.
+
+        Straight out of a shelf the hand is at arm's length and the object only a few centimetres above the
+        shelf, which is about as high as the table it is carried to: the arm held so would sweep through the
+        table at the placing base (and the drive would need a wide corridor). The hand rises ``stow_rises``
+        and comes in to at most ``stow_reach`` ahead of the base centre, orientation held, base still.
+        """
+        cfg = self.config
+        X_BW = base.transform().inverse()
+        p_B = (X_BW @ X_from).translation()
+        why = "no stow height"
+        for rise in cfg.stow_rises:
+            target_B = np.array([min(p_B[0], cfg.stow_reach), p_B[1], p_B[2] + rise])
+            X_to = RigidTransform(X_from.rotation(), base.transform() @ target_B)
+            n = max(5, int(np.ceil(np.linalg.norm(X_to.translation() - X_from.translation()) / (0.1 * cfg.dt))))
+            X = [_interpolated(X_from, X_to, float(_smoothstep(k / n))) for k in range(1, n + 1)]
+            res = self._track_relaxed(X, [base] * n, torso, q0, carried, {})
+            if res.all_feasible:
+                return X, res
+            why = f"{rise:.2f} m up: {res.reasons[res.first_failure]}"
+        return why
+
     def _track_withdrawal(self, W: list[RigidTransform], here: BasePose, torso: float, q0: np.ndarray,
                           carried: Carried) -> TrackResult:
         """Withdraw the held object along ``W`` with the base still, else with the base backing up under
@@ -586,10 +644,7 @@ class DrakeTaskProblem:
         still = self._track_relaxed(W, [here] * len(W), torso, q0, carried, {})
         if still.all_feasible:
             return still
-        p0 = W[0].translation()
-        backing = [BasePose(here.x + X.translation()[0] - p0[0], here.y + X.translation()[1] - p0[1], here.yaw)
-                   for X in W]
-        moved = self._track_relaxed(W, backing, torso, q0, carried, {})
+        moved = self._track_relaxed(W, _backing_bases(W, here), torso, q0, carried, {})
         return moved if moved.all_feasible else still
 
     def _porter_bases(self, X, here: BasePose, after: State, G_place: np.ndarray, obj: str
@@ -901,6 +956,11 @@ class DrakeTaskProblem:
 _BASE_LINK = "pr2/base_link"
 
 
+def _same_place(X_a: RigidTransform, X_b: RigidTransform, tol: float = 0.005, angle: float = 0.05) -> bool:
+    d = np.linalg.norm(X_a.translation() - X_b.translation())
+    return bool(d <= tol and rotation_angle((X_a.rotation().inverse() @ X_b.rotation()).matrix()) <= angle)
+
+
 def _smoothstep(x):
     """3x^2 - 2x^3 of ``x`` clipped to [0, 1]: starts and ends with zero slope."""
     x = np.clip(x, 0.0, 1.0)
@@ -968,6 +1028,14 @@ def _withdraw(X_grasp: RigidTransform, back: float, rise: float, step: float = 0
     up = [p0 + [0.0, 0.0, rise * a] for a in s_up]
     out = [p0 + [0.0, 0.0, rise] - back * a * x for a in s_back]
     return [RigidTransform(X_grasp.rotation(), p) for p in up + out]
+
+
+def _backing_bases(X: list[RigidTransform], here: BasePose) -> list[BasePose]:
+    """The base translated with the hand's horizontal motion from ``here`` (heading held): the arm keeps
+    its shape where it cannot reach back by itself (a box pulled off a shelf, a hand leaving a far place)."""
+    p0 = X[0].translation()
+    return [BasePose(here.x + Xi.translation()[0] - p0[0], here.y + Xi.translation()[1] - p0[1], here.yaw)
+            for Xi in X]
 
 
 def _heading(X: RigidTransform) -> float:

@@ -249,6 +249,24 @@ class PlanningWorld:
                 best = min(best, d.distance)
         return best
 
+    def object_clearance(self, name: str, max_distance: float) -> tuple[float, str]:
+        """Smallest signed distance from object ``name`` to anything but the robot, capped at ``max_distance``,
+        and what it is closest to ("" beyond the cap): a carried box must keep clear of the furniture by
+        more than the arm's tracking error, not merely not touch it."""
+        self.counts.distance += 1
+        t = time.perf_counter()
+        pairs = self._query().ComputeSignedDistancePairwiseClosestPoints(max_distance)
+        self.counts.query_s += time.perf_counter() - t
+        best, what = max_distance, ""
+        for d in pairs:
+            ka, kb = self._kind[d.id_A], self._kind[d.id_B]
+            if ROBOT in (ka, kb):
+                continue
+            a, b = self._owner[d.id_A], self._owner[d.id_B]
+            if name in (a, b) and a != b and d.distance < best:
+                best, what = float(d.distance), b if a == name else a
+        return best, what
+
     def is_supported(self, name: str, *, gap: float = 0.015) -> bool:
         """Rests on something, stably: another body (not the robot) within ``gap`` at or below its centre,
         and under its centre of mass -- the point just below the contact right under the centre of mass is

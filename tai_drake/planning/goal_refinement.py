@@ -1,0 +1,139 @@
+"""Climbing Psi from a clustered goal to the nearest placement the learned intention rates best.
+
+A template's goal distribution is a kernel mixture over one relation (the object relative to its reference),
+and a cluster's mean averages samples of several demonstrations. Psi, though, scores every relation at once, and
+some of them couple dimensions that one template leaves free: in Task 2 the teacher stood the cereal box
+*beside* the bowl, its broad side facing it, wherever round the bowl it went. The mean of samples drawn round
+the (spin-free) bowl breaks that coupling: the box is 20-40 deg off facing the bowl, which the relation "bowl in
+the cereal box's frame" (1.5 cm wide) scores near zero, and every sampled cereal goal scored <= 0.1 of a
+demonstration's share of Psi. A short local ascent of Psi over the moved object's pose on the floor plane
+(x, y, heading; height and tilt are the support's business, see ``DrakeTaskProblem.settle``) restores it.
+
+The ascent is a cross-entropy search: ``samples`` perturbations round the best pose so far, scored in one
+vectorised Psi call, the mean and spread of the ``elite`` best taken for the next round, ``rounds`` times; the
+start pose stays a candidate, so a goal is never made worse. Steps are bounded (``max_shift``, ``max_turn``)
+so a goal stays near the cluster it was sampled in: refinement sharpens the sampled goals, it does not
+replace them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from scipy.spatial.transform import Rotation
+
+from tai_drake.state import State
+
+#: Psi of the state with the object at each of the poses ``(M, 4, 4)`` (``TaskModel.score_placements``).
+ScorePlacements = Callable[[State, str, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class GoalRefinement:
+    """Cross-entropy ascent of Psi over (x, y, yaw) of the moved object; ``rounds = 0`` turns it off."""
+
+    rounds: int = 6
+    samples: int = 40
+    elite: int = 6
+    sigma_xy: float = 0.03  # m: first round's spread, about the relations' translation bandwidths
+    sigma_yaw: float = 0.35  # rad: first round's heading spread (~20 deg)
+    min_sigma_xy: float = 0.003
+    min_sigma_yaw: float = 0.02
+    max_shift: float = 0.12  # m from the sampled goal
+    max_turn: float = 0.8  # rad from the sampled goal's heading
+
+
+def _moved_many(X: RigidTransform, D: np.ndarray) -> np.ndarray:
+    """``(M, 4, 4)`` poses: ``X`` turned by ``D[:, 2]`` about the world's z through its origin, shifted by
+    ``D[:, :2]``."""
+    c, s = np.cos(D[:, 2]), np.sin(D[:, 2])
+    Rz = np.zeros((len(D), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    T = np.repeat(X.GetAsMatrix4()[None], len(D), axis=0)
+    T[:, :3, :3] = Rz @ T[:, :3, :3]
+    T[:, :2, 3] += D[:, :2]
+    return T
+
+
+def _yaw(R: np.ndarray) -> float:
+    return float(np.arctan2(R[1, 0], R[0, 0]))
+
+
+def refine_goal(state: State, obj: str, X_goal: RigidTransform, score: ScorePlacements,
+                rng: np.random.Generator, config: GoalRefinement = GoalRefinement(),
+                anchors: np.ndarray | None = None) -> tuple[RigidTransform, float]:
+    """The pose of ``obj`` near ``X_goal`` with the highest Psi found (``state`` gives the other objects),
+    and that Psi.
+
+    ``anchors`` (world poses ``(M, 4, 4)``, e.g. the template's demonstrated relative poses mapped through the
+    reference, the centres of the kernels the goal was sampled from) within the step bounds are scored first
+    and the ascent starts from the best of them and the goal: a demonstrated placement is where every
+    relation it took part in is met at once.
+    """
+
+    def scores(D: np.ndarray) -> np.ndarray:
+        return np.asarray(score(state, obj, _moved_many(X_goal, D)), float)
+
+    def pose(d: np.ndarray) -> RigidTransform:
+        M = _moved_many(X_goal, d[None])[0]
+        return RigidTransform(RotationMatrix(M[:3, :3]), M[:3, 3])
+
+    D0 = np.zeros((1, 3))
+    if anchors is not None and len(anchors):
+        A = np.asarray(anchors, float)
+        yaw0 = _yaw(X_goal.rotation().matrix())
+        dA = np.column_stack([A[:, 0, 3] - X_goal.translation()[0], A[:, 1, 3] - X_goal.translation()[1],
+                              np.angle(np.exp(1j * (np.arctan2(A[:, 1, 0], A[:, 0, 0]) - yaw0)))])
+        keep = (np.linalg.norm(dA[:, :2], axis=1) <= config.max_shift) & (np.abs(dA[:, 2]) <= config.max_turn)
+        D0 = np.vstack([D0, dA[keep]])
+    s0 = scores(D0)
+    best_d = D0[int(np.argmax(s0))].copy()
+    best = float(s0.max())
+    if config.rounds <= 0:
+        return pose(best_d), best
+    mean = best_d.copy()
+    sigma = np.array([config.sigma_xy, config.sigma_xy, config.sigma_yaw])
+    floor = np.array([config.min_sigma_xy, config.min_sigma_xy, config.min_sigma_yaw])
+    for _ in range(config.rounds):
+        D = mean + sigma * rng.standard_normal((config.samples, 3))
+        shift = np.linalg.norm(D[:, :2], axis=1)
+        D[:, :2] *= np.minimum(1.0, config.max_shift / np.maximum(shift, 1e-12))[:, None]
+        D[:, 2] = np.clip(D[:, 2], -config.max_turn, config.max_turn)
+        s = scores(D)
+        top = np.argsort(-s)[:config.elite]
+        if s[top[0]] > best:
+            best, best_d = float(s[top[0]]), D[top[0]].copy()
+        mean = D[top].mean(axis=0)
+        sigma = np.maximum(D[top].std(axis=0), floor)
+    return pose(best_d), best
+
+
+def arc_poses(X_start: np.ndarray, pivot: np.ndarray, axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """``(M, 4, 4)`` poses of an object turned from ``X_start`` by ``angles`` about the axis through ``pivot``
+    (both in the object's frame), as ``Articulation.pose_at`` one at a time."""
+    R = Rotation.from_rotvec(np.asarray(angles, float)[:, None] * np.asarray(axis, float)[None]).as_matrix()
+    T = np.repeat(np.eye(4)[None], len(R), axis=0)
+    T[:, :3, :3] = R
+    T[:, :3, 3] = pivot - R @ np.asarray(pivot, float)
+    return np.asarray(X_start, float)[None] @ T
+
+
+def refine_on_arc(state: State, obj: str, X_start: np.ndarray, pivot: np.ndarray, axis: np.ndarray,
+                  angle: float, score: ScorePlacements, max_turn: float = 0.2, steps: int = 41
+                  ) -> tuple[RigidTransform, float]:
+    """A door's goal: the angle within ``max_turn`` of the sampled ``angle`` (both from ``X_start``) with the
+    highest Psi, by a grid of ``steps`` angles and a second grid as fine round the best (one vectorised Psi
+    call each); the door cannot leave its arc, so the search is one-dimensional."""
+    grid = angle + np.linspace(-max_turn, max_turn, steps)
+    grid = np.append(grid, angle)
+    s = np.asarray(score(state, obj, arc_poses(X_start, pivot, axis, grid)), float)
+    step = 2.0 * max_turn / (steps - 1)
+    best = grid[int(np.argmax(s))]
+    fine = best + np.linspace(-step, step, steps)
+    s2 = np.asarray(score(state, obj, arc_poses(X_start, pivot, axis, fine)), float)
+    a, psi = (fine[int(np.argmax(s2))], float(s2.max())) if s2.max() > s.max() else (best, float(s.max()))
+    M = arc_poses(X_start, pivot, axis, np.array([a]))[0]
+    return RigidTransform(RotationMatrix(M[:3, :3]), M[:3, 3]), psi
