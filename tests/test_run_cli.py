@@ -17,7 +17,8 @@ def _run(*args, timeout=900):
                           text=True, timeout=timeout, cwd=ROOT)
 
 
-OPEN = pytest.mark.xfail(run=False, reason="open (issues 5-7): Task 3 not yet run end to end on the PR2")
+OPEN = pytest.mark.xfail(run=False, reason="open (issues 6-7): Task 3 finds no plan from its initial state: every "
+                         "room-door opening is unreachable half way along its arc (manipulate waypoint 38/74)")
 
 
 @pytest.mark.slow

@@ -328,3 +328,13 @@ def test_door_goal_refinement_stays_on_the_arc():
         turn = rotation_angle(on_arc[:3, :3].T @ X.rotation().matrix())
         assert turn <= 0.2 + 1e-9
         assert psi >= model.score(state.with_object("door", RigidTransform(on_arc))) - 1e-12
+
+
+def test_placements_of_an_object_psi_does_not_see_score_the_state():
+    """An object in the state but not in the demonstrations' final states (Task 3's room door when the task
+    demonstrations did not record it) leaves Psi as it is wherever it goes (1e-12)."""
+    model = fitted()
+    final = data()[1][0]
+    state = State({**final.objects, "room_door": RigidTransform([1.0, 2.0, 0.0])})
+    X = np.repeat(RigidTransform([0.5, 0.5, 0.0]).GetAsMatrix4()[None], 3, axis=0)
+    np.testing.assert_allclose(model.score_placements(state, "room_door", X), model.score(state), atol=1e-12)

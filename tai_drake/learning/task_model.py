@@ -126,6 +126,8 @@ class TaskModel:
         iw = self.intention
         names = iw.names_
         X = np.asarray(X_WO, float)
+        if obj not in names:  # an object the demonstrations' final states did not record: Psi ignores it
+            return np.full(len(X), self.score(state))
         if obj in self.symmetric:
             X = without_spin(X)
         T0 = self.canonical(state).matrices(names)

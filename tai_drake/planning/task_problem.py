@@ -64,7 +64,7 @@ class ProblemConfig:
     free_position_tol: float = 0.02
     approach_distance: float = 0.08  # m: the last part of a reach comes straight in along the tool's x axis
     free_angle_tol: float = float(np.deg2rad(6.0))
-    withdraw_distances: tuple[float, ...] = (0.15, 0.25)  # m the hand backs out with the object first
+    withdraw_distances: tuple[float, ...] = (0.15, 0.25, 0.35)  # m the hand backs out with the object first
     withdraw_rise: float = 0.012  # m lifted off the support before sliding out
     # before driving with a withdrawn object: hand raised by one of these (m) and drawn in to this far ahead
     stow_rises: tuple[float, ...] = (0.15, 0.08, 0.25)
@@ -619,21 +619,22 @@ class DrakeTaskProblem:
         Straight out of a shelf the hand is at arm's length and the object only a few centimetres above the
         shelf, which is about as high as the table it is carried to: the arm held so would sweep through the
         table at the placing base (and the drive would need a wide corridor). The hand rises ``stow_rises``
-        and comes in to at most ``stow_reach`` ahead of the base centre, orientation held, base still.
+        and comes in to at most ``stow_reach`` ahead of the base centre, orientation held, base still; where
+        drawing it in swings the elbow into the open door beside it, the hand only rises.
         """
         cfg = self.config
         X_BW = base.transform().inverse()
         p_B = (X_BW @ X_from).translation()
         why = "no stow height"
-        for rise in cfg.stow_rises:
-            target_B = np.array([min(p_B[0], cfg.stow_reach), p_B[1], p_B[2] + rise])
+        for reach, rise in [(cfg.stow_reach, r) for r in cfg.stow_rises] + [(np.inf, r) for r in cfg.stow_rises]:
+            target_B = np.array([min(p_B[0], reach), p_B[1], p_B[2] + rise])
             X_to = RigidTransform(X_from.rotation(), base.transform() @ target_B)
             n = max(5, int(np.ceil(np.linalg.norm(X_to.translation() - X_from.translation()) / (0.1 * cfg.dt))))
             X = [_interpolated(X_from, X_to, float(_smoothstep(k / n))) for k in range(1, n + 1)]
             res = self._track_relaxed(X, [base] * n, torso, q0, carried, {})
             if res.all_feasible:
                 return X, res
-            why = f"{rise:.2f} m up: {res.reasons[res.first_failure]}"
+            why = f"{rise:.2f} m up{'' if np.isinf(reach) else ', drawn in'}: {res.reasons[res.first_failure]}"
         return why
 
     def _track_withdrawal(self, W: list[RigidTransform], here: BasePose, torso: float, q0: np.ndarray,
