@@ -58,21 +58,10 @@ def _moved_many(X: RigidTransform, D: np.ndarray) -> np.ndarray:
     return T
 
 
-def _yaw(R: np.ndarray) -> float:
-    return float(np.arctan2(R[1, 0], R[0, 0]))
-
-
 def refine_goal(state: State, obj: str, X_goal: RigidTransform, score: ScorePlacements,
-                rng: np.random.Generator, config: GoalRefinement = GoalRefinement(),
-                anchors: np.ndarray | None = None) -> tuple[RigidTransform, float]:
+                rng: np.random.Generator, config: GoalRefinement = GoalRefinement()) -> tuple[RigidTransform, float]:
     """The pose of ``obj`` near ``X_goal`` with the highest Psi found (``state`` gives the other objects),
-    and that Psi.
-
-    ``anchors`` (world poses ``(M, 4, 4)``, e.g. the template's demonstrated relative poses mapped through the
-    reference, the centres of the kernels the goal was sampled from) within the step bounds are scored first
-    and the ascent starts from the best of them and the goal: a demonstrated placement is where every
-    relation it took part in is met at once.
-    """
+    and that Psi."""
 
     def scores(D: np.ndarray) -> np.ndarray:
         return np.asarray(score(state, obj, _moved_many(X_goal, D)), float)
@@ -81,20 +70,11 @@ def refine_goal(state: State, obj: str, X_goal: RigidTransform, score: ScorePlac
         M = _moved_many(X_goal, d[None])[0]
         return RigidTransform(RotationMatrix(M[:3, :3]), M[:3, 3])
 
-    D0 = np.zeros((1, 3))
-    if anchors is not None and len(anchors):
-        A = np.asarray(anchors, float)
-        yaw0 = _yaw(X_goal.rotation().matrix())
-        dA = np.column_stack([A[:, 0, 3] - X_goal.translation()[0], A[:, 1, 3] - X_goal.translation()[1],
-                              np.angle(np.exp(1j * (np.arctan2(A[:, 1, 0], A[:, 0, 0]) - yaw0)))])
-        keep = (np.linalg.norm(dA[:, :2], axis=1) <= config.max_shift) & (np.abs(dA[:, 2]) <= config.max_turn)
-        D0 = np.vstack([D0, dA[keep]])
-    s0 = scores(D0)
-    best_d = D0[int(np.argmax(s0))].copy()
-    best = float(s0.max())
+    best_d = np.zeros(3)
+    best = float(scores(best_d[None])[0])
     if config.rounds <= 0:
-        return pose(best_d), best
-    mean = best_d.copy()
+        return X_goal, best
+    mean = np.zeros(3)
     sigma = np.array([config.sigma_xy, config.sigma_xy, config.sigma_yaw])
     floor = np.array([config.min_sigma_xy, config.min_sigma_xy, config.min_sigma_yaw])
     for _ in range(config.rounds):
