@@ -8,7 +8,7 @@ the core is a pure function of poses and boxes.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -56,7 +56,38 @@ def _overlap_2d(a: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
-def relation_holds(rel: RelationSpec, state: State, start_state: State, bounds: Bounds) -> bool:
+def _disc_overlaps(c: np.ndarray, r: float, poly: np.ndarray) -> bool:
+    """A disc (centre ``c``, radius ``r``) and a convex quadrilateral (4, 2) share area."""
+    inside = all(np.cross(poly[(i + 1) % 4] - poly[i], c - poly[i]) >= 0.0 for i in range(4)) or \
+        all(np.cross(poly[(i + 1) % 4] - poly[i], c - poly[i]) <= 0.0 for i in range(4))
+    if inside:
+        return True
+    for i in range(4):
+        a, e = poly[i], poly[(i + 1) % 4] - poly[i]
+        t = float(np.clip((c - a) @ e / (e @ e), 0.0, 1.0))
+        if np.linalg.norm(c - (a + t * e)) < r:
+            return True
+    return False
+
+
+def _apart(name_a: str, X_a: RigidTransform, name_b: str, X_b: RigidTransform, bounds: Bounds,
+           round_objects: Collection[str]) -> bool:
+    """The two floor footprints do not overlap. A round object (declared symmetric about z) is its disc:
+    its box's footprint would turn with the arbitrary spin and reach 41 % further out at the corners."""
+    (lo_a, hi_a), (lo_b, hi_b) = bounds[name_a], bounds[name_b]
+    disc = {n: (_centre(X, lo, hi)[:2], 0.5 * float(np.max((np.asarray(hi) - np.asarray(lo))[:2])))
+            for n, X, lo, hi in ((name_a, X_a, lo_a, hi_a), (name_b, X_b, lo_b, hi_b)) if n in round_objects}
+    if name_a in disc and name_b in disc:
+        (ca, ra), (cb, rb) = disc[name_a], disc[name_b]
+        return bool(np.linalg.norm(ca - cb) >= ra + rb)
+    if name_a in disc or name_b in disc:
+        (c, r), (X, lo, hi) = (disc[name_a], (X_b, lo_b, hi_b)) if name_a in disc else (disc[name_b], (X_a, lo_a, hi_a))
+        return not _disc_overlaps(c, r, _footprint(X, lo, hi))
+    return not _overlap_2d(_footprint(X_a, lo_a, hi_a), _footprint(X_b, lo_b, hi_b))
+
+
+def relation_holds(rel: RelationSpec, state: State, start_state: State, bounds: Bounds,
+                   round_objects: Collection[str] = ()) -> bool:
     """Whether one relation holds in ``state`` (``start_state`` is needed by ``rotated``)."""
     X_o = state.pose(rel.object)
     if rel.kind == "rotated":
@@ -76,7 +107,7 @@ def relation_holds(rel: RelationSpec, state: State, start_state: State, bounds: 
     if rel.kind in ("beside", "near"):
         same_support = abs(z_o.min() - z_r.min()) <= tol
         d = float(np.linalg.norm(c_o[:2] - _centre(X_r, lo_r, hi_r)[:2]))
-        apart = not _overlap_2d(_footprint(X_o, lo_o, hi_o), _footprint(X_r, lo_r, hi_r))
+        apart = _apart(rel.object, X_o, rel.reference, X_r, bounds, round_objects)
         return bool(same_support and rel.min_distance <= d <= rel.max_distance and apart)
     if rel.kind == "resting_on":
         on_top = abs(z_o.min() - z_r.max()) <= tol
@@ -84,9 +115,10 @@ def relation_holds(rel: RelationSpec, state: State, start_state: State, bounds: 
     raise ValueError(f"unknown relation kind {rel.kind!r}")
 
 
-def check_relations(relations, state: State, start_state: State, bounds: Bounds) -> dict[str, bool]:
+def check_relations(relations, state: State, start_state: State, bounds: Bounds,
+                    round_objects: Collection[str] = ()) -> dict[str, bool]:
     """Pure core of :func:`check_success`."""
-    return {relation_key(r): relation_holds(r, state, start_state, bounds) for r in relations}
+    return {relation_key(r): relation_holds(r, state, start_state, bounds, round_objects) for r in relations}
 
 
 def world_bounds(world) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -108,7 +140,8 @@ def check_success(scenario: Scenario, state: State, start_state: State, *, world
 
             world = PlanningWorld(scenario)
         bounds = world_bounds(world)
-    return check_relations(scenario.success, state, start_state, bounds)
+    round_objects = {o.name for o in scenario.objects if o.symmetry == "z"}
+    return check_relations(scenario.success, state, start_state, bounds, round_objects)
 
 
 def all_hold(scenario: Scenario, state: State, start_state: State, *, world=None,

@@ -63,3 +63,22 @@ def test_scenario_initial_state_with_drake_geometry():
     assert set(res) == {"inside(small_box, box)", "beside(lid, box)", "resting_on(lid, table)"}
     assert not all_hold(scenario, init, init)
     assert not res["inside(small_box, box)"] and not res["resting_on(lid, table)"]
+
+
+def test_a_round_bowl_is_its_disc_whatever_its_spin():
+    """``near(cereal, bowl)`` with the bowl declared round: a box 14 cm from the bowl's centre, broad side
+    toward it (2.5 cm from the rim), holds at every spin of the bowl; judged by the bowl's box it fails at
+    45 deg (the square's corner reaches 11.3 cm); a box into the rim fails either way."""
+    bounds = {"bowl": (np.array([-0.08, -0.08, 0.0]), np.array([0.08, 0.08, 0.06])),
+              "cereal": (np.array([-0.035, -0.095, 0.0]), np.array([0.035, 0.095, 0.28]))}
+    near = [RelationSpec(kind="near", object="cereal", reference="bowl", min_distance=0.10, max_distance=0.35)]
+    key = "near(cereal, bowl)"
+    for spin in (0.0, 20.0, 45.0, 70.0):
+        s = State({"bowl": from_xyz_rpy_deg([0.0, 0.0, 0.72], [0, 0, spin]),
+                   "cereal": from_xyz_rpy_deg([0.14, 0.0, 0.72], [0, 0, 0])})
+        assert check_relations(near, s, s, bounds, round_objects={"bowl"})[key], spin
+        if spin == 45.0:
+            assert not check_relations(near, s, s, bounds)[key]
+    into_rim = State({"bowl": from_xyz_rpy_deg([0.0, 0.0, 0.72], [0, 0, 0]),
+                      "cereal": from_xyz_rpy_deg([0.112, 0.0, 0.72], [0, 0, 0])})
+    assert not check_relations(near, into_rim, into_rim, bounds, round_objects={"bowl"})[key]
