@@ -58,9 +58,8 @@ def _overlap_2d(a: np.ndarray, b: np.ndarray) -> bool:
 
 def _disc_overlaps(c: np.ndarray, r: float, poly: np.ndarray) -> bool:
     """A disc (centre ``c``, radius ``r``) and a convex quadrilateral (4, 2) share area."""
-    inside = all(np.cross(poly[(i + 1) % 4] - poly[i], c - poly[i]) >= 0.0 for i in range(4)) or \
-        all(np.cross(poly[(i + 1) % 4] - poly[i], c - poly[i]) <= 0.0 for i in range(4))
-    if inside:
+    side = np.array([np.cross(poly[(i + 1) % 4] - poly[i], c - poly[i]) for i in range(4)])
+    if np.all(side >= 0.0) or np.all(side <= 0.0):  # the centre is inside
         return True
     for i in range(4):
         a, e = poly[i], poly[(i + 1) % 4] - poly[i]

@@ -239,6 +239,11 @@ class BaseChecker:
         if self.carried is not None:
             w.set_object_pose(self.carried.name, w.tool_pose() @ self.carried.X_GO)
 
+    def carried_clearance(self, pose: BasePose) -> float:
+        """The carried object's distance to the scene at ``pose``, capped at the configured margin."""
+        self._place(pose)
+        return self.world.object_clearance(self.carried.name, self.config.carried_clearance)[0]
+
     def collision(self, pose: BasePose) -> str:
         """Empty when free, else the deepest offending pair (uncached: for messages)."""
         self._place(pose)
@@ -531,11 +536,8 @@ def plan_base_path(world: PlanningWorld, state: State, start: BasePose, goal: Ba
     if carried is not None and config.carried_clearance > 0.0:
         # a box just slid out of a shelf starts closer than the margin: the path may not come closer than
         # its ends do, and must keep the margin where it can
-        ends = []
-        with BaseChecker(world, state, q_robot, carried, replace(config, carried_clearance=0.0)).active() as c:
-            for pose in (start, goal):
-                c._place(pose)
-                ends.append(world.object_clearance(carried.name, config.carried_clearance)[0])
+        with BaseChecker(world, state, q_robot, carried, config).active() as c:
+            ends = [c.carried_clearance(pose) for pose in (start, goal)]
         config = replace(config, carried_clearance=max(0.0, min(config.carried_clearance, *ends) - 1e-3))
     checker = BaseChecker(world, state, q_robot, carried, config)
     with checker.active():
