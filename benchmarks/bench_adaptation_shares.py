@@ -102,7 +102,8 @@ def main() -> None:
                 hist = Counter((r.phase, _reason_class(r.reason)) for r in bad)
                 print(f"  {obj:13s} {name:28s} share {res.feasible_share:.3f} ({len(bad):2d}/"
                       f"{len(res.node_reports)} fail)  {dt:5.1f} s  rounds {res.rounds}  torso {res.torso:.3f}  "
-                      f"grasp approach {np.round(res.X_OG[:3, 0], 2)} d {res.grasp_distance:.3f}  "
+                      f"grasp approach {np.round(res.X_OG[:3, 0], 2)} at {np.round(res.X_OG[:3, 3], 3)} "
+                      f"d {res.grasp_distance:.3f}  "
                       f"follow median {1000 * np.median(free):.0f} mm max {1000 * np.max(free):.0f} mm  "
                       f"grasp err {1000 * _grasp_error(action, res):.2f} mm")
                 for (phase, reason), n in hist.most_common():

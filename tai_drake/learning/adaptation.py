@@ -172,19 +172,17 @@ class AdaptationConfig:
     approach_length: float = 0.10  # m: the reach ends / the release starts straight along the tool x axis ...
     approach_share: float = 0.3  # ... over this share of the phase (pre-grasp reached at 1 - share)
     w_ready: float = 1e5  # per m^2 / rad^2 off the ready start (stiff: ~0.1 mm against the follow terms)
-    # the PR2 seen from above (base_footprint frame, measured on our model at torso 0.2): the base square
-    # up to 0.35 m, and above it torso + shoulders (the shoulder pan cylinders reach down to 0.50 m and 0.08 m
-    # ahead of the base centre; the shoulder lift links 0.18 m ahead only above 0.90 m, where the furniture
-    # here has no tops). Each part: centre offset (x, y), half sizes (x, y), height range; an obstacle only
-    # counts against the parts whose height range it overlaps (the base may slide under a table top).
-    # Default: the base square only. Adding the upper body ``((-0.12, 0.0), (0.22, 0.32), (0.35, 1.55))``
-    # keeps the shoulders off table tops but then the lid's top grasp is out of the ring (0.13 m) and the
-    # nominal LEFT arm (held forward) hits the table instead: measured lid shares 0.47-1.0 either way.
-    # Off by default (empty): a table leg's half-plane also keeps the base from sliding under the top
-    # (lid demo 0: 0.92 -> 0.47); cereal demo 0 rose 0.13 -> 0.54 with ``((0, 0), (0.334, 0.334), (0, 0.35))``.
-    robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = ()
-    footprint_margin: float = 0.03  # m kept between the base square and furniture footprints
-    footprint_range: float = 2.0  # m: footprints farther than this from the teacher's torso are ignored
+    # the PR2 seen from above (base_footprint frame, our model's base_link collision boxes): the base body
+    # (0.668 m square up to 0.30 m, top trim to 0.312 m) and the spine behind the torso (0.274 x 0.26 m,
+    # centre 0.197 m behind the base centre, 0.30-0.70 m high: it meets table tops at 0.68-0.72 m). Each
+    # part: centre offset (x, y), half sizes (x, y), height range; an obstacle only counts against the parts
+    # whose height range it overlaps, so the base may slide under a table top between its legs as far as the
+    # spine lets it. The arms are not parts: the working arm's links are the ring's and the repair's business,
+    # the idle arm is parked over the base (``pr2.PARKED_ARM``).
+    robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = (
+        ((0.0, 0.0), (0.334, 0.334), (0.0, 0.312)), ((-0.197, 0.0), (0.137, 0.13), (0.312, 0.70)))
+    footprint_margin: float = 0.03  # m kept between the robot parts and furniture footprints
+    footprint_range: float = 0.6  # m: footprints farther than this from a part at the base iterate are ignored
     tighten_push: float = 0.03  # m beyond the penetration depth the base backs off per round on such hits
     w_grasp_choice: float = 100.0  # per m^2 of human-grasp distance, when ranking solved candidates
     v_base: float = 0.5  # m/s
@@ -354,7 +352,7 @@ class _Targets:
     cuts: tuple[tuple[int, np.ndarray, float], ...] = ()
     ready_start: tuple[np.ndarray, float] | None = None  # ready tool (x, y) in the base frame, z above the torso
     footprints: tuple[_Footprint, ...] = ()
-    torso_xy: np.ndarray | None = None  # (N, 2) the teacher's torso: which side of the furniture to keep to
+    torso_xy: np.ndarray | None = None  # (N, 2) the teacher's torso
     base_ik: np.ndarray | None = None  # (N, 3) IK-verified base poses of repaired nodes (nan elsewhere)
     grip_ik: np.ndarray | None = None  # (N, 3) the gripper positions those solutions reach
     torso_fixed: float | None = None  # the torso the repairs were verified at
@@ -712,35 +710,43 @@ def _rot2(yaw: float) -> np.ndarray:
 
 
 def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[tuple]:
-    """Base keep-out, linearised at the base iterate ``Bk``: per node and nearby footprint one half-plane.
+    """Base keep-out, linearised at the base iterate ``Bk``: per node, robot part and nearby footprint one
+    half-plane.
 
-    The side is the one the teacher stood on (his torso is outside the furniture): the footprint face whose
-    outward normal ``n`` the torso is farthest beyond. A robot part (rectangle, offset ``o``, half sizes
-    ``hx, hy`` in the base frame) reaches ``f = hx |cos phi| + hy |sin phi| - (o_x cos phi - o_y sin phi)``
-    beyond ``n . b`` (``phi`` = yaw - heading of ``n``); linearised in yaw:
-    ``n . b - f'(yaw_k) yaw >= n . c + h_n + margin + f(yaw_k) - f'(yaw_k) yaw_k``. Exact at an SCP fixed point.
+    A robot part (rectangle, offset ``o``, half sizes ``hx, hy`` in the base frame) reaches
+    ``f = hx |cos phi| + hy |sin phi| - (o_x cos phi - o_y sin phi)`` beyond ``n . b`` along a footprint face
+    normal ``n`` (``phi`` = yaw - heading of ``n``). The face is the separating one AT THE ITERATE: of the four
+    faces, the one the part is farthest beyond (least inside, if it overlaps), so a base beside a table leg keeps
+    to that side of the leg -- it may slide under the table top between the legs -- instead of one face's
+    half-plane ruling out everything behind the leg. Footprints the part is more than ``footprint_range``
+    away from at the iterate are left out (the trust region keeps the next iterate within ``scp_trust``).
+    Linearised in yaw: ``n . b - f'(yaw_k) yaw >= n . c + h_n + margin + f(yaw_k) - f'(yaw_k) yaw_k``; exact at
+    an SCP fixed point.
     """
     rows = []
-    if tg.torso_xy is None or not cfg.robot_parts or not tg.footprints:
+    if not cfg.robot_parts or not tg.footprints:
         return rows
-    for i, t_xy in enumerate(tg.torso_xy):
+    for i in range(len(Bk)):
+        b, yaw = Bk[i, :2], float(Bk[i, 2])
         for fp in tg.footprints:
-            d = fp.axes.T @ (t_xy - fp.centre)
-            if np.linalg.norm(d) > cfg.footprint_range + np.linalg.norm(fp.half):
-                continue
-            out = np.abs(d) - fp.half
-            k = int(np.argmax(out))
-            if out[k] <= 0.0:  # the teacher stood inside it (a door's swept leaf): no side to keep to
-                continue
-            n = np.sign(d[k]) * fp.axes[:, k]
-            phi = float(Bk[i, 2] - np.arctan2(n[1], n[0]))
-            c, s_ = np.cos(phi), np.sin(phi)
+            d = fp.axes.T @ (b - fp.centre)
             for (ox, oy), (hx, hy), (z0, z1) in cfg.robot_parts:
                 if fp.z_range[1] < z0 or fp.z_range[0] > z1:
                     continue
-                f = hx * abs(c) + hy * abs(s_) - (ox * c - oy * s_)  # reach of the part along n beyond b
-                df = -hx * np.sign(c) * s_ + hy * np.sign(s_) * c + (ox * s_ + oy * c)
-                bound = float(n @ fp.centre + fp.half[k] + cfg.footprint_margin + f - df * Bk[i, 2])
+                best = None
+                for k in range(2):
+                    n = (1.0 if d[k] >= 0.0 else -1.0) * fp.axes[:, k]
+                    phi = yaw - float(np.arctan2(n[1], n[0]))
+                    c, s_ = np.cos(phi), np.sin(phi)
+                    f = hx * abs(c) + hy * abs(s_) - (ox * c - oy * s_)  # reach of the part along n beyond b
+                    gap = abs(float(d[k])) - fp.half[k] - f
+                    if best is None or gap > best[0]:
+                        df = -hx * np.sign(c) * s_ + hy * np.sign(s_) * c + (ox * s_ + oy * c)
+                        best = (gap, n, f, df, k)
+                gap, n, f, df, k = best
+                if gap > cfg.footprint_range:
+                    continue
+                bound = float(n @ fp.centre + fp.half[k] + cfg.footprint_margin + f - df * yaw)
                 rows.append((i, n, df, bound))
     return rows
 
@@ -1117,14 +1123,17 @@ def furniture_footprints(world, action: SegmentedActionLike, *, top_min: float =
     """Floor footprints of what the base must not drive into: every primitive of the fixed objects and of the
     hinged ones (doors) other than the acting object, posed as in ``state_before``, that spans heights the
     robot occupies (top above ``top_min``: no floor plates; bottom below ``bottom_max``: no lintels above the
-    PR2's ~1.4 m head). Table tops count: the shoulders and torso would hit them if the base slid under."""
+    PR2's ~1.4 m head). Table tops count: the base spine would hit them if the base slid under. Objects a
+    demonstration did not record (Task 3 learns from Task 2's, without the room) are posed as in the
+    scenario's initial state, as the node checks pose them."""
     names = [o.name for o in world.scenario.objects
              if (o.fixed or o.hinge is not None) and o.name != action.object]
+    before = _complete_state(world, action.state_before)  # as the node checks pose the scene
     out = []
     for name in names:
-        if name not in action.state_before.objects:
+        if name not in before.objects:
             continue
-        X_WO = action.state_before.pose(name).GetAsMatrix4()
+        X_WO = before.pose(name).GetAsMatrix4()
         for prim in object_primitives(world, name):
             X = X_WO @ prim.X_BG.GetAsMatrix4()
             corners = (X_WO[:3, :3] @ prim.corners().T).T + X_WO[:3, 3]
