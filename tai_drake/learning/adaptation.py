@@ -920,6 +920,7 @@ def _failing_global(nodes: _Nodes, reports: Sequence[NodeReport]) -> list[tuple[
 
 
 _BODY_LINKS = ("base", "torso", "l_", "head", "laser")  # the right arm's links start with r_
+_UPPER_ARM_LINKS = ("r_shoulder", "r_upper_arm")
 
 
 def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], sol: _Solution,
@@ -928,7 +929,10 @@ def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], s
 
     - the robot's body (base, torso, left arm, head) hits something: the base backs off along its heading by the
       depth + ``tighten_push`` at those nodes (a linear cut ``u . b_xy <= u . b_xy_now - step``);
-    - a right-arm link (not the fingers) hits something: the ring's outer radius shrinks (base closer, arm steeper);
+    - the right upper arm or shoulder hits something: the ring's inner radius grows (gripper farther out, arm
+      straighter, elbow higher);
+    - another right-arm link (not the fingers) hits something: the ring's outer radius shrinks (base closer, arm
+      steeper);
     - a finger hits something: the orientation and approach-line blend grows (come in along the approach axis);
     - unreachable / joint limits: both ring radii move inward and the blend grows.
     """
@@ -947,6 +951,11 @@ def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], s
             for j in nb:
                 u = np.array([np.cos(sol.B[j, 2]), np.sin(sol.B[j, 2])])
                 tight.cuts.append((j, u, float(u @ sol.B[j, :2]) - depth - cfg.tighten_push))
+        elif "collision" in reason and link.startswith(_UPPER_ARM_LINKS):
+            # the upper arm (or its shoulder) meets furniture: the arm is folded, its elbow hanging low next
+            # to the body, so the gripper moves out on the ring (a straighter arm holds the elbow up); pulling
+            # the base in (the forearm rule) would fold it further
+            tight.dr_min[nb] += cfg.tighten_r_min
         elif "collision" in reason and "finger" not in link:
             tight.dr_max[nb] += cfg.tighten_r_max
         elif "collision" in reason:
