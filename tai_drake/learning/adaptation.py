@@ -177,12 +177,17 @@ class AdaptationConfig:
     # centre 0.197 m behind the base centre, 0.30-0.70 m high: it meets table tops at 0.68-0.72 m). Each
     # part: centre offset (x, y), half sizes (x, y), height range; an obstacle only counts against the parts
     # whose height range it overlaps, so the base may slide under a table top between its legs as far as the
-    # spine lets it. The arms are not parts: the working arm's links are the ring's and the repair's business,
-    # the idle arm is parked over the base (``pr2.PARKED_ARM``).
+    # spine lets it. The idle LEFT arm parked beside its shoulder (``pr2.PARKED_ARM``: x -0.18..0.28 m,
+    # y 0.06..0.47 m, from 0.30 m above the torso lift up, i.e. 0.45 m at the nominal torso 0.15) is a part
+    # against what starts above its bottom (table tops): tall furniture is the base body's (it hangs only
+    # 0.14 m past the base's side). The working arm is the ring's and the repair's business.
+    # Measured on Task 2's cereal (bench_adaptation_shares.py, mean/min share, time): no parts 0.54/0.26 88 s;
+    # base + spine 0.71/0.57 108 s; + parked arm 0.77/0.55 100 s.
     robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = (
-        ((0.0, 0.0), (0.334, 0.334), (0.0, 0.312)), ((-0.197, 0.0), (0.137, 0.13), (0.312, 0.70)))
+        ((0.0, 0.0), (0.334, 0.334), (0.0, 0.312)), ((-0.197, 0.0), (0.137, 0.13), (0.312, 0.70)),
+        ((0.05, 0.265), (0.23, 0.205), (0.45, 1.2)))
     footprint_margin: float = 0.03  # m kept between the robot parts and furniture footprints
-    footprint_range: float = 0.6  # m: footprints farther than this from a part at the base iterate are ignored
+    footprint_range: float = 0.35  # m: footprints farther than this from a part at the base iterate are ignored
     tighten_push: float = 0.03  # m beyond the penetration depth the base backs off per round on such hits
     w_grasp_choice: float = 100.0  # per m^2 of human-grasp distance, when ranking solved candidates
     v_base: float = 0.5  # m/s
@@ -731,8 +736,8 @@ def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list
         for fp in tg.footprints:
             d = fp.axes.T @ (b - fp.centre)
             for (ox, oy), (hx, hy), (z0, z1) in cfg.robot_parts:
-                if fp.z_range[1] < z0 or fp.z_range[0] > z1:
-                    continue
+                if fp.z_range[1] < z0 or fp.z_range[0] > z1 or (z0 > 0.0 and fp.z_range[0] < z0):
+                    continue  # a part above the floor meets only what starts above its bottom (table tops)
                 best = None
                 for k in range(2):
                     n = (1.0 if d[k] >= 0.0 else -1.0) * fp.axes[:, k]
