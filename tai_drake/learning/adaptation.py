@@ -13,7 +13,7 @@ checks demand it. Fixed orientations keep the heading constraint linear and the 
 Grasp. The robot grasp ``X_OG`` is discrete: the ``k_grasps`` candidates of ``grasps.grasp_candidates``
 nearest to the human grasp (``grasps.rank_grasps``) are each solved; they are checked in the order of
 (solver success, objective + ``w_grasp_choice`` * human distance^2) and the first that passes the node checks
-at every node wins; otherwise the one with the highest feasible share.
+at every node wins; otherwise the one with the highest feasible share (on a tie the one nearer the human's).
 
 Terms (weights in ``AdaptationConfig``):
 - follow: ``w_follow * |p_i - p_target_i|^2`` at the free nodes, ``X_WG_target = X_WH (X_OH^-1 X_OG)``;
@@ -177,15 +177,14 @@ class AdaptationConfig:
     # centre 0.197 m behind the base centre, 0.30-0.70 m high: it meets table tops at 0.68-0.72 m). Each
     # part: centre offset (x, y), half sizes (x, y), height range; an obstacle only counts against the parts
     # whose height range it overlaps, so the base may slide under a table top between its legs as far as the
-    # spine lets it. The idle LEFT arm parked beside its shoulder (``pr2.PARKED_ARM``: x -0.18..0.28 m,
-    # y 0.06..0.47 m, from 0.30 m above the torso lift up, i.e. 0.45 m at the nominal torso 0.15) is a part
-    # against what starts above its bottom (table tops): tall furniture is the base body's (it hangs only
-    # 0.14 m past the base's side). The working arm is the ring's and the repair's business.
-    # Measured on Task 2's cereal (bench_adaptation_shares.py, mean/min share, time): no parts 0.54/0.26 88 s;
-    # base + spine 0.71/0.57 108 s; + parked arm 0.77/0.55 100 s.
+    # spine lets it. Parts above the floor meet only what starts above their bottom (table tops): tall
+    # furniture is the base body's. The arms are not parts: the working arm is the ring's and the repair's
+    # business; the idle LEFT arm parked beside its shoulder (``pr2.PARKED_ARM``: x -0.18..0.28 m, y 0.06..0.47
+    # m, from 0.45 m up at the nominal torso) as a part ((0.05, 0.265), (0.23, 0.205), (0.45, 1.2)) removed
+    # Task 2's cereal left-forearm hits (mean/min share 0.71/0.57 -> 0.77/0.55) but kept the base so far from
+    # the table that the lid's top grasp lost to a rim pinch.
     robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = (
-        ((0.0, 0.0), (0.334, 0.334), (0.0, 0.312)), ((-0.197, 0.0), (0.137, 0.13), (0.312, 0.70)),
-        ((0.05, 0.265), (0.23, 0.205), (0.45, 1.2)))
+        ((0.0, 0.0), (0.334, 0.334), (0.0, 0.312)), ((-0.197, 0.0), (0.137, 0.13), (0.312, 0.70)))
     footprint_margin: float = 0.03  # m kept between the robot parts and furniture footprints
     footprint_range: float = 0.35  # m: footprints farther than this from a part at the base iterate are ignored
     tighten_push: float = 0.03  # m beyond the penetration depth the base backs off per round on such hits
@@ -1231,8 +1230,9 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
             _log.debug("grasp %s round %d: share %.3f (program %s, %.2f s, %.1f s so far)",
                        np.round(X_OG[:3, 3], 3), rnd, share, "ok" if sol.success else "not converged", sol.time,
                        time.perf_counter() - t_start)
-            if best is None or share > best.share + 1e-9:
-                best = attempt
+            if best is None or share > best.share + 1e-9 or (
+                    share > best.share - 1e-9 and d < best.grasp_distance - 1e-9):
+                best = attempt  # on a tie the grasp nearer the human's wins
             if share >= 1.0 or rnd == cfg.rounds:
                 break
             repaired: set[int] = set()
