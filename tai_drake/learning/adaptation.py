@@ -730,13 +730,18 @@ def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list
     rows = []
     if not cfg.robot_parts or not tg.footprints:
         return rows
-    for i in range(len(Bk)):
-        b, yaw = Bk[i, :2], float(Bk[i, 2])
-        for fp in tg.footprints:
+    reach = max(np.hypot(abs(ox) + hx, abs(oy) + hy) for (ox, oy), (hx, hy), _ in cfg.robot_parts)
+    for fp in tg.footprints:
+        parts = [p for p in cfg.robot_parts  # a part above the floor meets only what starts above its bottom
+                 if not (fp.z_range[1] < p[2][0] or fp.z_range[0] > p[2][1]
+                         or (p[2][0] > 0.0 and fp.z_range[0] < p[2][0]))]
+        if not parts:
+            continue
+        far = np.max(np.abs((Bk[:, :2] - fp.centre) @ fp.axes) - fp.half, axis=1) > cfg.footprint_range + reach
+        for i in np.flatnonzero(~far):
+            b, yaw = Bk[i, :2], float(Bk[i, 2])
             d = fp.axes.T @ (b - fp.centre)
-            for (ox, oy), (hx, hy), (z0, z1) in cfg.robot_parts:
-                if fp.z_range[1] < z0 or fp.z_range[0] > z1 or (z0 > 0.0 and fp.z_range[0] < z0):
-                    continue  # a part above the floor meets only what starts above its bottom (table tops)
+            for (ox, oy), (hx, hy), _ in parts:
                 best = None
                 for k in range(2):
                     n = (1.0 if d[k] >= 0.0 else -1.0) * fp.axes[:, k]
@@ -757,10 +762,10 @@ def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list
 
 def _add_footprint_row(prog, B, row, sigma=None):
     i, n, k_yaw, bound = row
-    e = n[0] * B[i, 0] + n[1] * B[i, 1] - k_yaw * B[i, 2]
-    if sigma is not None:
-        e = e + sigma[i]
-    return prog.AddLinearConstraint(e >= bound)
+    if sigma is None:  # numeric coefficients: no symbolic expression to parse (many rows per SCP iterate)
+        return prog.AddLinearConstraint(np.array([[n[0], n[1], -k_yaw]]), [bound], [np.inf], B[i])
+    return prog.AddLinearConstraint(np.array([[n[0], n[1], -k_yaw, 1.0]]), [bound], [np.inf],
+                                    np.array([B[i, 0], B[i, 1], B[i, 2], sigma[i]]))
 
 
 def _push_out_of_footprints(B0: np.ndarray, tg: _Targets, cfg: AdaptationConfig) -> np.ndarray:
