@@ -363,7 +363,7 @@ def test_timing(small_box_adapted, door_adapted):
 
 def test_footprint_rows_keep_the_side_the_base_is_on():
     """The keep-out half-plane of a table leg is its face the base is beyond at the iterate (so a base beside
-    the leg may pass it and slide under the table top), the parked arm counts against table tops only, and
+    the leg may pass it and slide under the table top), the spine counts against table tops only, and
     footprints out of range give no rows."""
     from types import SimpleNamespace
 
@@ -376,15 +376,18 @@ def test_footprint_rows_keep_the_side_the_base_is_on():
     base = (0.0, 0.0), (0.334, 0.334)
     body = next(p for p in cfg.robot_parts if p[:2] == base)
     rows = _footprint_rows(tg, np.array([[1.2, 0.5, 0.0]]), cfg)  # beside the leg (+y), ahead of it in x
-    assert len(rows) == 1  # the base body (the spine and the arm start above the leg's bottom)
+    assert len(rows) == 1  # the base body (the spine starts above the leg's bottom)
     i, n, _, bound = rows[0]
     np.testing.assert_allclose(n, [0.0, 1.0])
     assert bound == pytest.approx(0.025 + cfg.footprint_margin + body[1][1])
     assert _footprint_rows(tg, np.array([[3.0, 3.0, 0.0]]), cfg) == []
     tg = SimpleNamespace(footprints=(top,))
     rows = _footprint_rows(tg, np.array([[0.75, 0.0, 0.0]]), cfg)  # base front edge 8 cm under the top
-    assert len(rows) == 2  # spine and parked arm; the base body passes under
-    assert all(np.allclose(n, [-1.0, 0.0]) for _, n, _, _ in rows)
+    assert len(rows) == 1  # the spine; the base body passes under
+    np.testing.assert_allclose(rows[0][1], [-1.0, 0.0])
+    spine = next(p for p in cfg.robot_parts if p[2][0] > 0.0)
+    # n . b >= -(table edge) + margin + the spine's reach ahead of the base centre (its front: -0.06 m)
+    assert rows[0][3] == pytest.approx(-1.0 + cfg.footprint_margin + spine[1][0] + spine[0][0])
 
 
 # ---------------------------------------------------------------------------------------------- generated demos
