@@ -64,7 +64,7 @@ def main() -> None:
     if args.verbose:
         logging.basicConfig(format="      %(message)s")
         logging.getLogger("tai_drake.learning.adaptation").setLevel(logging.DEBUG)
-    table: list[tuple[str, str, list[float], float]] = []
+    table: list[tuple[str, str, list[float], float, float]] = []
     for task in SCENARIOS:
         if args.task not in task:
             continue
@@ -84,15 +84,16 @@ def main() -> None:
             demos = [(n, a) for n, a in examples if a.object == obj]
             cands = grasp_candidates(world, obj)
             chosen = None
-            shares, t_total = [], 0.0
+            shares, t_total, cpu_total = [], 0.0, 0.0
             for k, (name, action) in enumerate(demos):
                 if args.demo is not None and k != args.demo:
                     continue
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 res = adapt_action(world, action, candidates=cands if chosen is None else [chosen],
                                    kinematics=kin)
                 dt = time.perf_counter() - t0
                 t_total += dt
+                cpu_total += time.process_time() - c0
                 if chosen is None and not args.independent:
                     chosen = min(cands, key=lambda c: float(np.abs(c.matrix() - res.X_OG).max()))
                 shares.append(res.feasible_share)
@@ -111,11 +112,13 @@ def main() -> None:
                 if args.nodes:
                     for r in bad:
                         print(f"        {r.phase:10s} {r.index:3d} t={r.time:6.2f} {r.reason}")
-            table.append((task, obj, shares, t_total))
-    print("\n== summary (share per demonstration; mean; min; adaptation time of the action)")
-    for task, obj, shares, t in table:
+            table.append((task, obj, shares, t_total, cpu_total))
+    print("\n== summary (share per demonstration; mean; min; adaptation time of the action: wall, CPU -- on a shared "
+          "machine compare CPU)")
+    for task, obj, shares, t, cpu in table:
         s = " ".join(f"{x:.2f}" for x in shares)
-        print(f"  {task:22s} {obj:13s} [{s}] mean {np.mean(shares):.3f} min {np.min(shares):.3f}  {t:6.1f} s")
+        print(f"  {task:22s} {obj:13s} [{s}] mean {np.mean(shares):.3f} min {np.min(shares):.3f}  {t:6.1f} s  "
+              f"cpu {cpu:6.1f} s")
 
 
 if __name__ == "__main__":

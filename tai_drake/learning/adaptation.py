@@ -27,6 +27,10 @@ Terms (weights in ``AdaptationConfig``):
   ``X_WO_i X_OG`` exactly (bounding-box equalities), so the object moves as demonstrated (doors: the arc);
 - base speed (hard, linear): per segment an octagon circumscribing the ``v_base * dt`` disc shrunk by
   ``cos(pi/8)`` (so the true speed is <= v_base), and ``|dyaw| <= yaw_rate * dt``;
+- furniture (hard, linear, softened by the SCP slack; ``_footprint_rows``): each robot part (``robot_parts``: the
+  base body, and the spine behind the torso, which meets table tops) stays ``footprint_margin`` outside each
+  furniture footprint (``furniture_footprints``) whose heights it overlaps, on the side of the face that
+  separates them at the current base iterate (so a base beside a table leg may slide under the top);
 - reachable ring (hard, ``RingModel``): horizontal shoulder-gripper distance in ``[r_min, r_max]`` (interpolated
   between the side- and top-approach bands by the approach's downward component), the gripper's bearing from
   the shoulder within ``[bearing_min, bearing_max]`` of the base heading, gripper height above the shoulder pan
