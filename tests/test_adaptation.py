@@ -361,6 +361,35 @@ def test_timing(small_box_adapted, door_adapted):
         assert adapted.solve_time < 30.0
 
 
+def test_footprint_rows_keep_the_side_the_base_is_on():
+    """The keep-out half-plane of a table leg is its face the base is beyond at the iterate (so a base beside
+    the leg may pass it and slide under the table top), the spine counts against table tops only, and
+    footprints out of range give no rows."""
+    from types import SimpleNamespace
+
+    from tai_drake.learning.adaptation import _Footprint, _footprint_rows
+
+    cfg = AdaptationConfig()
+    leg = _Footprint(np.array([1.0, 0.0]), np.eye(2), np.array([0.025, 0.025]), "table", (0.0, 0.68))
+    top = _Footprint(np.array([1.4, 0.0]), np.eye(2), np.array([0.4, 0.7]), "table", (0.68, 0.72))
+    tg = SimpleNamespace(footprints=(leg,))
+    base = (0.0, 0.0), (0.334, 0.334)
+    body = next(p for p in cfg.robot_parts if p[:2] == base)
+    rows = _footprint_rows(tg, np.array([[1.2, 0.5, 0.0]]), cfg)  # beside the leg (+y), ahead of it in x
+    assert len(rows) == 1  # the base body (the spine starts above the leg's bottom)
+    i, n, _, bound = rows[0]
+    np.testing.assert_allclose(n, [0.0, 1.0])
+    assert bound == pytest.approx(0.025 + cfg.footprint_margin + body[1][1])
+    assert _footprint_rows(tg, np.array([[3.0, 3.0, 0.0]]), cfg) == []
+    tg = SimpleNamespace(footprints=(top,))
+    rows = _footprint_rows(tg, np.array([[0.75, 0.0, 0.0]]), cfg)  # base front edge 8 cm under the top
+    assert len(rows) == 1  # the spine; the base body passes under
+    np.testing.assert_allclose(rows[0][1], [-1.0, 0.0])
+    spine = next(p for p in cfg.robot_parts if p[2][0] > 0.0)
+    # n . b >= -(table edge) + margin + the spine's reach ahead of the base centre (its front: -0.06 m)
+    assert rows[0][3] == pytest.approx(-1.0 + cfg.footprint_margin + spine[1][0] + spine[0][0])
+
+
 # ---------------------------------------------------------------------------------------------- generated demos
 
 DEMOS = Path(__file__).resolve().parents[1] / "scenarios" / "demos"
@@ -394,8 +423,10 @@ def test_generated_demonstrations(worlds, task, file, obj, share):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(run=False, reason="issue 5 open: cereal demonstrations adapt at 0.26-0.82 of nodes "
-                   "(benchmarks/bench_adaptation_shares.py --object cereal); the acceptance test stays")
+@pytest.mark.xfail(run=False, reason="issue 5 open: cereal demonstrations adapt at 0.55-0.82 of nodes "
+                   "(benchmarks/bench_adaptation_shares.py --task task2 --object cereal: mean 0.68; left: "
+                   "right upper arm / forearm - table while placing, unreachable while carrying out of the "
+                   "shelf); the acceptance test stays")
 @pytest.mark.skipif(not (DEMOS / "task2" / "action_cereal_000.json").exists(), reason="no generated demos")
 def test_every_shipped_cereal_demonstration(worlds):
     """Issue 5: every shipped demonstration of Task 2's weakest action (cereal out of the cabinet onto the

@@ -13,7 +13,7 @@ checks demand it. Fixed orientations keep the heading constraint linear and the 
 Grasp. The robot grasp ``X_OG`` is discrete: the ``k_grasps`` candidates of ``grasps.grasp_candidates``
 nearest to the human grasp (``grasps.rank_grasps``) are each solved; they are checked in the order of
 (solver success, objective + ``w_grasp_choice`` * human distance^2) and the first that passes the node checks
-at every node wins; otherwise the one with the highest feasible share.
+at every node wins; otherwise the one with the highest feasible share (on a tie the one nearer the human's).
 
 Terms (weights in ``AdaptationConfig``):
 - follow: ``w_follow * |p_i - p_target_i|^2`` at the free nodes, ``X_WG_target = X_WH (X_OH^-1 X_OG)``;
@@ -27,6 +27,10 @@ Terms (weights in ``AdaptationConfig``):
   ``X_WO_i X_OG`` exactly (bounding-box equalities), so the object moves as demonstrated (doors: the arc);
 - base speed (hard, linear): per segment an octagon circumscribing the ``v_base * dt`` disc shrunk by
   ``cos(pi/8)`` (so the true speed is <= v_base), and ``|dyaw| <= yaw_rate * dt``;
+- furniture (hard, linear, softened by the SCP slack; ``_footprint_rows``): each robot part (``robot_parts``: the
+  base body, and the spine behind the torso, which meets table tops) stays ``footprint_margin`` outside each
+  furniture footprint (``furniture_footprints``) whose heights it overlaps, on the side of the face that
+  separates them at the current base iterate (so a base beside a table leg may slide under the top);
 - reachable ring (hard, ``RingModel``): horizontal shoulder-gripper distance in ``[r_min, r_max]`` (interpolated
   between the side- and top-approach bands by the approach's downward component), the gripper's bearing from
   the shoulder within ``[bearing_min, bearing_max]`` of the base heading, gripper height above the shoulder pan
@@ -172,19 +176,21 @@ class AdaptationConfig:
     approach_length: float = 0.10  # m: the reach ends / the release starts straight along the tool x axis ...
     approach_share: float = 0.3  # ... over this share of the phase (pre-grasp reached at 1 - share)
     w_ready: float = 1e5  # per m^2 / rad^2 off the ready start (stiff: ~0.1 mm against the follow terms)
-    # the PR2 seen from above (base_footprint frame, measured on our model at torso 0.2): the base square
-    # up to 0.35 m, and above it torso + shoulders (the shoulder pan cylinders reach down to 0.50 m and 0.08 m
-    # ahead of the base centre; the shoulder lift links 0.18 m ahead only above 0.90 m, where the furniture
-    # here has no tops). Each part: centre offset (x, y), half sizes (x, y), height range; an obstacle only
-    # counts against the parts whose height range it overlaps (the base may slide under a table top).
-    # Default: the base square only. Adding the upper body ``((-0.12, 0.0), (0.22, 0.32), (0.35, 1.55))``
-    # keeps the shoulders off table tops but then the lid's top grasp is out of the ring (0.13 m) and the
-    # nominal LEFT arm (held forward) hits the table instead: measured lid shares 0.47-1.0 either way.
-    # Off by default (empty): a table leg's half-plane also keeps the base from sliding under the top
-    # (lid demo 0: 0.92 -> 0.47); cereal demo 0 rose 0.13 -> 0.54 with ``((0, 0), (0.334, 0.334), (0, 0.35))``.
-    robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = ()
-    footprint_margin: float = 0.03  # m kept between the base square and furniture footprints
-    footprint_range: float = 2.0  # m: footprints farther than this from the teacher's torso are ignored
+    # the PR2 seen from above (base_footprint frame, our model's base_link collision boxes): the base body
+    # (0.668 m square up to 0.30 m, top trim to 0.312 m) and the spine behind the torso (0.274 x 0.26 m,
+    # centre 0.197 m behind the base centre, 0.30-0.70 m high: it meets table tops at 0.68-0.72 m). Each
+    # part: centre offset (x, y), half sizes (x, y), height range; an obstacle only counts against the parts
+    # whose height range it overlaps, so the base may slide under a table top between its legs as far as the
+    # spine lets it. Parts above the floor meet only what starts above their bottom (table tops): tall
+    # furniture is the base body's. The arms are not parts: the working arm is the ring's and the repair's
+    # business; the idle LEFT arm parked beside its shoulder (``pr2.PARKED_ARM``: x -0.18..0.28 m, y 0.06..0.47
+    # m, from 0.45 m up at the nominal torso) as a part ((0.05, 0.265), (0.23, 0.205), (0.45, 1.2)) removed
+    # Task 2's cereal left-forearm hits (mean/min share 0.71/0.57 -> 0.77/0.55) but kept the base so far from
+    # the table that the lid's top grasp lost to a rim pinch.
+    robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = (
+        ((0.0, 0.0), (0.334, 0.334), (0.0, 0.312)), ((-0.197, 0.0), (0.137, 0.13), (0.312, 0.70)))
+    footprint_margin: float = 0.03  # m kept between the robot parts and furniture footprints
+    footprint_range: float = 0.35  # m: footprints farther than this from a part at the base iterate are ignored
     tighten_push: float = 0.03  # m beyond the penetration depth the base backs off per round on such hits
     w_grasp_choice: float = 100.0  # per m^2 of human-grasp distance, when ranking solved candidates
     v_base: float = 0.5  # m/s
@@ -354,7 +360,7 @@ class _Targets:
     cuts: tuple[tuple[int, np.ndarray, float], ...] = ()
     ready_start: tuple[np.ndarray, float] | None = None  # ready tool (x, y) in the base frame, z above the torso
     footprints: tuple[_Footprint, ...] = ()
-    torso_xy: np.ndarray | None = None  # (N, 2) the teacher's torso: which side of the furniture to keep to
+    torso_xy: np.ndarray | None = None  # (N, 2) the teacher's torso
     base_ik: np.ndarray | None = None  # (N, 3) IK-verified base poses of repaired nodes (nan elsewhere)
     grip_ik: np.ndarray | None = None  # (N, 3) the gripper positions those solutions reach
     torso_fixed: float | None = None  # the torso the repairs were verified at
@@ -712,45 +718,58 @@ def _rot2(yaw: float) -> np.ndarray:
 
 
 def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[tuple]:
-    """Base keep-out, linearised at the base iterate ``Bk``: per node and nearby footprint one half-plane.
+    """Base keep-out, linearised at the base iterate ``Bk``: per node, robot part and nearby footprint one
+    half-plane.
 
-    The side is the one the teacher stood on (his torso is outside the furniture): the footprint face whose
-    outward normal ``n`` the torso is farthest beyond. A robot part (rectangle, offset ``o``, half sizes
-    ``hx, hy`` in the base frame) reaches ``f = hx |cos phi| + hy |sin phi| - (o_x cos phi - o_y sin phi)``
-    beyond ``n . b`` (``phi`` = yaw - heading of ``n``); linearised in yaw:
-    ``n . b - f'(yaw_k) yaw >= n . c + h_n + margin + f(yaw_k) - f'(yaw_k) yaw_k``. Exact at an SCP fixed point.
+    A robot part (rectangle, offset ``o``, half sizes ``hx, hy`` in the base frame) reaches
+    ``f = hx |cos phi| + hy |sin phi| - (o_x cos phi - o_y sin phi)`` beyond ``n . b`` along a footprint face
+    normal ``n`` (``phi`` = yaw - heading of ``n``). The face is the separating one AT THE ITERATE: of the four
+    faces, the one the part is farthest beyond (least inside, if it overlaps), so a base beside a table leg keeps
+    to that side of the leg -- it may slide under the table top between the legs -- instead of one face's
+    half-plane ruling out everything behind the leg. Footprints the part is more than ``footprint_range``
+    away from at the iterate are left out (the trust region keeps the next iterate within ``scp_trust``).
+    Linearised in yaw: ``n . b - f'(yaw_k) yaw >= n . c + h_n + margin + f(yaw_k) - f'(yaw_k) yaw_k``; exact at
+    an SCP fixed point.
     """
     rows = []
-    if tg.torso_xy is None or not cfg.robot_parts or not tg.footprints:
+    if not cfg.robot_parts or not tg.footprints:
         return rows
-    for i, t_xy in enumerate(tg.torso_xy):
-        for fp in tg.footprints:
-            d = fp.axes.T @ (t_xy - fp.centre)
-            if np.linalg.norm(d) > cfg.footprint_range + np.linalg.norm(fp.half):
-                continue
-            out = np.abs(d) - fp.half
-            k = int(np.argmax(out))
-            if out[k] <= 0.0:  # the teacher stood inside it (a door's swept leaf): no side to keep to
-                continue
-            n = np.sign(d[k]) * fp.axes[:, k]
-            phi = float(Bk[i, 2] - np.arctan2(n[1], n[0]))
-            c, s_ = np.cos(phi), np.sin(phi)
-            for (ox, oy), (hx, hy), (z0, z1) in cfg.robot_parts:
-                if fp.z_range[1] < z0 or fp.z_range[0] > z1:
+    reach = max(np.hypot(abs(ox) + hx, abs(oy) + hy) for (ox, oy), (hx, hy), _ in cfg.robot_parts)
+    for fp in tg.footprints:
+        parts = [p for p in cfg.robot_parts  # a part above the floor meets only what starts above its bottom
+                 if not (fp.z_range[1] < p[2][0] or fp.z_range[0] > p[2][1]
+                         or (p[2][0] > 0.0 and fp.z_range[0] < p[2][0]))]
+        if not parts:
+            continue
+        far = np.max(np.abs((Bk[:, :2] - fp.centre) @ fp.axes) - fp.half, axis=1) > cfg.footprint_range + reach
+        for i in np.flatnonzero(~far):
+            b, yaw = Bk[i, :2], float(Bk[i, 2])
+            d = fp.axes.T @ (b - fp.centre)
+            for (ox, oy), (hx, hy), _ in parts:
+                best = None
+                for k in range(2):
+                    n = (1.0 if d[k] >= 0.0 else -1.0) * fp.axes[:, k]
+                    phi = yaw - float(np.arctan2(n[1], n[0]))
+                    c, s_ = np.cos(phi), np.sin(phi)
+                    f = hx * abs(c) + hy * abs(s_) - (ox * c - oy * s_)  # reach of the part along n beyond b
+                    gap = abs(float(d[k])) - fp.half[k] - f
+                    if best is None or gap > best[0]:
+                        df = -hx * np.sign(c) * s_ + hy * np.sign(s_) * c + (ox * s_ + oy * c)
+                        best = (gap, n, f, df, k)
+                gap, n, f, df, k = best
+                if gap > cfg.footprint_range:
                     continue
-                f = hx * abs(c) + hy * abs(s_) - (ox * c - oy * s_)  # reach of the part along n beyond b
-                df = -hx * np.sign(c) * s_ + hy * np.sign(s_) * c + (ox * s_ + oy * c)
-                bound = float(n @ fp.centre + fp.half[k] + cfg.footprint_margin + f - df * Bk[i, 2])
+                bound = float(n @ fp.centre + fp.half[k] + cfg.footprint_margin + f - df * yaw)
                 rows.append((i, n, df, bound))
     return rows
 
 
 def _add_footprint_row(prog, B, row, sigma=None):
     i, n, k_yaw, bound = row
-    e = n[0] * B[i, 0] + n[1] * B[i, 1] - k_yaw * B[i, 2]
-    if sigma is not None:
-        e = e + sigma[i]
-    return prog.AddLinearConstraint(e >= bound)
+    if sigma is None:  # numeric coefficients: no symbolic expression to parse (many rows per SCP iterate)
+        return prog.AddLinearConstraint(np.array([[n[0], n[1], -k_yaw]]), [bound], [np.inf], B[i])
+    return prog.AddLinearConstraint(np.array([[n[0], n[1], -k_yaw, 1.0]]), [bound], [np.inf],
+                                    np.array([B[i, 0], B[i, 1], B[i, 2], sigma[i]]))
 
 
 def _push_out_of_footprints(B0: np.ndarray, tg: _Targets, cfg: AdaptationConfig) -> np.ndarray:
@@ -914,6 +933,7 @@ def _failing_global(nodes: _Nodes, reports: Sequence[NodeReport]) -> list[tuple[
 
 
 _BODY_LINKS = ("base", "torso", "l_", "head", "laser")  # the right arm's links start with r_
+_UPPER_ARM_LINKS = ("r_shoulder", "r_upper_arm")
 
 
 def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], sol: _Solution,
@@ -922,7 +942,10 @@ def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], s
 
     - the robot's body (base, torso, left arm, head) hits something: the base backs off along its heading by the
       depth + ``tighten_push`` at those nodes (a linear cut ``u . b_xy <= u . b_xy_now - step``);
-    - a right-arm link (not the fingers) hits something: the ring's outer radius shrinks (base closer, arm steeper);
+    - the right upper arm or shoulder hits something: the ring's inner radius grows (gripper farther out, arm
+      straighter, elbow higher);
+    - another right-arm link (not the fingers) hits something: the ring's outer radius shrinks (base closer, arm
+      steeper);
     - a finger hits something: the orientation and approach-line blend grows (come in along the approach axis);
     - unreachable / joint limits: both ring radii move inward and the blend grows.
     """
@@ -941,6 +964,11 @@ def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], s
             for j in nb:
                 u = np.array([np.cos(sol.B[j, 2]), np.sin(sol.B[j, 2])])
                 tight.cuts.append((j, u, float(u @ sol.B[j, :2]) - depth - cfg.tighten_push))
+        elif "collision" in reason and link.startswith(_UPPER_ARM_LINKS):
+            # the upper arm (or its shoulder) meets furniture: the arm is folded, its elbow hanging low next
+            # to the body, so the gripper moves out on the ring (a straighter arm holds the elbow up); pulling
+            # the base in (the forearm rule) would fold it further
+            tight.dr_min[nb] += cfg.tighten_r_min
         elif "collision" in reason and "finger" not in link:
             tight.dr_max[nb] += cfg.tighten_r_max
         elif "collision" in reason:
@@ -1117,14 +1145,17 @@ def furniture_footprints(world, action: SegmentedActionLike, *, top_min: float =
     """Floor footprints of what the base must not drive into: every primitive of the fixed objects and of the
     hinged ones (doors) other than the acting object, posed as in ``state_before``, that spans heights the
     robot occupies (top above ``top_min``: no floor plates; bottom below ``bottom_max``: no lintels above the
-    PR2's ~1.4 m head). Table tops count: the shoulders and torso would hit them if the base slid under."""
+    PR2's ~1.4 m head). Table tops count: the base spine would hit them if the base slid under. Objects a
+    demonstration did not record (Task 3 learns from Task 2's, without the room) are posed as in the
+    scenario's initial state, as the node checks pose them."""
     names = [o.name for o in world.scenario.objects
              if (o.fixed or o.hinge is not None) and o.name != action.object]
+    before = _complete_state(world, action.state_before)  # as the node checks pose the scene
     out = []
     for name in names:
-        if name not in action.state_before.objects:
+        if name not in before.objects:
             continue
-        X_WO = action.state_before.pose(name).GetAsMatrix4()
+        X_WO = before.pose(name).GetAsMatrix4()
         for prim in object_primitives(world, name):
             X = X_WO @ prim.X_BG.GetAsMatrix4()
             corners = (X_WO[:3, :3] @ prim.corners().T).T + X_WO[:3, 3]
@@ -1208,8 +1239,9 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
             _log.debug("grasp %s round %d: share %.3f (program %s, %.2f s, %.1f s so far)",
                        np.round(X_OG[:3, 3], 3), rnd, share, "ok" if sol.success else "not converged", sol.time,
                        time.perf_counter() - t_start)
-            if best is None or share > best.share + 1e-9:
-                best = attempt
+            if best is None or share > best.share + 1e-9 or (
+                    share > best.share - 1e-9 and d < best.grasp_distance - 1e-9):
+                best = attempt  # on a tie the grasp nearer the human's wins
             if share >= 1.0 or rnd == cfg.rounds:
                 break
             repaired: set[int] = set()
