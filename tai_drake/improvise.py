@@ -44,6 +44,7 @@ class Outcome:
         c = self.problem.counts
         return {**world.counts.as_dict(), "check_goal": c.check_goal, "realize_step": c.realize,
                 "goal_infeasible": dict(c.goal_infeasible), "realize_failed": dict(c.realize_failed),
+                "sampled_retract": dict(c.sampled_retract),
                 "time_check_s": c.time_check_s, "time_realize_s": c.time_realize_s}
 
 

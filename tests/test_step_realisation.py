@@ -92,3 +92,34 @@ def test_placing_path_comes_straight_down_onto_the_place():
     assert np.max(np.linalg.norm(tail[:, :2] - X_to.translation()[:2], axis=1)) < 1e-3
     assert np.all(np.diff(tail[:, 2]) <= 1e-12)
     assert tail[0, 2] > X_to.translation()[2] + 0.075  # it arrives above the place by the arc's height
+
+
+@pytest.mark.slow
+def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenarios, worlds, learned_models):
+    """Task 3's room door opens toward the robot and turns its handle away: the arm that held it ends
+    wrapped round the free edge, where folding straight back swings it through the slab. The step slides
+    the hand off past the edge and folds the arm (segment ``clear``): every waypoint of it touches nothing,
+    the step ends in the carry configuration, and the door's opening is at least 60 deg."""
+    task = "task3_door_cabinet"
+    s, w = scenarios[task], worlds[task]
+    start = s.initial()
+    problem = make_problem(s, learned_models(task), w, start)
+    goals = problem.sample_goals(start, "room_door", "room_door", np.random.default_rng(1))
+    goal = max(goals, key=lambda g: problem.score(g.state))
+    door = RotationMatrix(start.pose("room_door").rotation().inverse() @ goal.goal_pose.rotation())
+    assert np.degrees(door.ToAngleAxis().angle()) > 60.0
+    real = problem.realize_step(None, PlanStep("room_door", "room_door", goal.goal_pose, start, goal.state))
+    assert real.feasible, real.reason
+    m = real.payload
+    assert "clear" in m.segments
+    w.set_state(goal.state, robot_base=False)
+    a, b = m.segments["clear"]
+    assert b - a >= 5
+    for q in m.q[a:b]:
+        assert problem.kin.collision_reason(q) == ""
+    arm = w.arm_indices[m.side]
+    np.testing.assert_allclose(m.q[-1][arm], w.q_nominal[arm], atol=1e-9)
+    # the hand moved off the door's face before the arm folded: the first part of the clearing keeps
+    # the base where it was and takes the hand at least 15 cm from where it let go
+    p0 = w.tool_pose(m.side, m.q[a - 1]).translation()
+    assert max(np.linalg.norm(w.tool_pose(m.side, q).translation() - p0) for q in m.q[a:b]) > 0.15

@@ -204,3 +204,33 @@ def test_a_box_on_a_bowls_rim_is_not_supported_but_on_the_table_it_is(worlds):
     w1 = worlds["task1_box_lid"]
     w1.set_state(w1.scenario.initial(), robot_base=False)
     assert w1.is_supported("lid") and w1.is_supported("small_box")
+
+
+def test_tracking_turns_the_wrist_over_at_its_straight_stop(worlds):
+    """The PR2's wrist flex stops at 0 (straight), where the forearm and wrist rolls align. A hand path
+    that the current wrist branch could only follow by bending past that stop is tracked on the other
+    branch (forearm roll + pi, flex mirrored, wrist roll - pi): every waypoint within 1 mm / 1 deg, the
+    flex inside its limits, the jump made once."""
+    w = worlds["task1_box_lid"]
+    w.set_state(w.scenario.initial())
+    k = Kinematics(w)
+    arm = w.arm_indices["r"]
+    q0 = w.q_nominal.copy()
+    q0[arm] = [-0.4, 0.3, -0.6, -1.2, 1.0, -0.3, 0.5]
+    # the hand poses of a joint path whose wrist flex runs from -0.3 through 0 to +0.3 (past the stop)
+    targets = []
+    for f in np.linspace(-0.3, 0.3, 25):
+        qi = q0.copy()
+        qi[arm[5]] = f
+        qi[arm[0]] += 0.2 * (f + 0.3)  # and the shoulder pans a little, so the path is not a pure wrist turn
+        targets.append(w.tool_pose("r", qi))
+    tr = k.track(targets, [BasePose()] * len(targets), float(q0[w.torso_index]), q0, check_collisions=False)
+    assert tr.all_feasible, tr.reasons
+    for q, X in zip(tr.q, targets, strict=True):
+        dp, da = k.pose_error(q, X)
+        assert dp < 1e-3 and da < np.deg2rad(1.0)
+        assert -2.0944 - 1e-6 <= q[arm[5]] <= 1e-6  # the flex never passes its stop
+    flips = np.abs(np.diff(tr.q[:, arm[4]])) > 1.0
+    assert flips.sum() == 1  # one turn-over, the forearm roll by ~pi
+    i = int(np.argmax(flips))
+    assert abs(abs(tr.q[i + 1, arm[4]] - tr.q[i, arm[4]]) - np.pi) < 0.3

@@ -27,6 +27,7 @@ from tai_drake.learning.motion import phase_frames
 from tai_drake.learning.templates import NOOP
 from tai_drake.planning.base_motion import BaseMotionConfig, plan_base_path
 from tai_drake.planning.goal_refinement import GoalRefinement, refine_goal, refine_on_arc
+from tai_drake.planning.joint_rrt import RrtConfig, densify, rrt_connect
 from tai_drake.planning.motion_plan import RobotContext, StepMotion
 from tai_drake.planning.plan import PlanStep
 from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization
@@ -83,6 +84,17 @@ class ProblemConfig:
     max_stretch: float = 4.0  # a generated carry longer than this x the demonstrated one has a flipped reference
     refinement: GoalRefinement = GoalRefinement()  # sampled goals climb Psi (``goal_refinement``)
     arc_turn: float = 0.2  # rad: a door's goal climbs Psi along its arc within ~11 deg of the sampled angle
+    # when no guided retract is free: RRT-Connect (``joint_rrt``) for the arm alone (this many tree steps),
+    # then for arm and base within these ranges (m, rad) to the carry configuration this far behind (m)
+    # a door let go of: the hand slides past its edge (m), round toward the base (m), the base backs off (m)
+    clear_out: float = 0.2
+    clear_round: tuple[float, ...] = (0.15, 0.0, 0.3)
+    clear_back_offs: tuple[float, ...] = (0.0, 0.2, 0.3, 0.4)
+    rrt: RrtConfig = RrtConfig(max_iterations=2000)
+    rrt_arm_iterations: int = 500
+    rrt_base_range: float = 0.4
+    rrt_yaw_range: float = 0.6
+    rrt_back_off: float = 0.25
 
 
 @dataclass
@@ -91,6 +103,7 @@ class ProblemCounts:
     goal_infeasible: dict[str, int] = field(default_factory=dict)
     realize: int = 0
     realize_failed: dict[str, int] = field(default_factory=dict)
+    sampled_retract: dict[str, int] = field(default_factory=dict)  # RRT-Connect retracts: found / failed
     time_check_s: float = 0.0
     time_realize_s: float = 0.0
 
@@ -115,6 +128,7 @@ class DrakeTaskProblem:
         self.counts = ProblemCounts()
         self._threshold = self.config.complete_fraction * learned.task.reference_score()
         self._excluded: set[str] = set()
+        self._retracts: dict[bytes, tuple[np.ndarray, str]] = {}
         self._grasp_checks: dict[tuple[str, bytes], tuple[np.ndarray | None, str]] = {}
         q_tucked = pr2.named_positions(world.plant, "tucked", side_active=self.side)
         off = world._robot_offset
@@ -309,6 +323,7 @@ class DrakeTaskProblem:
         """Try the skill as learned (base and gripper from the motion models), then with the base standing
         where IK says the grasp is reachable ("deviate as necessary"): the first feasible motion wins."""
         reasons = []
+        self._retracts = {}  # the retract is the same for every strategy: planned once per step
         for strategy in self.config.strategies:
             ok, reason, motion = self._realize_with(context, step, strategy)
             if ok:
@@ -377,7 +392,10 @@ class DrakeTaskProblem:
         q_ready = q.copy()
         q_ready[w.arm_indices[self.side]] = w.q_nominal[w.arm_indices[self.side]]
         if np.max(np.abs(q_ready - q)) > 1e-3:
-            qs, reason = self._retract(q, q_ready)
+            key = q.tobytes()
+            if key not in self._retracts:
+                self._retracts[key] = self._retract(q, q_ready)
+            qs, reason = self._retracts[key]
             if reason:
                 return False, f"retract: {reason}", None
             append("retract", qs, np.full(len(qs), 0.15))
@@ -494,6 +512,11 @@ class DrakeTaskProblem:
             if name == "manipulate":
                 t_release = times[-1]
             q_here = res.q[-1].copy()
+        if skill.motion.articulation is not None:
+            cleared = self._clear_articulated(q_here, after, obj, skill.motion.articulation)
+            if cleared is not None:
+                append("clear", cleared, np.full(len(cleared), cfg.dt))
+                q_here = cleared[-1].copy()
         w.set_state(after, robot_base=False)
         qarr = np.array(path)
         grip = np.array([w.tool_pose(self.side, qi).translation() for qi in qarr])
@@ -829,7 +852,103 @@ class DrakeTaskProblem:
             seg, reason = self._joint_path(qa, target, cfg.retract_steps)
             if not reason:
                 return np.vstack(path + [seg]), ""
+        sampled = self._sampled_retract(q, q_ready)
+        if sampled is not None:
+            return sampled, ""
         return qs, first
+
+    def _clear_articulated(self, q: np.ndarray, after: State, obj: str, articulation) -> np.ndarray | None:
+        """After letting go of a door, the hand off past its free edge and the arm folded, when folding
+        straight from where it let go would hit the door (None when it would not, or nothing is found).
+
+        A door pulled open toward the robot turns its handle away: the arm ends wrapped round the free edge
+        and every fold swings it through the slab. As a person would, the hand slides out along the door,
+        past its edge (``clear_out`` m, radially from the hinge), comes round toward the base
+        (``clear_round`` m), the base backs off (``clear_back_offs``), and then the arm folds."""
+        w, kin, cfg = self.world, self.kin, self.config
+        q_fold = q.copy()
+        q_fold[w.arm_indices[self.side]] = w.q_nominal[w.arm_indices[self.side]]
+        w.set_state(after, robot_base=False)
+        if not self._joint_path(q, q_fold, cfg.retract_steps)[1]:
+            return None
+        X0 = w.tool_pose(self.side, q)
+        p0 = X0.translation()
+        pivot = after.pose(obj).multiply(np.asarray(articulation.pivot, float))
+        radial = p0[:2] - pivot[:2]
+        if np.linalg.norm(radial) < 1e-3:
+            return None
+        radial /= np.linalg.norm(radial)
+        toward = q[w.base_indices[:2]] - p0[:2]
+        round_ = np.array([-radial[1], radial[0]])
+        round_ = round_ if round_ @ toward > 0 else -round_
+        here = BasePose.from_array(q[w.base_indices])
+        torso = float(q[w.torso_index])
+        heading = np.array([np.cos(here.yaw), np.sin(here.yaw)])
+        for side in cfg.clear_round:
+            path, qa = [], q.copy()
+            for shift in (cfg.clear_out * radial, cfg.clear_out * radial + side * round_):
+                X_via = RigidTransform(X0.rotation(), p0 + np.append(shift, 0.0))
+                sol = kin.solve(X_via, base=here, torso=torso, q_seed=qa, restarts=1, rng=np.random.default_rng(0))
+                if not sol.success:
+                    break
+                q_via = sol.q.copy()
+                q_via[w.base_indices] = q[w.base_indices]
+                seg, why = self._joint_path(qa, q_via, max(5, int(np.ceil(np.max(np.abs(q_via - qa)) / 0.05))))
+                if why:
+                    break
+                path.append(seg)
+                qa = q_via
+            else:
+                for back in cfg.clear_back_offs:
+                    qb = qa.copy()
+                    qb[w.base_indices[:2]] -= back * heading
+                    moves = [self._joint_path(qa, qb, max(1, int(np.ceil(back / 0.02))))] if back else []
+                    target = q_fold.copy()
+                    target[w.base_indices] = qb[w.base_indices]
+                    moves.append(self._joint_path(qb, target, cfg.retract_steps * 3))
+                    if not any(why for _, why in moves):
+                        return np.vstack(path + [m for m, _ in moves])
+        return None
+
+    def _sampled_retract(self, q: np.ndarray, q_ready: np.ndarray) -> np.ndarray | None:
+        """A sampled path (RRT-Connect) to the carry configuration: the way out for an arm wrapped round
+        what it let go of (a door's free edge), when no guided retract is free. First the arm alone, then
+        arm and base together, to the carry configuration where the base stands or ``rrt_back_off``
+        behind it. None when none is found."""
+        w, cfg = self.world, self.config
+        arm = w.arm_indices[self.side]
+        base = w.base_indices
+        # continuous joints have no limits: sample them within a turn of where they are
+        lower = np.maximum(w.q_lower[arm], np.minimum(q[arm], q_ready[arm]) - np.pi)
+        upper = np.minimum(w.q_upper[arm], np.maximum(q[arm], q_ready[arm]) + np.pi)
+        yaw = float(q[base[2]])
+        reach = np.array([cfg.rrt_base_range, cfg.rrt_base_range, cfg.rrt_yaw_range])
+        both = np.concatenate([base, arm])
+        attempts = [(arm, q_ready, lower, upper, cfg.rrt_arm_iterations)]
+        for back in (0.0, cfg.rrt_back_off):  # the base may move on the way, and end where it was or behind
+            goal = q_ready.copy()
+            goal[base] = q[base]
+            goal[base[:2]] -= back * np.array([np.cos(yaw), np.sin(yaw)])
+            attempts.append((both, goal, np.concatenate([q[base] - reach, lower]),
+                             np.concatenate([q[base] + reach, upper]), cfg.rrt.max_iterations))
+        for idx, goal, lo, hi, iterations in attempts:
+            full = q.copy()
+
+            def is_free(v: np.ndarray, idx=idx, full=full) -> bool:
+                full[idx] = v
+                return not self.kin.collision_reason(full)
+
+            if not is_free(goal[idx]):
+                continue
+            res = rrt_connect(is_free, q[idx], goal[idx], lo, hi, np.random.default_rng(0),
+                              replace(cfg.rrt, max_iterations=iterations))
+            self.counts.note(self.counts.sampled_retract, "found" if res.path is not None else "failed")
+            if res.path is not None:
+                moves = densify(res.path, 0.05)
+                qs = np.repeat(q[None], len(moves), axis=0)
+                qs[:, idx] = moves
+                return qs
+        return None
 
     def _track_with_contact_window(self, X, bases, torso, q0, obj, *, at_end: bool):
         """Track, letting the gripper touch its own object near the grasp (reach end / release start).

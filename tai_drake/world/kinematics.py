@@ -414,6 +414,8 @@ class Kinematics:
                 if res.success:
                     q = res.q
                     dp, da = res.position_error, res.angle_error
+            if (dp > 1e-3 or da > np.deg2rad(0.5)) and abs(q[self._arm[5]]) < 1e-4:  # stopped at flex 0
+                q, dp, da = self._wrist_flipped(q_prev, X, b, torso, q, dp, da)
             if np.max(np.abs(q[self._arm] - q_prev[self._arm])) > self.max_joint_step:
                 q, dp, da = self._continue(q_prev, X_prev, X, b, torso, q, dp, da)
             X_prev = X
@@ -432,6 +434,27 @@ class Kinematics:
                 reasons.extend(["not reached"] * (len(X_WG) - i - 1))
                 break
         return TrackResult(out, ok, reasons)
+
+    def _wrist_flipped(self, q_prev, X, base, torso, q, dp, da):
+        """A waypoint lost at the wrist's straight stop (flex 0, where the forearm and wrist rolls align):
+        the same hand pose has a second wrist solution, forearm roll + pi, flex mirrored, wrist roll - pi (or the
+        other way round)
+        (the PR2's wrist axes meet in a point). Tracking goes on from there when it reaches the pose; at
+        flex ~0 the two rolls turning against each other keep the hand still while the wrist turns over."""
+        seed = q_prev.copy()
+        fr, wf, wr = self._arm[4], self._arm[5], self._arm[6]
+        turn = -np.pi if seed[fr] > 0 else np.pi  # toward 0: the rolls stay inside the iterates' window
+        seed[fr] += turn
+        seed[wf] = -seed[wf]
+        seed[wr] -= turn
+        seed[self.world.base_indices] = base.as_array()
+        seed[self.world.torso_index] = torso
+        q_flip, _ = self._newton(seed, X, iters=20)
+        self.world.counts.ik += 1
+        dp_f, da_f = self.pose_error(q_flip, X)
+        if dp_f < dp and da_f <= max(da, np.deg2rad(3.0)) and self.in_limits(q_flip):
+            return q_flip, dp_f, da_f
+        return q, dp, da
 
     def _continue(self, q_prev, X_prev, X, base, torso, q_jump, dp_jump, da_jump):
         """A waypoint whose solution jumped (an IK branch switch, or the wrist passing its singularity):
