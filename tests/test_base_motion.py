@@ -2,6 +2,7 @@
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -92,6 +93,34 @@ def test_doorway_path_with_the_door_open(task3):
     assert not straight_line_clear(w, opened, OUTSIDE, INSIDE, q)
     assert path.length >= math.dist((OUTSIDE.x, OUTSIDE.y), (INSIDE.x, INSIDE.y)) - 1e-9
     assert path.length < 1.15 * math.dist((OUTSIDE.x, OUTSIDE.y), (INSIDE.x, INSIDE.y))
+
+
+def test_doorway_path_keeps_the_base_clear_of_the_jambs_and_the_door(task3):
+    """Away from its ends the base keeps ``base_clearance`` (4 cm) from the wall and the opened door, as an
+    independent distance query along the path says (to 1 mm: the path is checked every 2 cm / 3 deg); with
+    the margin off, the shortest path comes closer (it is what hit the door frame in the simulator)."""
+    w, _, opened, q = task3
+    cfg = BaseMotionConfig()
+    assert cfg.base_clearance == pytest.approx(0.04)
+
+    def clearance_away_from_ends(path):
+        w.set_state(opened, robot_base=False)
+        worst = np.inf
+        for b in path.densify(0.02, math.radians(3.0)):
+            if min(math.hypot(b.x - e.x, b.y - e.y) for e in (OUTSIDE, INSIDE)) <= cfg.end_radius:
+                continue
+            qb = q.copy()
+            qb[w.base_indices] = b.as_array()
+            w.set_robot_positions(qb)
+            worst = min(worst, w.body_clearance("pr2/base_link", 0.2)[0])
+        return worst
+
+    kept = plan_base_path(w, opened, OUTSIDE, INSIDE, q, config=cfg)
+    assert kept.feasible, kept.reason
+    assert clearance_away_from_ends(kept) >= cfg.base_clearance - 1e-3
+    bare = plan_base_path(w, opened, OUTSIDE, INSIDE, q, config=replace(cfg, base_clearance=0.0))
+    assert bare.feasible
+    assert clearance_away_from_ends(bare) < cfg.base_clearance - 0.005
 
 
 def test_the_planner_restores_the_world(task3):

@@ -17,12 +17,8 @@ def _run(*args, timeout=900):
                           text=True, timeout=timeout, cwd=ROOT)
 
 
-OPEN = pytest.mark.xfail(run=False, reason="open (issues 6-7): Task 3 finds no plan from its initial state: every "
-                         "room-door opening is unreachable half way along its arc (manipulate waypoint 38/74)")
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("task", [TASKS[0], TASKS[1], pytest.param(TASKS[2], marks=OPEN)])
+@pytest.mark.parametrize("task", TASKS)
 def test_cli_plans_each_task_and_writes_results(tmp_path, task):
     out = _run(scenario_path(task), "--no-simulate", "--iterations", "40", "--out", tmp_path, "--quiet")
     assert out.returncode == 0, out.stderr[-2000:]

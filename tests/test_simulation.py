@@ -53,7 +53,7 @@ def _clear_start(world: PlanningWorld, kin: Kinematics) -> State:
     raise AssertionError("no collision-free start for the ready arm")
 
 
-def pick_and_place_plan(world: PlanningWorld) -> ExecutionPlan:
+def pick_and_place_plan(world: PlanningWorld, lift: float = LIFT) -> ExecutionPlan:
     """Task 1: small_box picked from above, moved 15 cm in +x, put down. Every waypoint is IK- and
     collision-checked in the planning world. The idle left arm is tucked here (the planner parks it beside
     its shoulder instead, which meets the table when the base drives under the table top as this plan does)."""
@@ -62,12 +62,12 @@ def pick_and_place_plan(world: PlanningWorld) -> ExecutionPlan:
     parked = world.q_nominal.copy()
     world.q_nominal[world.arm_indices["l"]] = pr2.TUCKED_ARM["l"]
     try:
-        return _pick_and_place_plan(world)
+        return _pick_and_place_plan(world, lift)
     finally:
         world.q_nominal[:] = parked
 
 
-def _pick_and_place_plan(world: PlanningWorld) -> ExecutionPlan:
+def _pick_and_place_plan(world: PlanningWorld, lift_height: float) -> ExecutionPlan:
     kin = Kinematics(world, "r")
     state = _clear_start(world, kin)
     X_WO = state.pose("small_box")
@@ -92,7 +92,7 @@ def _pick_and_place_plan(world: PlanningWorld) -> ExecutionPlan:
     q_grasp = descend.q[-1]
     carried = Carried("small_box", X_GO)
     world.set_state(state)
-    X_lift = RigidTransform(X_WG.rotation(), X_WG.translation() + up)
+    X_lift = RigidTransform(X_WG.rotation(), X_WG.translation() + [0.0, 0.0, lift_height])
     lift = kin.track(_line(X_WG, X_lift, 21), [BASE_GRASP] * 21, torso, q_grasp, carried=carried,
                      ignore_collisions_with=["table"])
     q_up = lift.q[-1]
@@ -100,7 +100,8 @@ def _pick_and_place_plan(world: PlanningWorld) -> ExecutionPlan:
     for i, s in enumerate(np.linspace(0, 1, 31)):
         drive[i, world.base_indices] = (1 - s) * BASE_GRASP.as_array() + s * base_place.as_array()
     X_above = RigidTransform(X_WG.rotation(), X_lift.translation() + MOVE)
-    X_place = RigidTransform(X_WG.rotation(), X_WG.translation() + MOVE + [0.0, 0.0, PLACE_CLEARANCE])
+    X_place = RigidTransform(X_WG.rotation(), X_WG.translation() + MOVE
+                             + [0.0, 0.0, PLACE_CLEARANCE if lift_height > 0 else 0.0])
     lower = kin.track(_line(X_above, X_place, 21), [base_place] * 21, torso, drive[-1], carried=carried,
                       ignore_collisions_with=["table"])
     retreat = kin.track(_line(X_place, RigidTransform(X_WG.rotation(), X_place.translation() + up), 21),
@@ -228,3 +229,18 @@ def test_unplanned_contact_is_reported_and_replay_html_holds_the_recording(scena
     assert html.stat().st_size > 100_000
     assert "animation" in text
     assert html_has_animation(text)  # the recorded set_animation command itself, not just three.js code
+
+
+@pytest.mark.slow
+def test_a_held_box_dragged_along_the_table_is_an_unplanned_contact(scenarios, worlds):
+    """The pick-and-place with no lift: the held box slides 15 cm over the table top. Resting on the table
+    at the grasp and at the release is planned; touching it mid-carry is reported as the held box's
+    contact with the table, and the execution does not succeed (whereas the lifted plan touches nothing)."""
+    plan = pick_and_place_plan(worlds["task1_box_lid"], lift=0.0)
+    result = execute(scenarios["task1_box_lid"], plan, record=False)
+    print(result.summary())
+    held = [c for c in result.contacts if c.robot_body == "small_box (held)"]
+    assert held and held[0].other == "table", result.contacts
+    g = plan.grasps[0]
+    assert g.t_grasp + 1.0 < held[0].t_first and held[0].t_last < g.t_release - 1.0
+    assert not result.succeeded and "small_box (held)" in result.failure

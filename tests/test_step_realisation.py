@@ -7,6 +7,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydrake.math import RigidTransform, RotationMatrix
 
 from tai_drake.improvise import make_problem
@@ -99,20 +101,21 @@ def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenario
     """Task 3's room door opens toward the robot and turns its handle away: the arm that held it ends
     wrapped round the free edge, where folding straight back swings it through the slab. The step slides
     the hand off past the edge and folds the arm (segment ``clear``): every waypoint of it touches nothing,
-    the step ends in the carry configuration, and the door's opening is at least 60 deg."""
+    the step ends in the carry configuration. The door is opened to 73 deg (the goal the planner chose
+    before a flat Psi kept the demonstrated ~85 deg, at which the straight fold happens to be free)."""
     task = "task3_door_cabinet"
     s, w = scenarios[task], worlds[task]
+    learned = learned_models(task)
     start = s.initial()
-    problem = make_problem(s, learned_models(task), w, start)
-    goals = problem.sample_goals(start, "room_door", "room_door", np.random.default_rng(1))
-    goal = max(goals, key=lambda g: problem.score(g.state))
-    door = RotationMatrix(start.pose("room_door").rotation().inverse() @ goal.goal_pose.rotation())
-    assert np.degrees(door.ToAngleAxis().angle()) > 60.0
-    real = problem.realize_step(None, PlanStep("room_door", "room_door", goal.goal_pose, start, goal.state))
+    problem = make_problem(s, learned, w, start)
+    art = learned.skills["room_door"].motion.articulation
+    goal = RigidTransform(art.pose_at(start.pose("room_door").GetAsMatrix4(), np.deg2rad(73.0)))
+    after = start.with_object("room_door", goal)
+    real = problem.realize_step(None, PlanStep("room_door", "room_door", goal, start, after))
     assert real.feasible, real.reason
     m = real.payload
     assert "clear" in m.segments
-    w.set_state(goal.state, robot_base=False)
+    w.set_state(after, robot_base=False)
     a, b = m.segments["clear"]
     assert b - a >= 5
     for q in m.q[a:b]:
@@ -123,3 +126,22 @@ def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenario
     # the base where it was and takes the hand at least 15 cm from where it let go
     p0 = w.tool_pose(m.side, m.q[a - 1]).translation()
     assert max(np.linalg.norm(w.tool_pose(m.side, q).translation() - p0) for q in m.q[a:b]) > 0.15
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-0.3, 0.3), min_size=6, max_size=40), st.floats(0.5, 4.0))
+def test_accel_limited_times_only_stretch_and_bound_the_speed_change(steps, a):
+    """``_accel_limited_times``: times never shrink (speed limits met before still hold), and between
+    consecutive pieces each joint's speed changes by at most a x the piece's duration (1e-6 slack)."""
+    from tai_drake.planning.task_problem import _accel_limited_times
+
+    dq = np.array(steps)
+    q = np.column_stack([np.concatenate([[0.0], np.cumsum(dq)]), np.concatenate([[0.0], np.cumsum(-0.5 * dq)])])
+    times = np.arange(len(q)) * 0.05
+    out = _accel_limited_times(q, times, np.array([a, 2 * a]), passes=6)
+    assert out[0] == times[0]
+    assert np.all(np.diff(out) >= np.diff(times) - 1e-12)
+    v = np.diff(q, axis=0) / np.diff(out)[:, None]
+    dt = np.diff(out)
+    for i in range(1, len(dt)):
+        assert np.all(np.abs(v[i] - v[i - 1]) <= np.array([a, 2 * a]) * max(dt[i], dt[i - 1]) + 1e-6)

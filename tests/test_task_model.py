@@ -338,3 +338,20 @@ def test_placements_of_an_object_psi_does_not_see_score_the_state():
     state = State({**final.objects, "room_door": RigidTransform([1.0, 2.0, 0.0])})
     X = np.repeat(RigidTransform([0.5, 0.5, 0.0]).GetAsMatrix4()[None], 3, axis=0)
     np.testing.assert_allclose(model.score_placements(state, "room_door", X), model.score(state), atol=1e-12)
+
+
+def test_door_goal_on_a_flat_psi_stays_at_the_sampled_angle():
+    """Where Psi does not change along the arc (Task 3's room door, which the task demonstrations never
+    show), the refined goal is the sampled angle itself (1e-9 rad), not the first angle of the search grid:
+    that took the demonstrated 85 deg opening down to 73 deg and left the doorway too narrow."""
+    from tai_drake.planning.goal_refinement import arc_poses, refine_on_arc
+
+    model = fitted()
+    final = data()[1][0]
+    state = State({**final.objects, "room_door": RigidTransform([1.0, 2.0, 0.0])})
+    door = state.pose("room_door").GetAsMatrix4()
+    pivot, axis = np.array([0.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    for angle in (0.3, 1.0, 1.48):
+        X, psi = refine_on_arc(state, "room_door", door, pivot, axis, angle, model.score_placements, max_turn=0.2)
+        np.testing.assert_allclose(X.GetAsMatrix4(), arc_poses(door, pivot, axis, np.array([angle]))[0], atol=1e-9)
+        assert psi == pytest.approx(model.score(state), abs=1e-12)

@@ -44,7 +44,8 @@ class ObjectError:
 
 @dataclass(frozen=True)
 class ContactEvent:
-    """A robot body touching something it was not meant to (aggregated over the run)."""
+    """A robot body, or an object the robot holds (``"<object> (held)"``), touching something it was not meant
+    to (aggregated over the run)."""
 
     robot_body: str
     other: str  # task object name or ``scene/<model>``
@@ -178,7 +179,7 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
             realtime: bool = False, expected_final: State | None = None,
             progress: Callable[[float, float], None] | None = None, world: SimulationWorld | None = None,
             check_interval: float = 0.01, max_tracking_error: float = 0.1, contact_grace: float = 0.3,
-            position_tol: float = 0.02, angle_tol_deg: float = 10.0) -> ExecutionResult:
+            held_grace: float = 1.0, position_tol: float = 0.02, angle_tol_deg: float = 10.0) -> ExecutionResult:
     """Simulate ``plan`` and report the outcome measured in the simulation.
 
     ``world``: a prebuilt ``build_simulation(scenario, plan.start_state, plan.grasps, ...)`` (it must hold the
@@ -186,7 +187,10 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
     world's Meshcat visualizer (then ``meshcat.StaticHtml()`` replays it). ``max_tracking_error`` (rad or m,
     fingers excluded) declares divergence. Contacts between the grasping gripper and its object within
     ``contact_grace`` s of the grasp interval are planned; every other robot contact with scenery or objects
-    is reported. ``progress(t, t_end)`` is called about every half second of simulated time.
+    is reported, and so is a held object touching anything but the robot more than ``held_grace`` s after
+    its grasp and before its release (a box dragged along a shelf, a lid knocked against a rim; near the
+    grasp and the release it rests on its support). ``progress(t, t_end)`` is called about every half second
+    of simulated time.
     """
     if world is None:
         world = build_simulation(scenario, plan.start_state, plan.grasps, meshcat=meshcat)
@@ -203,7 +207,7 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
                       _hold_after(finger_command(plan, world, t_end), 1.0))
     context = world.new_context(traj.value(t0), plan.start_state)
     context.SetTime(t0)
-    monitor = _Monitor(world, plan, contact_grace)
+    monitor = _Monitor(world, plan, contact_grace, held_grace)
     start_upright = {n for n in scenario.movable_objects if n not in world.models.hinges
                      and _tilt_deg(plan.start_state.pose(n)) < UPRIGHT_DEG}
 
@@ -264,10 +268,11 @@ def _tilt_deg(X) -> float:
 class _Monitor:
     """Per-segment checks: tracking error against the command, NaNs, and robot contacts."""
 
-    def __init__(self, world: SimulationWorld, plan: ExecutionPlan, grace: float):
+    def __init__(self, world: SimulationWorld, plan: ExecutionPlan, grace: float, held_grace: float):
         self.world = world
         self.plan = plan
         self.grace = grace
+        self.held_grace = held_grace
         plant = world.plant
         lay = world.layout
         self._err = np.zeros(len(lay.act_q))
@@ -328,15 +333,24 @@ class _Monitor:
                 s = info.contact_surface()
                 a, b = (int(plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index()) for g in (s.id_M(), s.id_N()))
                 pairs.append((a, b, np.linalg.norm(info.F_Ac_W().translational())))
+        held = {g.object for g in self.plan.grasps
+                if g.t_grasp + self.held_grace < t < g.t_release - self.held_grace}
         for a, b, force in pairs:
             ra, rb = a in self._robot_bodies, b in self._robot_bodies
-            if ra == rb:
-                continue  # robot self-contact or object/scenery contact
-            robot_body, other = (a, b) if ra else (b, a)
-            other_name = self._owner[other]
-            if self._allowed(robot_body, other_name, t):
-                continue
-            key = (self._owner[robot_body], other_name)
+            if ra and rb:
+                continue  # robot self-contact
+            if not (ra or rb):  # between objects and scenery: unplanned only for what the robot holds
+                name_a, name_b = self._owner[a], self._owner[b]
+                if name_a == name_b or not ({name_a, name_b} & held):
+                    continue
+                obj, other_name = (name_a, name_b) if name_a in held else (name_b, name_a)
+                key = (f"{obj} (held)", other_name)
+            else:
+                robot_body, other = (a, b) if ra else (b, a)
+                other_name = self._owner[other]
+                if self._allowed(robot_body, other_name, t):
+                    continue
+                key = (self._owner[robot_body], other_name)
             ev = self._events.setdefault(key, [t, t, 0.0, 0])
             ev[1] = t
             ev[2] = max(ev[2], float(force))

@@ -44,6 +44,7 @@ from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried
 from tai_drake.world.planning_world import ROBOT, Contact, PlanningWorld
 
+BASE_LINK = "pr2/base_link"
 MIN_JERK_PEAK_SPEED = 1.875  # max ds/dtau of 10 tau^3 - 15 tau^4 + 6 tau^5
 MIN_JERK_PEAK_ACCEL = 10.0 / math.sqrt(3.0)  # max d2s/dtau2 of the same
 
@@ -72,6 +73,11 @@ class BaseMotionConfig:
     # m a carried object keeps from the scene (0: not touching is enough): the arm lags the base in a turn,
     # and a box swept 2 mm past a cabinet's corner in the plan hit it in the simulator
     carried_clearance: float = 0.0  # (held to the clearance the path's ends have, if less)
+    # m the base keeps from the scene and the objects, except within ``end_radius`` m of the path's ends
+    # (where a grasp may need the base right by a table leg): the simulated base runs a few cm off its path
+    # when it turns, and a plan that turned 2 cm from a doorway's jamb hit the wall with 5 kN
+    base_clearance: float = 0.04
+    end_radius: float = 0.3
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,6 +221,7 @@ class BaseChecker:
         self._memo: dict[tuple[int, int, int], bool] = {}
         self.state = state
         self._saved = (world.current_state(), world.robot_positions())
+        self.ends: tuple[BasePose, ...] = ()  # the path's ends, where the base need only not touch
 
     @contextmanager
     def active(self) -> Iterator[BaseChecker]:
@@ -248,13 +255,13 @@ class BaseChecker:
         """Empty when free, else the deepest offending pair (uncached: for messages)."""
         self._place(pose)
         self.checks += 1
-        bad = self._offending()
+        bad = self._offending(pose)
         if not bad:
             return ""
         c = max(bad, key=lambda c: c.depth)
         return f"{c.a} - {c.b} ({c.depth * 1000:.1f} mm)"
 
-    def _offending(self) -> list:
+    def _offending(self, pose: BasePose) -> list:
         name = self.carried.name if self.carried is not None else None
         bad = [c for c in self.world.contacts(object_tolerance=self.config.object_tolerance)
                if ROBOT in (c.kind_a, c.kind_b) or (name is not None and name in (c.a, c.b))]
@@ -263,6 +270,12 @@ class BaseChecker:
             d, what = self.world.object_clearance(name, margin)
             if what:
                 bad = [Contact(name, what, margin - d, "object", "object")]
+        base_margin = self.config.base_clearance
+        if not bad and base_margin > 0.0 and all(math.hypot(pose.x - e.x, pose.y - e.y) > self.config.end_radius
+                                                 for e in self.ends):
+            d, what = self.world.body_clearance(BASE_LINK, base_margin)
+            if what:
+                bad = [Contact(BASE_LINK, what, base_margin - d, ROBOT, "scene")]
         return bad
 
     def free(self, pose: BasePose) -> bool:
@@ -271,7 +284,7 @@ class BaseChecker:
         if hit is None:
             self._place(pose)
             self.checks += 1
-            hit = not self._offending()
+            hit = not self._offending(pose)
             self._memo[key] = hit
         return hit
 
@@ -285,6 +298,7 @@ def straight_line_clear(world: PlanningWorld, state: State, a: BasePose, b: Base
                         carried: Carried | None = None, config: BaseMotionConfig = BaseMotionConfig()) -> bool:
     """Is the straight segment a -> b (yaw interpolated the short way) free, both ends included?"""
     checker = BaseChecker(world, state, q_robot, carried, config)
+    checker.ends = (a, b)
     with checker.active():
         return checker.free(a) and checker.segment_free(a, b)
 
@@ -540,6 +554,7 @@ def plan_base_path(world: PlanningWorld, state: State, start: BasePose, goal: Ba
             ends = [c.carried_clearance(pose) for pose in (start, goal)]
         config = replace(config, carried_clearance=max(0.0, min(config.carried_clearance, *ends) - 1e-3))
     checker = BaseChecker(world, state, q_robot, carried, config)
+    checker.ends = (start, goal)
     with checker.active():
         for label, pose in (("start", start), ("goal", goal)):
             why = checker.collision(pose)

@@ -111,7 +111,9 @@ def refine_on_arc(state: State, obj: str, X_start: np.ndarray, pivot: np.ndarray
     grid = np.append(grid, angle)
     s = np.asarray(score(state, obj, arc_poses(X_start, pivot, axis, grid)), float)
     step = 2.0 * max_turn / (steps - 1)
-    best = grid[int(np.argmax(s))]
+    # strictly better only: where Psi is flat (a door the task demonstrations never show) the goal stays at
+    # the sampled angle, not at the grid's first angle 0.2 rad short of it
+    best = grid[int(np.argmax(s))] if s.max() > s[-1] else angle
     fine = best + np.linspace(-step, step, steps)
     s2 = np.asarray(score(state, obj, arc_poses(X_start, pivot, axis, fine)), float)
     a, psi = (fine[int(np.argmax(s2))], float(s2.max())) if s2.max() > s.max() else (best, float(s.max()))

@@ -24,8 +24,9 @@ class RobotContext:
 class StepMotion:
     """Joint trajectory of one step: drive to the object, reach, grasp, manipulate, release, retreat.
 
-    ``segments`` maps a segment name (``retract``, ``drive``, ``reach``, ``manipulate``, ``open``, ``release``) to the
-    half-open index range of its waypoints. ``X_GO`` is the held object's pose in the tool frame between
+    ``segments`` maps a segment name (``retract``, ``drive``, ``reach``, ``manipulate``, ``open``, ``release``,
+    ``clear``) to the half-open index range of its waypoints; ``<segment> jump <k>`` ranges (inside their
+    segment) are the in-between configurations of a jump the tracking made (the wrist turning over). ``X_GO`` is the held object's pose in the tool frame between
     ``t_grasp`` and ``t_release``.
     """
 

@@ -73,14 +73,20 @@ class ProblemConfig:
     # driving with a held object: half the free drive's turn rate and accelerations; an arm holding a box
     # out front while the base spun at 1 rad/s was thrown 0.1 rad off its path in the simulator
     # and 2 cm between the box and the furniture; each check then costs a distance query (~5x a collision
-    # query), so the search gives up sooner (a carry that needs a long search seldom succeeds anyway)
+    # query), so the search gives up sooner (a carry that needs a long search seldom succeeds anyway); the
+    # base keeps 2 cm from the furniture (4 cm when driving free: it turns twice as fast)
     carry_drive: BaseMotionConfig = BaseMotionConfig(max_speed=0.3, max_yaw_rate=0.5, max_accel=0.25,
                                                      max_yaw_accel=0.5, carried_clearance=0.02,
-                                                     max_expansions=5000)
+                                                     base_clearance=0.02, max_expansions=5000)
     pre_grasp_backoffs: tuple[float, ...] = (0.3, 0.15, 0.5, 0.0)  # m behind the grasp base the drive ends
     release_dwell: float = 0.5  # s the hand holds still after letting go, before the retreat
     settle_range: float = 0.08  # m: a sampled goal is settled onto a support within this height of it
     speed_fraction: float = 0.5  # waypoints are timed so no joint exceeds this share of its URDF speed limit
+    # rad/m: a joint step between waypoints longer than this is cut into eased pieces this long; the turn
+    # of the wrist over its stop, executed as one interpolated step, lagged 1.6 rad in the simulator
+    max_waypoint_jump: float = 0.5
+    jump_piece: float = 0.05
+    accel_per_speed: float = 1.0  # 1/s: each joint's acceleration limit is this x its (scaled) speed limit
     max_stretch: float = 4.0  # a generated carry longer than this x the demonstrated one has a flipped reference
     refinement: GoalRefinement = GoalRefinement()  # sampled goals climb Psi (``goal_refinement``)
     arc_turn: float = 0.2  # rad: a door's goal climbs Psi along its arc within ~11 deg of the sampled angle
@@ -373,16 +379,28 @@ class DrakeTaskProblem:
         times: list[float] = []
         path: list[np.ndarray] = []
         segments: dict[str, tuple[int, int]] = {}
+        pieces: list[tuple[int, str]] = []  # waypoints added between two far-apart ones: checked at the end
 
         def append(name: str, qs: np.ndarray, dts: np.ndarray) -> None:
             start = len(path)
             t = times[-1] if times else 0.0
             for qi, dti in zip(qs, dts, strict=True):
-                if path:  # slow down where a waypoint asks more than the joints' speed limits allow
-                    dti = max(dti, float(np.max(np.abs(qi - path[-1]) / self._v_max)))
-                t += dti
-                times.append(t)
-                path.append(qi)
+                steps = [qi]
+                if path and np.max(np.abs(qi - path[-1])) > cfg.max_waypoint_jump:
+                    # a jump (the wrist turned over, an IK branch switch): eased pieces on the hand's
+                    # path, collision checked once the path is assembled (``_check_pieces``)
+                    steps = self._jump_pieces(path[-1], qi)
+                    dti /= len(steps)
+                    pieces.extend((len(path) + k, name) for k in range(len(steps) - 1))
+                    jumps = sum(key.startswith(f"{name} jump") for key in segments)
+                    segments[f"{name} jump {jumps + 1}"] = (len(path), len(path) + len(steps) - 1)
+                for qk in steps:
+                    dtk = dti
+                    if path:  # slow down where a waypoint asks more than the joints' speed limits allow
+                        dtk = max(dti, float(np.max(np.abs(qk - path[-1]) / self._v_max)))
+                    t += dtk
+                    times.append(t)
+                    path.append(qk)
             segments[name] = (start, len(path))
 
         w.set_state(before, robot_base=False)
@@ -517,13 +535,52 @@ class DrakeTaskProblem:
             if cleared is not None:
                 append("clear", cleared, np.full(len(cleared), cfg.dt))
                 q_here = cleared[-1].copy()
+        why = self._check_pieces(path, pieces, before, after, obj, carried)
+        if why:
+            return False, why, None
         w.set_state(after, robot_base=False)
         qarr = np.array(path)
+        times = list(_accel_limited_times(qarr, np.asarray(times), self._v_max * cfg.accel_per_speed))
+        m0, m1 = segments["manipulate"]
+        t_grasp, t_release = times[m0 - 1], times[m1 - 1]
         grip = np.array([w.tool_pose(self.side, qi).translation() for qi in qarr])
         w.set_robot_positions(qarr[-1])
         motion = StepMotion(obj, self.side, np.asarray(times), qarr, t_grasp, t_release, X_GO, segments,
                             grip, qarr[:, w.base_indices], {})
         return True, "", motion
+
+    def _check_pieces(self, path: list[np.ndarray], pieces: list[tuple[int, str]], before: State, after: State,
+                      obj: str, carried: Carried) -> str:
+        """Collisions of the in-between configurations of jumps (the tracked waypoints were checked as they
+        were tracked): the first one, as a reason, or "" when every piece is free."""
+        w = self.world
+        for i, name in pieces:
+            w.set_state(after if name in ("open", "release", "clear") else before, robot_base=False)
+            if name == "manipulate":
+                why = self.kin.collision_reason(path[i], carried)
+            else:
+                why = self.kin.collision_reason(path[i], ignore=(obj,) if name in ("reach", "release") else ())
+            if why:
+                return f"{name}: turning between waypoints: {why}"
+        return ""
+
+    def _jump_pieces(self, q_from: np.ndarray, q_to: np.ndarray) -> list[np.ndarray]:
+        """A jump between two waypoints (the wrist turned over, an IK branch switch) as eased pieces at most
+        ``jump_piece`` apart, each brought back onto the hand path (the pose interpolated between the two
+        ends' hand poses, from the joint-space interpolation as seed): a straight joint line through a
+        turn-over swings a held door's hinge 2-7 cm off its axis. Pieces the arm cannot bring onto the path
+        stay on the joint line. Ends with ``q_to``."""
+        w, kin = self.world, self.kin
+        n = max(1, int(np.ceil(np.max(np.abs(q_to - q_from)) / self.config.jump_piece)))
+        X_a, X_b = w.tool_pose(self.side, q_from), w.tool_pose(self.side, q_to)
+        out = []
+        for k in range(1, n):
+            a = float(_smoothstep(k / n))
+            q_lin = q_from + a * (q_to - q_from)
+            q_k, dp, da = kin.converge(q_lin, _interpolated(X_a, X_b, a))
+            near = np.max(np.abs(q_k - q_lin)) < 0.5 and kin.in_limits(q_k)
+            out.append(q_k if near and dp < 2e-3 and da < np.deg2rad(1.0) else q_lin)
+        return out + [q_to]
 
     def _placeable_from(self, base: BasePose | None, after: State, obj: str, G_place: np.ndarray, torso: float,
                         q_seed: np.ndarray) -> BasePose | None:
@@ -737,10 +794,16 @@ class DrakeTaskProblem:
                 return pre
         return None
 
-    def _joint_path(self, qa: np.ndarray, qb: np.ndarray, steps: int) -> tuple[np.ndarray, str]:
+    def _joint_path(self, qa: np.ndarray, qb: np.ndarray, steps: int, *, eased: bool = False
+                    ) -> tuple[np.ndarray, str]:
         """``steps`` configurations from ``qa`` (excluded) to ``qb``, straight in joint space, each collision
-        checked: the waypoints (up to the first collision) and that collision ("" when free)."""
-        qs = qa[None] + np.linspace(0, 1, steps + 1)[1:, None] * (qb - qa)[None]
+        checked: the waypoints (up to the first collision) and that collision ("" when free). ``eased``
+        spaces them by a smoothstep, so a path timed at uniform steps starts and stops gently (a fold that
+        sets off at full joint speed leaves the simulated arm 0.1 rad behind)."""
+        s = np.linspace(0, 1, steps + 1)[1:]
+        if eased:
+            s = _smoothstep(s)
+        qs = qa[None] + s[:, None] * (qb - qa)[None]
         for i, qi in enumerate(qs):
             reason = self.kin.collision_reason(qi)
             if reason:
@@ -893,7 +956,8 @@ class DrakeTaskProblem:
                     break
                 q_via = sol.q.copy()
                 q_via[w.base_indices] = q[w.base_indices]
-                seg, why = self._joint_path(qa, q_via, max(5, int(np.ceil(np.max(np.abs(q_via - qa)) / 0.05))))
+                seg, why = self._joint_path(qa, q_via, max(5, int(np.ceil(np.max(np.abs(q_via - qa)) / 0.02))),
+                                            eased=True)
                 if why:
                     break
                 path.append(seg)
@@ -902,10 +966,11 @@ class DrakeTaskProblem:
                 for back in cfg.clear_back_offs:
                     qb = qa.copy()
                     qb[w.base_indices[:2]] -= back * heading
-                    moves = [self._joint_path(qa, qb, max(1, int(np.ceil(back / 0.02))))] if back else []
+                    moves = [self._joint_path(qa, qb, max(5, int(np.ceil(back / 0.01))), eased=True)] if back else []
                     target = q_fold.copy()
                     target[w.base_indices] = qb[w.base_indices]
-                    moves.append(self._joint_path(qb, target, cfg.retract_steps * 3))
+                    steps = max(cfg.retract_steps, int(np.ceil(np.max(np.abs(target - qb)) / 0.02)))
+                    moves.append(self._joint_path(qb, target, steps, eased=True))
                     if not any(why for _, why in moves):
                         return np.vstack(path + [m for m, _ in moves])
         return None
@@ -1079,6 +1144,31 @@ _BASE_LINK = "pr2/base_link"
 def _same_place(X_a: RigidTransform, X_b: RigidTransform, tol: float = 0.005, angle: float = 0.05) -> bool:
     d = np.linalg.norm(X_a.translation() - X_b.translation())
     return bool(d <= tol and rotation_angle((X_a.rotation().inverse() @ X_b.rotation()).matrix()) <= angle)
+
+
+def _accel_limited_times(q: np.ndarray, times: np.ndarray, a_max: np.ndarray, passes: int = 3) -> np.ndarray:
+    """Waypoint times stretched so no joint's velocity changes between consecutive pieces by more than
+    ``a_max`` x the piece's duration: a forward pass stretches a piece faster than the one before it, a
+    backward pass one faster than the one after. The speed limits alone let an arm at its elbow stop go
+    from 0.5 to 1.6 rad/s in one 50 ms piece, and the simulated arm fell 0.1 rad behind. Times only grow,
+    so every speed limit still holds."""
+    dq = np.diff(q, axis=0)
+    dt = np.diff(times).copy()
+    a = np.where(np.isfinite(a_max) & (a_max > 0), a_max, np.inf)
+    finite = np.isfinite(a)
+    if not finite.any():
+        return np.asarray(times, float)
+    dq, a = dq[:, finite], a[finite]
+    for _ in range(passes):
+        for i, j in [(i, i - 1) for i in range(1, len(dt))] + [(i, i + 1) for i in range(len(dt) - 2, -1, -1)]:
+            v_n = dq[j] / dt[j]
+            d = np.abs(dq[i])
+            # |dq_i / dt_i - v_n| <= a dt_i: the smallest dt_i, on the same heading and on a reversal
+            same = np.sign(dq[i]) * np.sign(v_n) >= 0
+            u = np.abs(v_n)
+            need = np.where(same, -u, u) + np.sqrt(u * u + 4.0 * a * d)
+            dt[i] = max(dt[i], float(np.max(need / (2.0 * a))))
+    return np.concatenate([[times[0]], times[0] + np.cumsum(dt)])
 
 
 def _smoothstep(x):

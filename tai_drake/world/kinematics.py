@@ -435,6 +435,16 @@ class Kinematics:
                 break
         return TrackResult(out, ok, reasons)
 
+    def converge(self, q_seed: np.ndarray, X_WG: RigidTransform, iters: int = 20) -> tuple[np.ndarray, float, float]:
+        """Damped least-squares on the arm from ``q_seed`` (base and torso as in it) toward ``X_WG``: the
+        configuration, and its position (m) and angle (rad) errors. For in-between configurations of a path
+        whose ends were solved (the wrist turning over), where a warm start from the previous waypoint would
+        stop at the joint limit again."""
+        q, _ = self._newton(np.asarray(q_seed, float), X_WG, iters=iters)
+        self.world.counts.ik += 1
+        dp, da = self.pose_error(q, X_WG)
+        return q, dp, da
+
     def _wrist_flipped(self, q_prev, X, base, torso, q, dp, da):
         """A waypoint lost at the wrist's straight stop (flex 0, where the forearm and wrist rolls align):
         the same hand pose has a second wrist solution, forearm roll + pi, flex mirrored, wrist roll - pi (or the

@@ -267,6 +267,26 @@ class PlanningWorld:
                 best, what = float(d.distance), b if a == name else a
         return best, what
 
+    def body_clearance(self, body: str, max_distance: float, *, ignore: Sequence[str] = ("scene/floor",)
+                       ) -> tuple[float, str]:
+        """Smallest signed distance from a robot body (``"pr2/base_link"``) to anything not the robot and
+        not in ``ignore``, capped at ``max_distance``, and what it is closest to ("" beyond the cap): a base
+        the simulator drives a few cm off its path must not be planned to brush a door frame."""
+        self.counts.distance += 1
+        t = time.perf_counter()
+        pairs = self._query().ComputeSignedDistancePairwiseClosestPoints(max_distance)
+        self.counts.query_s += time.perf_counter() - t
+        best, what = max_distance, ""
+        skip = set(ignore)
+        for d in pairs:
+            a, b = self._owner[d.id_A], self._owner[d.id_B]
+            if body not in (a, b):
+                continue
+            other, kind = (b, self._kind[d.id_B]) if a == body else (a, self._kind[d.id_A])
+            if kind != ROBOT and other not in skip and d.distance < best:
+                best, what = float(d.distance), other
+        return best, what
+
     def is_supported(self, name: str, *, gap: float = 0.015) -> bool:
         """Rests on something, stably: another body (not the robot) within ``gap`` at or below its centre,
         and under its centre of mass -- the point just below the contact right under the centre of mass is
