@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from tai_drake.learning.learned import LearnedTask
 from tai_drake.learning.motion import phase_frames
 from tai_drake.learning.templates import NOOP
-from tai_drake.planning.base_motion import BaseMotionConfig, plan_base_path
+from tai_drake.planning.base_motion import BASE_LINK, BaseMotionConfig, plan_base_path
 from tai_drake.planning.goal_refinement import GoalRefinement, refine_goal, refine_on_arc
 from tai_drake.planning.joint_rrt import RrtConfig, densify, rrt_connect
 from tai_drake.planning.motion_plan import RobotContext, StepMotion
@@ -759,7 +759,7 @@ class DrakeTaskProblem:
             for k in range(int(round(max_back / step)) + 1):
                 w.set_robot_positions(w.robot_q(BasePose(b.x - k * step * ux, b.y - k * step * uy, b.yaw),
                                                 float(q[w.torso_index]), template=q))
-                if not any(_BASE_LINK in (hit.a, hit.b) for hit in w.robot_contacts()):
+                if not any(BASE_LINK in (hit.a, hit.b) for hit in w.robot_contacts()):
                     back[i] = k * step
                     break
         if not back.any():
@@ -1136,9 +1136,6 @@ class DrakeTaskProblem:
                 res.feasible[i] = True
                 res.reasons[i] = ""
         return res
-
-
-_BASE_LINK = "pr2/base_link"
 
 
 def _same_place(X_a: RigidTransform, X_b: RigidTransform, tol: float = 0.005, angle: float = 0.05) -> bool:
