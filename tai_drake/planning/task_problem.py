@@ -407,8 +407,7 @@ class DrakeTaskProblem:
         times.append(0.0)
         path.append(q.copy())
         # 1. retract the arm to the nominal carry configuration (joint interpolation, checked)
-        q_ready = q.copy()
-        q_ready[w.arm_indices[self.side]] = w.q_nominal[w.arm_indices[self.side]]
+        q_ready = self._folded(q)
         if np.max(np.abs(q_ready - q)) > 1e-3:
             key = q.tobytes()
             if key not in self._retracts:
@@ -920,6 +919,13 @@ class DrakeTaskProblem:
             return sampled, ""
         return qs, first
 
+    def _folded(self, q: np.ndarray) -> np.ndarray:
+        """``q`` with the active arm in its carry configuration (base, torso and the other arm kept)."""
+        arm = self.world.arm_indices[self.side]
+        out = q.copy()
+        out[arm] = self.world.q_nominal[arm]
+        return out
+
     def _clear_articulated(self, q: np.ndarray, after: State, obj: str, articulation) -> np.ndarray | None:
         """After letting go of a door, the hand off past its free edge and the arm folded, when folding
         straight from where it let go would hit the door (None when it would not, or nothing is found).
@@ -929,8 +935,7 @@ class DrakeTaskProblem:
         past its edge (``clear_out`` m, radially from the hinge), comes round toward the base
         (``clear_round`` m), the base backs off (``clear_back_offs``), and then the arm folds."""
         w, kin, cfg = self.world, self.kin, self.config
-        q_fold = q.copy()
-        q_fold[w.arm_indices[self.side]] = w.q_nominal[w.arm_indices[self.side]]
+        q_fold = self._folded(q)
         w.set_state(after, robot_base=False)
         if not self._joint_path(q, q_fold, cfg.retract_steps)[1]:
             return None
@@ -1150,7 +1155,7 @@ def _accel_limited_times(q: np.ndarray, times: np.ndarray, a_max: np.ndarray, pa
     from 0.5 to 1.6 rad/s in one 50 ms piece, and the simulated arm fell 0.1 rad behind. Times only grow,
     so every speed limit still holds."""
     dq = np.diff(q, axis=0)
-    dt = np.diff(times).copy()
+    dt = np.diff(times)
     a = np.where(np.isfinite(a_max) & (a_max > 0), a_max, np.inf)
     finite = np.isfinite(a)
     if not finite.any():
