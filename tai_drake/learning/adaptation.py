@@ -1058,7 +1058,6 @@ def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
     torso = float(sol.torso)
     fallbacks = cfg.repair_fallbacks
     done: set[int] = set()
-    share = cfg.repair_speed_share
     try:
         for name in PHASES:
             sl = nodes.phase_slices[name]
@@ -1097,30 +1096,45 @@ def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
                     q_ph[a] = res.q
                     _store_repair(tight, world, sl.start + a, name, a, res.q, traj, sol, done)
                     order, prev = list(range(a + 1, b + 1)), a
-                for k in order:
-                    dt = abs(float(t[k] - t[prev]))
-                    h = share * cfg.v_base * dt * np.cos(np.pi / 8) / np.sqrt(2.0)
-                    b_prev = q_ph[prev][world.base_indices]
-                    half = np.array([h, h, share * cfg.yaw_rate * dt])
-                    g = sl.start + k
-                    ref = np.array(sol.B[g], float)
-                    ref[2] = b_prev[2] + wrap_angle(ref[2] - b_prev[2])
-                    X = to_rigid_transform(traj.gripper[k])
-                    q = _ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held)
-                    if q is None:  # boxed in: the base may jump (the program and the next round smooth it)
-                        res = kin.solve(X, base=None, torso=torso, q_seed=q_ph[prev], carried=held, restarts=0)
-                        if not res.success:
-                            break
-                        q = res.q
-                    q_ph[k] = q
-                    _store_repair(tight, world, g, name, k, q, traj, sol, done)
-                    prev = k
+                stuck = _chain(world, kin, traj, t, q_ph, order, prev, sl.start, name, torso, held, sol, tight,
+                               done, cfg)
+                if stuck is not None and order[0] < order[-1] and b < len(ok) - 1:
+                    # the forward chain broke inside the run: close the rest from the feasible node after it
+                    _chain(world, kin, traj, t, q_ph, list(range(b, stuck - 1, -1)), b + 1, sl.start, name,
+                           torso, held, sol, tight, done, cfg)
     finally:
         world.set_state(saved_state)
         world.set_robot_positions(saved_q)
     if done and tight.torso_fixed is None:
         tight.torso_fixed = torso
     return done
+
+
+def _chain(world, kin: Kinematics, traj: PhaseTrajectory, t: np.ndarray, q_ph: np.ndarray, order: Sequence[int],
+           prev: int, start: int, name: str, torso: float, held: Carried | None, sol: _Solution,
+           tight: _Tightening, done: set[int], cfg: AdaptationConfig) -> int | None:
+    """``_repair``'s chained IK over the phase nodes ``order`` from the solved node ``prev``; the first node it
+    cannot solve (``None``: all solved)."""
+    share = cfg.repair_speed_share
+    for k in order:
+        dt = abs(float(t[k] - t[prev]))
+        h = share * cfg.v_base * dt * np.cos(np.pi / 8) / np.sqrt(2.0)
+        b_prev = q_ph[prev][world.base_indices]
+        half = np.array([h, h, share * cfg.yaw_rate * dt])
+        g = start + k
+        ref = np.array(sol.B[g], float)
+        ref[2] = b_prev[2] + wrap_angle(ref[2] - b_prev[2])
+        X = to_rigid_transform(traj.gripper[k])
+        q = _ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held)
+        if q is None:  # boxed in: the base may jump (the program and the next round smooth it)
+            res = kin.solve(X, base=None, torso=torso, q_seed=q_ph[prev], carried=held, restarts=0)
+            if not res.success:
+                return int(k)
+            q = res.q
+        q_ph[k] = q
+        _store_repair(tight, world, g, name, k, q, traj, sol, done)
+        prev = k
+    return None
 
 
 def _store_repair(tight: _Tightening, world, g: int, name: str, k: int, q: np.ndarray,
