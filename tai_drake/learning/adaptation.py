@@ -8,7 +8,9 @@ Graph. Each phase (reach, manipulate, release) is subsampled to nodes ``node_spa
 gripper position ``p_i`` (3) and the base pose ``x_i, y_i, yaw_i`` (bounded), plus one torso height per
 action. The gripper ORIENTATION is not a variable: it is fixed per node to the mapped human orientation
 (``R_WH_i R_HG``), blended toward the grasp (reach) or release (release phase) orientation where the node
-checks demand it. Fixed orientations keep the heading constraint linear and the program small.
+checks demand it. Fixed orientations keep the heading constraint linear and the program small. Release nodes
+turn at most ``max_turn`` from the release orientation (the teacher's hand turns as it lets go; the gripper
+retreats without copying that).
 
 Grasp. The robot grasp ``X_OG`` is discrete: the ``k_grasps`` candidates of ``grasps.grasp_candidates``
 nearest to the human grasp (``grasps.rank_grasps``) are each solved; they are checked in the order of
@@ -88,7 +90,7 @@ from tai_drake.learning.grasps import (
     rank_grasps,
 )
 from tai_drake.learning.trajectory import PHASES, PhaseTrajectory
-from tai_drake.poses import invert, slerp_matrices, to_rigid_transform, wrap_angle
+from tai_drake.poses import invert, rotation_distance, slerp_matrices, to_rigid_transform, wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried, Kinematics
 from tai_drake.world.shapes import object_primitives
@@ -212,6 +214,15 @@ class AdaptationConfig:
     repair_fallbacks: int = 2  # per round: multi-seed anchor searches (phases without any feasible node)
     repair_speed_share: float = 0.8  # of the base speed limits a chained repair may use between two nodes
     heading_min_horizontal: float = 0.5  # heading constraint only where |approach_xy| >= this
+    # release nodes turn at most ``max_turn`` from the release orientation: the teacher's hand turns as it lets
+    # go and leaves (80-170 deg for Task 2's cereal), which a retreating gripper need not copy (it drags the
+    # base round with it). ``max_turn_reach``: reach nodes of a side grasp (approach as horizontal as
+    # ``heading_min_horizontal``, where the heading constraint ties the base yaw to the tool's) likewise from
+    # the grasp orientation -- off: at 45 deg Task 2's cereal rose 0.77 -> 0.82 mean share, but Task 1's lid
+    # lost its rim grasp (0.97 -> 0.94); a top grasp's reach is never clamped (the wrist roll turns it freely).
+    # None: as mapped
+    max_turn: float | None = np.deg2rad(45.0)
+    max_turn_reach: float | None = None
     solver: str = "scp"  # "scp" (Clarabel SOCPs, ~ms each), or the full NLP with "snopt" / "ipopt" (seconds)
     scp_iterations: int = 30
     scp_tolerance: float = 1e-5  # m / rad: step and ring violation at convergence
@@ -503,6 +514,15 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tig
         u = (t[idx] - t[idx[0]]) / max(t[idx[-1]] - t[idx[0]], 1e-9)
         r = None if ready is None or idx is rel else ready[idx]
         G[idx] = _robot_path_targets(G[idx], u, G_end, r, cfg)
+    side_grasp = bool(np.linalg.norm(G_grasp[:2, 0]) >= cfg.heading_min_horizontal)
+    for i in np.flatnonzero(~fixed):
+        limit = (cfg.max_turn_reach if side_grasp else None) if i <= i_grasp else cfg.max_turn
+        if limit is None:
+            continue
+        R_end = (G_grasp if i <= i_grasp else G_release)[:3, :3]
+        turn = float(rotation_distance(R_end, G[i, :3, :3]))
+        if turn > limit:
+            G[i, :3, :3] = slerp_matrices(R_end, G[i, :3, :3], limit / turn)
     for i in range(N):
         beta = float(np.clip(tight.blend[i], 0.0, 1.0))
         if beta > 0.0 and not fixed[i]:
