@@ -10,7 +10,8 @@ action. The gripper ORIENTATION is not a variable: it is fixed per node to the m
 (``R_WH_i R_HG``), blended toward the grasp (reach) or release (release phase) orientation where the node
 checks demand it. Fixed orientations keep the heading constraint linear and the program small. Release nodes
 turn at most ``max_turn`` from the release orientation (the teacher's hand turns as it lets go; the gripper
-retreats without copying that).
+retreats without copying that). Free nodes within 0.2 m of the grasp / release pose start blended toward its
+orientation and approach line by their proximity (``approach_blend``).
 
 Grasp. The robot grasp ``X_OG`` is discrete: the ``k_grasps`` candidates of ``grasps.grasp_candidates``
 nearest to the human grasp (``grasps.rank_grasps``) are each solved; they are checked in the order of
@@ -223,6 +224,10 @@ class AdaptationConfig:
     # None: as mapped
     max_turn: float | None = np.deg2rad(45.0)
     max_turn_reach: float | None = None
+    # free nodes within _APPROACH_ZONE (0.2 m) of the grasp / release pose start blended toward its orientation and
+    # approach line by a quintic of their proximity (1 at the pose): fingers come in and leave along the approach
+    # axis instead of sweeping sideways into the object (the tightening blend only adds to this)
+    approach_blend: bool = True
     solver: str = "scp"  # "scp" (Clarabel SOCPs, ~ms each), or the full NLP with "snopt" / "ipopt" (seconds)
     scp_iterations: int = 30
     scp_tolerance: float = 1e-5  # m / rad: step and ring violation at convergence
@@ -525,8 +530,11 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tig
             G[i, :3, :3] = slerp_matrices(R_end, G[i, :3, :3], limit / turn)
     for i in range(N):
         beta = float(np.clip(tight.blend[i], 0.0, 1.0))
+        X_G = G_grasp if i <= i_grasp else G_release
+        if cfg.approach_blend and not fixed[i]:  # near the grasp / release the gripper keeps to its approach line
+            near = 1.0 - float(np.linalg.norm(G[i, :3, 3] - X_G[:3, 3])) / _APPROACH_ZONE
+            beta = max(beta, float(_smooth_step(near)))
         if beta > 0.0 and not fixed[i]:
-            X_G = G_grasp if i <= i_grasp else G_release
             G[i, :3, :3] = slerp_matrices(G[i, :3, :3], X_G[:3, :3], beta)
             G[i, :3, 3] = _toward_line(G[i, :3, 3], X_G[:3, 3], X_G[:3, 0], beta)
     approach = G[:, :3, 0]
