@@ -170,9 +170,13 @@ class AdaptationConfig:
     w_smooth_gripper: float = 0.02  # per (m/s^2)^2 s
     w_smooth_base: float = 0.5  # per (m/s^2)^2 s (yaw: rad/s^2)
     w_torso: float = 1.0  # per m^2 from torso_nominal
-    # Experimental (off by default: on the shipped demos they did not yet raise the shares, see the report):
-    torso_nominal: float | None = 0.15  # None: the world's start torso (the planner keeps it during actions) ...
-    fix_torso: bool = False  # ... and hold it there, so adapted skills are executable at the planner's torso
+    # The torso is held at one lift per action: 0.28 m raises the shoulder (1.07 m) so the upper arm clears
+    # table tops when the gripper works just above them (Task 2's cereal placing: r_upper_arm - table), and a
+    # fixed lift keeps the SCP from stalling at its initial torso guess (free, a demo kept 0.15 and 0.60 share).
+    # Task 2 cereal mean/min 0.81/0.60 -> 0.87/0.72, Task 1 lid 0.96/0.85 -> 0.97/0.90, small_box 0.88/0.78 ->
+    # 0.87/0.80. torso_nominal None: the world's start torso (the planner keeps it during actions)
+    torso_nominal: float | None = 0.28
+    fix_torso: bool = True  # hold it there (False: free in [torso_min, torso_max], w_torso toward the nominal)
     shape_paths: bool = False  # reach/release targets from _robot_path_targets (ready start, approach line)
     ready_start: bool = True  # with shape_paths: the reach starts at the robot's ready tool pose
     ready_blend: float = 0.5  # share of the reach over which the ready pose blends into the mapped human path
