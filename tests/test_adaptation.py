@@ -449,3 +449,40 @@ def test_every_shipped_cereal_demonstration(worlds):
         expected = _interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
         assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
     assert min(shares.values()) >= 0.95, shares
+
+
+def test_repair_deviates_a_free_node_out_of_the_table(worlds):
+    """A free node whose targeted tool pose puts the fingers into the table top (Task 1's table, top at 0.72 m,
+    top-down approach, tool point 5 mm above it): the exact chained IK finds nothing; allowed to deviate, the
+    repair finds a collision-free pose within the 0.10 m box and 30 deg of the target, and no farther from it
+    than it must be (it lifts the hand by less than the box allows)."""
+    from tai_drake.learning.adaptation import _ik_step
+    from tai_drake.state import BasePose
+    from tai_drake.world.kinematics import Kinematics
+
+    world = worlds["task1_box_lid"]
+    kin = Kinematics(world)
+    cfg = AdaptationConfig()
+    world.set_state(world.scenario.initial())
+    saved = world.robot_positions()
+    torso = 0.2
+    base = np.array([0.05, -0.35, 0.0])
+    X = RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2), [0.55, -0.60, 0.725])  # tool x pointing down
+    seed = kin.solve(RigidTransform(X.rotation(), X.translation() + [0, 0, 0.15]), base=BasePose(*base),
+                     torso=torso, restarts=2, rng=np.random.default_rng(0))
+    assert seed.success
+    half = np.array([0.05, 0.05, 0.1])
+    try:
+        assert _ik_step(world, kin, X, seed.q, torso, base - half, base + half, base, None) is None
+        q = _ik_step(world, kin, X, seed.q, torso, base - half, base + half, base, None, deviation=cfg)
+        assert q is not None
+        reached = world.tool_pose(kin.side, q)
+        offset = reached.translation() - X.translation()
+        assert np.abs(offset).max() <= cfg.deviate_position + 1e-3
+        assert RotationMatrix(X.rotation().inverse() @ reached.rotation()).ToAngleAxis().angle() <= (
+            cfg.deviate_angle + np.deg2rad(1.0))
+        assert 0.005 < offset[2] < 0.08, offset  # lifted clear of the top, not to the box's edge
+        assert kin.collision_reason(q) == ""
+        assert np.all(np.abs(q[world.base_indices] - base) <= half + 1e-6)
+    finally:
+        world.set_robot_positions(saved)

@@ -218,6 +218,17 @@ class AdaptationConfig:
     w_ik_gripper: float = 1e4  # per m^2 of a free gripper node off the position the repair was solved for
     repair_fallbacks: int = 2  # per round: multi-seed anchor searches (phases without any feasible node)
     repair_speed_share: float = 0.8  # of the base speed limits a chained repair may use between two nodes
+    # a free (reach / release) node the chained IK cannot solve where the program put the gripper may deviate:
+    # the nearest collision-free tool pose within ``deviate_position`` (box, m) and ``deviate_angle`` of it,
+    # costs ``w_deviate_position`` per m^2 and ``w_deviate_angle`` * (1 - cos angle) (the arm's 0.1 per rad^2 and
+    # the base's 1 per m^2 weigh far less); the program then holds the gripper there (``w_ik_gripper``, the
+    # orientation exactly). The paper's "deviate as necessary": a hand leaving a box low over the table top,
+    # or sweeping its fingers through the box it let go, is moved where the PR2's arm fits
+    deviate: bool = True
+    deviate_position: float = 0.10
+    deviate_angle: float = np.deg2rad(30.0)
+    w_deviate_position: float = 1e3
+    w_deviate_angle: float = 20.0
     heading_min_horizontal: float = 0.5  # heading constraint only where |approach_xy| >= this
     # release nodes turn at most ``max_turn`` from the release orientation: the teacher's hand turns as it lets
     # go and leaves (80-170 deg for Task 2's cereal), which a retreating gripper need not copy (it drags the
@@ -403,13 +414,14 @@ class _Tightening:
     cuts: list[tuple[int, np.ndarray, float]] = field(default_factory=list)  # node, u, bound: u . b_xy <= bound
     base_ik: np.ndarray | None = None  # (N, 3) base of a collision-free IK solution found by ``_repair`` (nan: none)
     grip_ik: np.ndarray | None = None  # (N, 3) the gripper position it was solved for
+    rot_ik: np.ndarray | None = None  # (N, 3, 3) a deviated free node's tool orientation (nan: as targeted)
     q_hint: dict[tuple[str, int], np.ndarray] = field(default_factory=dict)  # (phase, index) -> that solution's q
     torso_fixed: float | None = None  # the torso the repairs were solved at (held from then on)
 
     @staticmethod
     def zero(n: int) -> _Tightening:
         return _Tightening(np.zeros(n), np.zeros(n), np.zeros(n), base_ik=np.full((n, 3), np.nan),
-                           grip_ik=np.full((n, 3), np.nan))
+                           grip_ik=np.full((n, 3), np.nan), rot_ik=np.full((n, 3, 3), np.nan))
 
 
 _APPROACH_ZONE = 0.2  # m around the grasp / release pose where the approach line may replace the human path
@@ -541,6 +553,9 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tig
         if beta > 0.0 and not fixed[i]:
             G[i, :3, :3] = slerp_matrices(G[i, :3, :3], X_G[:3, :3], beta)
             G[i, :3, 3] = _toward_line(G[i, :3, 3], X_G[:3, 3], X_G[:3, 0], beta)
+    if tight.rot_ik is not None:  # deviated free nodes keep the orientation their repair reached
+        dev = np.flatnonzero(np.all(np.isfinite(tight.rot_ik), axis=(1, 2)) & ~fixed)
+        G[dev, :3, :3] = tight.rot_ik[dev]
     approach = G[:, :3, 0]
     r_min, r_max, _ = ring.bands(approach)
     r_min = r_min + tight.dr_min
@@ -1013,12 +1028,14 @@ def _tighten(tight: _Tightening, nodes: _Nodes, reports: Sequence[NodeReport], s
 
 def _ik_step(world, kin: Kinematics, X_WG: RigidTransform, q_seed: np.ndarray, torso: float,
              base_lo: np.ndarray, base_hi: np.ndarray, base_ref: np.ndarray, carried: Carried | None,
-             min_distance: float = 0.005) -> np.ndarray | None:
+             min_distance: float = 0.005, deviation: AdaptationConfig | None = None) -> np.ndarray | None:
     """One node of a chained IK: tool at ``X_WG``, torso fixed, base free inside ``[base_lo, base_hi]`` (the
     base-speed box around the previous node's base), pulled toward ``base_ref`` (weight 1 per m^2, 0.3 per
     rad^2) and the arm toward the seed (0.1 per rad^2); joint limits and a ``min_distance`` clearance to
     everything but the carried object. The answer is verified like ``Kinematics.track`` verifies a node
     (pose within 1 mm / 1 deg, joint limits, collision query with the carried object placed); ``None`` if not.
+    ``deviation`` given: the tool only has to stay within its ``deviate_position`` / ``deviate_angle`` of
+    ``X_WG`` and pays its ``w_deviate_*`` costs for leaving it (read the pose reached off the answer).
     """
     w = world
     plant = w.plant
@@ -1043,10 +1060,16 @@ def _ik_step(world, kin: Kinematics, X_WG: RigidTransform, q_seed: np.ndarray, t
     prog.AddBoundingBoxConstraint(q_full[fixed], q_full[fixed], qv[fixed])
     prog.AddBoundingBoxConstraint(base_lo, base_hi, qv[bx])
     q_full[bx] = np.clip(q_full[bx], base_lo, base_hi)
+    box, cone = (2e-4, np.deg2rad(0.2)) if deviation is None else (deviation.deviate_position,
+                                                                   deviation.deviate_angle)
     ik.AddPositionConstraint(kin.tool, np.zeros(3), plant.world_frame(),
-                             X_WG.translation() - 2e-4, X_WG.translation() + 2e-4)
-    ik.AddOrientationConstraint(kin.tool, RigidTransform().rotation(), plant.world_frame(), X_WG.rotation(),
-                                np.deg2rad(0.2))
+                             X_WG.translation() - box, X_WG.translation() + box)
+    ik.AddOrientationConstraint(kin.tool, RigidTransform().rotation(), plant.world_frame(), X_WG.rotation(), cone)
+    if deviation is not None:
+        ik.AddPositionCost(plant.world_frame(), X_WG.translation(), kin.tool, np.zeros(3),
+                           deviation.w_deviate_position * np.eye(3))
+        ik.AddOrientationCost(plant.world_frame(), X_WG.rotation(), kin.tool, RigidTransform().rotation(),
+                              deviation.w_deviate_angle)
     arm = kin._arm_full_q
     prog.AddQuadraticErrorCost(0.1 * np.eye(len(arm)), q_full[arm], qv[arm])
     prog.AddQuadraticErrorCost(np.diag([1.0, 1.0, 0.3]), base_ref, qv[bx])
@@ -1064,14 +1087,20 @@ def _ik_step(world, kin: Kinematics, X_WG: RigidTransform, q_seed: np.ndarray, t
         w.scene_graph.collision_filter_manager(w.sg_context).RemoveDeclaration(handle)
     q = result.GetSolution(qv)[off:off + n]
     dp, da = kin.pose_error(q, X_WG)
-    if dp > 1e-3 or da > np.deg2rad(1.0) or not kin.in_limits(q) or kin.collision_reason(q, carried):
+    if deviation is not None:
+        p_err = np.abs(w.tool_pose(kin.side, q).translation() - X_WG.translation()).max()
+        far = p_err > box + 1e-3 or da > cone + np.deg2rad(1.0)
+    else:
+        far = dp > 1e-3 or da > np.deg2rad(1.0)
+    if far or not kin.in_limits(q) or kin.collision_reason(q, carried):
         return None
     return q
 
 
 def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
             phases: Mapping[str, PhaseTrajectory], reports: Sequence[NodeReport], qs: Mapping[str, np.ndarray],
-            X_OG: np.ndarray, sol: _Solution, tight: _Tightening, cfg: AdaptationConfig) -> set[int]:
+            X_OG: np.ndarray, sol: _Solution, tight: _Tightening, cfg: AdaptationConfig,
+            tg_fixed: np.ndarray) -> set[int]:
     """Chained IK through every run of failing nodes: find base poses at which the robot model reaches them.
 
     Per phase and run of consecutive failing nodes: from the feasible node before the run (or, for a run at
@@ -1080,8 +1109,9 @@ def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
     base (``repair_speed_share`` of ``v_base`` / ``yaw_rate``) and pulled toward the program's base for it. A
     phase without any feasible node is anchored first: ``Kinematics.solve`` with the base free from eight
     bases around the gripper (0.7 m off, facing it), the heading closest to the program's base first (up to
-    ``repair_fallbacks`` such searches per round). The chain stops at the first node it cannot solve. Every
-    solved node gets ``base_ik`` (held by ``w_ik_base`` / ``w_ik_yaw``), ``grip_ik`` (``w_ik_gripper``) and a
+    ``repair_fallbacks`` such searches per round). A free node (not ``tg_fixed``) that neither IK solves where
+    the program put the gripper is solved once more with the gripper free to deviate (``deviate_*``). The
+    chain stops at the first node it cannot solve. Every solved node gets ``base_ik`` (held by ``w_ik_base`` / ``w_ik_yaw``), ``grip_ik`` (``w_ik_gripper``) and a
     hint for the next check. Returns the repaired global node indices.
     """
     saved_state = world.current_state()
@@ -1101,6 +1131,7 @@ def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
             q_ph = np.array(qs[name], float)
             traj = phases[name]
             t = nodes.times[sl]
+            free = ~tg_fixed[sl]
             bad = np.flatnonzero(~ok)
             runs = np.split(bad, np.flatnonzero(np.diff(bad) > 1) + 1)
             for run in runs:
@@ -1129,11 +1160,11 @@ def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
                     _store_repair(tight, world, sl.start + a, name, a, res.q, traj, sol, done)
                     order, prev = list(range(a + 1, b + 1)), a
                 stuck = _chain(world, kin, traj, t, q_ph, order, prev, sl.start, name, torso, held, sol, tight,
-                               done, cfg)
+                               done, cfg, free)
                 if stuck is not None and order[0] < order[-1] and b < len(ok) - 1:
                     # the forward chain broke inside the run: close the rest from the feasible node after it
                     _chain(world, kin, traj, t, q_ph, list(range(b, stuck - 1, -1)), b + 1, sl.start, name,
-                           torso, held, sol, tight, done, cfg)
+                           torso, held, sol, tight, done, cfg, free)
     finally:
         world.set_state(saved_state)
         world.set_robot_positions(saved_q)
@@ -1144,9 +1175,9 @@ def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
 
 def _chain(world, kin: Kinematics, traj: PhaseTrajectory, t: np.ndarray, q_ph: np.ndarray, order: Sequence[int],
            prev: int, start: int, name: str, torso: float, held: Carried | None, sol: _Solution,
-           tight: _Tightening, done: set[int], cfg: AdaptationConfig) -> int | None:
+           tight: _Tightening, done: set[int], cfg: AdaptationConfig, free: np.ndarray) -> int | None:
     """``_repair``'s chained IK over the phase nodes ``order`` from the solved node ``prev``; the first node it
-    cannot solve (``None``: all solved)."""
+    cannot solve (``None``: all solved). ``free`` (per phase node): the gripper may deviate there."""
     share = cfg.repair_speed_share
     for k in order:
         dt = abs(float(t[k] - t[prev]))
@@ -1158,23 +1189,32 @@ def _chain(world, kin: Kinematics, traj: PhaseTrajectory, t: np.ndarray, q_ph: n
         ref[2] = b_prev[2] + wrap_angle(ref[2] - b_prev[2])
         X = to_rigid_transform(traj.gripper[k])
         q = _ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held)
+        reached = None
         if q is None:  # boxed in: the base may jump (the program and the next round smooth it)
             res = kin.solve(X, base=None, torso=torso, q_seed=q_ph[prev], carried=held, restarts=0)
-            if not res.success:
-                return int(k)
-            q = res.q
+            q = res.q if res.success else None
+        if q is None and free[k] and cfg.deviate:  # a free node: the gripper may leave the hand's path
+            q = _ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held,
+                         deviation=cfg)
+            if q is not None:
+                reached = world.tool_pose(kin.side, q).GetAsMatrix4()
+        if q is None:
+            return int(k)
         q_ph[k] = q
-        _store_repair(tight, world, g, name, k, q, traj, sol, done)
+        _store_repair(tight, world, g, name, k, q, traj, sol, done, reached)
         prev = k
     return None
 
 
 def _store_repair(tight: _Tightening, world, g: int, name: str, k: int, q: np.ndarray,
-                  traj: PhaseTrajectory, sol: _Solution, done: set[int]) -> None:
+                  traj: PhaseTrajectory, sol: _Solution, done: set[int], reached: np.ndarray | None = None) -> None:
+    """Hold node ``g`` at the repair's base (and gripper: as targeted, or the deviated pose ``reached``)."""
     b = np.array(q[world.base_indices], float)
     b[2] = sol.B[g, 2] + wrap_angle(b[2] - sol.B[g, 2])
     tight.base_ik[g] = b
-    tight.grip_ik[g] = traj.gripper[k][:3, 3]
+    tight.grip_ik[g] = traj.gripper[k][:3, 3] if reached is None else reached[:3, 3]
+    if reached is not None and tight.rot_ik is not None:
+        tight.rot_ik[g] = reached[:3, :3]
     tight.q_hint[(name, int(k))] = np.array(q, float).copy()
     done.add(g)
 
@@ -1292,7 +1332,7 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
                 break
             repaired: set[int] = set()
             if cfg.repair and cfg.check_nodes:
-                repaired = _repair(world, kin, action, nodes, phases, reports, qs, X_OG, sol, tight, cfg)
+                repaired = _repair(world, kin, action, nodes, phases, reports, qs, X_OG, sol, tight, cfg, tg.fixed)
                 _log.debug("  repaired %d of %d failing nodes", len(repaired), sum(not r.feasible for r in reports))
             _tighten(tight, nodes, reports, sol, cfg, repaired)
         if best is not None and best.share >= 1.0:
