@@ -56,6 +56,62 @@ def test_direct_reach_grasps_a_turned_small_box_without_touching_its_neighbours(
     assert np.all(m.q[reach, w.base_indices[0]] < 0.45)  # the base stays on the robot's side of the table
 
 
+@pytest.mark.slow
+def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_models):
+    """Lid off the box onto the table (the goal Task 1's plan picked from the initial state). The realised
+    carry keeps ``transit_clearance`` (8 mm) from everything between lifting off and setting down (the
+    middle 80 %), by an independent distance query on the planned joints. And the rule bites: with the
+    small box moved to 3 mm under the lid at mid-carry the same joints are cut by then ("grazes"), with
+    it where it stood they pass. (Planned to pass the box's rim at 0.04 mm, a lid was dragged across it in the simulator.)"""
+    from tai_drake.world.kinematics import Carried, TrackResult
+
+    s, w = scenarios[TASK], worlds[TASK]
+    learned = learned_models(TASK)
+    before = s.initial()
+    goal = RigidTransform(RotationMatrix.MakeZRotation(-0.0466), [0.7055, 0.3730, 0.7196])
+    after = before.with_object("lid", goal)
+    problem = make_problem(s, learned, w, before)
+    real = problem.realize_step(None, PlanStep("lid", "table", goal, before, after))
+    assert real.feasible, real.reason
+    m = real.payload
+    a, b = m.segments["manipulate"]
+    n = b - a
+    X_GO = RigidTransform(m.X_GO)
+    margin = problem.config.transit_clearance
+
+    def lid_at(i, state):
+        w.set_state(state, robot_base=False)
+        w.set_robot_positions(m.q[i])
+        X = w.tool_pose(m.side, m.q[i]) @ X_GO
+        w.set_object_pose("lid", X)
+        return X
+
+    closest = np.inf
+    for i in range(a + int(0.1 * n), a + int(0.9 * n)):
+        lid_at(i, before)
+        closest = min(closest, w.object_clearance("lid", 0.05)[0])
+    assert closest >= margin - 1e-4, closest
+
+    mid = a + n // 2
+    X_lid = lid_at(mid, before)
+    lid_bottom = X_lid.translation()[2] + min(c[2] for c in _corners(w, "lid"))
+    box = RigidTransform(X_lid.translation()[:2].tolist() + [lid_bottom - 0.003 - 0.10])  # 0.10 m tall
+    for state, cut in ((before.with_object("small_box", box), True), (before, False)):
+        w.set_state(state, robot_base=False)
+        res = TrackResult(m.q[a:b].copy(), np.ones(n, bool), [""] * n)
+        out = problem._clear_in_transit(res, Carried("lid", X_GO))
+        assert (not out.all_feasible) == cut, out.reasons[out.first_failure] if not out.all_feasible else ""
+        if cut:
+            assert "grazes small_box" in out.reasons[out.first_failure]
+            assert out.first_failure <= mid - a
+
+
+def _corners(world, name):
+    from tai_drake.world.shapes import object_primitives
+
+    return np.vstack([p.corners() for p in object_primitives(world, name)])
+
+
 def test_learned_base_path_is_kept_off_the_table_edge(scenarios, worlds, learned_models):
     """A re-anchored base path that runs the base 6 cm into a table leg is backed off along its heading
     until the base touches nothing, smoothly (neighbouring waypoints move < 2 cm apart), and the part

@@ -60,6 +60,9 @@ class ProblemConfig:
     # motion; direct: that base, a joint-space move to a pre-grasp and a straight approach (reach only)
     strategies: tuple[str, ...] = ("learned", "stand", "direct")
     carry_lifts: tuple[float, ...] = (0.0, 0.05, 0.10)  # m: extra height mid-carry tried when the path collides
+    # m the carried object keeps from everything in transit (the middle 80 % of a carry): a lid planned to
+    # pass the box's rim at 0.04 mm was dragged across it in the simulator (the box pushed 7 mm, 3 deg)
+    transit_clearance: float = 0.008
     # Away from the object (first part of a reach, end of a retreat) the gripper only has to stay near the
     # learned path; near the grasp it must be on it. Collisions are always checked on the actual joints.
     free_position_tol: float = 0.02
@@ -1075,18 +1078,20 @@ class DrakeTaskProblem:
         """Between lifting off and setting down (the middle 80 % of a carry) the object must not touch anything
         at all: a resting-contact allowance there lets a lid slide across the box rim in planning, which the
         simulator's compliant contact turns into tens of newtons pushing the arm off its path. A path that
-        grazes fails here, and the caller's higher carries (``carry_lifts``) get their turn."""
+        grazes (closer than ``transit_clearance``) fails here, and the caller's higher carries (``carry_lifts``)
+        get their turn."""
         w = self.world
         n = len(res.q)
+        margin = self.config.transit_clearance
         for i in range(int(0.1 * n), int(0.9 * n)):
             if not res.feasible[i]:
                 break
             w.set_robot_positions(res.q[i])
             w.set_object_pose(carried.name, self.kin.tool.CalcPoseInWorld(w.plant_context) @ carried.X_GO)
-            hits = w.object_contacts([carried.name], tolerance=0.0)
-            if hits:
+            d, what = w.object_clearance(carried.name, margin)
+            if d < margin:
                 res.feasible[i:] = False
-                res.reasons[i] = f"carried {carried.name} grazes {hits[0].a if hits[0].b == carried.name else hits[0].b}"
+                res.reasons[i] = f"carried {carried.name} grazes {what} ({1e3 * d:.1f} mm)"
                 for k in range(i + 1, n):
                     res.reasons[k] = "not reached"
                 break
