@@ -54,9 +54,10 @@ teacher:
   - object: cereal
     reference: bowl
     grasp: side
+    # beside the bowl (left or right as seen from the cabinet side), standing as it stood on the shelf
     modes:
-    - {xyz: [0.0, 0.2, 0.0], rpy: [0, 0, 0]}
-    - {xyz: [0.0, -0.2, 0.0], rpy: [0, 0, 0]}
+    - {xyz: [0.0, 0.2, 0.0], rpy: [0, 0, 90]}
+    - {xyz: [0.0, -0.2, 0.0], rpy: [0, 0, 90]}
     jitter_xyz: [0.03, 0.05, 0.0]
     jitter_yaw_deg: 10
   orders: [[cabinet_door, cereal]]

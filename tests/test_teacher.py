@@ -101,3 +101,32 @@ def test_cli_actions_kind_needs_separate_actions(tmp_path):
     r = subprocess.run([sys.executable, "-m", "tai_drake.demos", "generate", str(SCEN / "task1_box_lid.yaml"),
                         "--kind", "actions", "--out", str(tmp_path)], capture_output=True, text=True)
     assert r.returncode == 2 and "separate_actions" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_goal_beside_a_round_reference_ignores_its_yaw():
+    """The bowl is symmetric about z (its yaw an arbitrary label): "cereal beside the bowl" lands at the same
+    place, turned the same way, whatever the bowl's yaw, with the box standing as on the shelf (yaw 90 +- 10
+    deg, the teacher's jitter), so a demonstration never turns the box round while carrying it."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from tai_drake.demos.teacher import sample_goal
+    from tai_drake.poses import yaw_of
+
+    scenario = load_scenario(SCEN / "task2_cabinet_cereal.yaml")
+    world = PlanningWorld(scenario)
+    spec = next(a for a in scenario.teacher.actions if a.object == "cereal")
+    base = scenario.initial()
+    p_bowl = base.pose("bowl").translation()
+    goals = []
+    for yaw in (0.0, 1.3, -2.4):
+        state = base.with_object("bowl", RigidTransform(RotationMatrix.MakeZRotation(yaw), p_bowl))
+        X, _ = sample_goal(scenario, world, state, spec, np.random.default_rng(7))
+        goals.append(X)
+    for X in goals[1:]:
+        assert np.allclose(X.GetAsMatrix4(), goals[0].GetAsMatrix4(), atol=1e-9)
+    yaws = []
+    for i in range(12):
+        X, _ = sample_goal(scenario, world, base, spec, np.random.default_rng([3, i]))
+        yaws.append(np.degrees(yaw_of(X)))
+        assert 0.15 < np.linalg.norm(X.translation()[:2] - p_bowl[:2]) < 0.30
+    assert np.all(np.abs(np.array(yaws) - 90.0) <= 10.0 + 1e-6), yaws

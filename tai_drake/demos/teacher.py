@@ -23,7 +23,14 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from scipy.spatial.transform import Rotation
 
-from tai_drake.demos.format import HAND, TORSO, Demonstration, write_demonstration, write_json_atomic
+from tai_drake.demos.format import (
+    HAND,
+    MAX_DROPOUT_FRAMES,
+    TORSO,
+    Demonstration,
+    write_demonstration,
+    write_json_atomic,
+)
 from tai_drake.poses import planar, slerp_matrices, wrap_angle, yaw_of
 from tai_drake.scenario import Scenario, TeacherActionSpec
 from tai_drake.state import State
@@ -212,6 +219,10 @@ def sample_goal(scenario: Scenario, world, state: State, action: TeacherActionSp
         jx = np.asarray(action.jitter_xyz, float) * rng.uniform(-1.0, 1.0, 3)
         jyaw = np.radians(action.jitter_yaw_deg) * rng.uniform(-1.0, 1.0)
         X_ref = state.pose(name) if action.reference == "self" else state.pose(action.reference)
+        if action.reference != "self" and scenario.object(action.reference).symmetry == "z":
+            # a round reference's yaw is an arbitrary label nobody sees: modes are taken in the room's axes at
+            # its position (else "next to the bowl" lands on a random side, the object turned at random)
+            X_ref = RigidTransform(X_ref.translation())
         if hinged:  # a door turns about its hinge: only the angle of the mode counts
             angle = yaw_of(X_mode) + jyaw
             hinge = scenario.object(name).hinge
@@ -538,12 +549,19 @@ def _noisy(T: np.ndarray, times: np.ndarray, sigma: float, sigma_rot: float, dri
 
 
 def _dropouts(n: int, rate: float, rng: np.random.Generator) -> np.ndarray:
+    """Untracked frames: runs of 1-3, never merged into a run longer than the loader interpolates."""
     dropped = np.zeros(n, bool)
     starts = np.flatnonzero(rng.random(n) < rate)
     lengths = rng.integers(1, 4, len(starts))
     for a, k in zip(starts, lengths, strict=True):
         if 3 <= a < n - 6:
-            dropped[a:a + k] = True
+            lo, hi = a, a + k
+            while lo > 0 and dropped[lo - 1]:
+                lo -= 1
+            while hi < n and dropped[hi]:
+                hi += 1
+            if hi - lo <= MAX_DROPOUT_FRAMES:
+                dropped[a:a + k] = True
     return dropped
 
 
