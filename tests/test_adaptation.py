@@ -486,3 +486,29 @@ def test_repair_deviates_a_free_node_out_of_the_table(worlds):
         assert np.all(np.abs(q[world.base_indices] - base) <= half + 1e-6)
     finally:
         world.set_robot_positions(saved)
+
+
+def test_base_nominal_moves_behind_a_gripper_the_teacher_faced_away_from():
+    """``_behind_the_gripper``: where the teacher's heading is within ``heading_max - 20 deg`` of the tool's
+    approach the nominal base stays; 90 deg off (a box carried by its end, the teacher turned to walk on) it
+    becomes the base facing the approach with the gripper at the nominal reach straight ahead of the
+    shoulder; in between it blends (and never leaves the segment between the two)."""
+    from tai_drake.learning.adaptation import RingModel, _behind_the_gripper
+
+    ring = RingModel()
+    G = np.tile(np.eye(4), (3, 1, 1))
+    G[:, :3, 3] = [0.8, 0.8, 0.9]  # tool x = world x: a horizontal approach heading 0
+    head = np.zeros(3)
+    base_nom = np.array([[0.0, 0.0, np.deg2rad(30.0)], [0.1, -0.1, np.deg2rad(90.0)],
+                         [0.05, 0.0, np.deg2rad(60.0)]])
+    out = _behind_the_gripper(base_nom, G, head, ring)
+    np.testing.assert_allclose(out[0], base_nom[0])  # 30 deg off: kept
+    assert out[1, 2] == pytest.approx(0.0, abs=1e-12)  # 90 deg off: faces the approach ...
+    _, _, r_nom = ring.bands(G[:, :3, 0])
+    shoulder = out[1, :2] + np.array(ring.shoulder_xy)  # yaw 0: the base frame is the world's
+    np.testing.assert_allclose(G[1, :2, 3] - shoulder, [r_nom[1], 0.0], atol=1e-12)  # ... reach straight ahead
+    assert 0.0 < np.deg2rad(60.0) - out[2, 2] < np.deg2rad(60.0)  # 60 deg off (in the 50-70 deg ease): blended
+    behind = G[2, :2, 3] - (np.array([ring.shoulder_xy[0] + r_nom[2], ring.shoulder_xy[1]]))
+    t = (out[2, :2] - base_nom[2, :2]) @ (behind - base_nom[2, :2]) / np.sum((behind - base_nom[2, :2]) ** 2)
+    assert 0.0 < t < 1.0
+    np.testing.assert_allclose(out[2, :2], base_nom[2, :2] + t * (behind - base_nom[2, :2]), atol=1e-12)

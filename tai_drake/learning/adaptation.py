@@ -230,6 +230,7 @@ class AdaptationConfig:
     w_deviate_position: float = 1e3
     w_deviate_angle: float = 20.0
     heading_min_horizontal: float = 0.5  # heading constraint only where |approach_xy| >= this
+    heading_nominal: bool = True  # base nominal behind the gripper where the teacher faced away (_behind_the_gripper)
     # release nodes turn at most ``max_turn`` from the release orientation: the teacher's hand turns as it lets
     # go and leaves (80-170 deg for Task 2's cereal), which a retreating gripper need not copy (it drags the
     # base round with it). ``max_turn_reach``: reach nodes of a side grasp (approach as horizontal as
@@ -501,6 +502,32 @@ def _base_nominal(nodes: _Nodes, G: np.ndarray, ring: RingModel, man: np.ndarray
     return np.column_stack([base_xy, nodes.torso_yaw])
 
 
+def _behind_the_gripper(base_nom: np.ndarray, G: np.ndarray, head: np.ndarray, ring: RingModel,
+                        ease: float = np.deg2rad(20.0)) -> np.ndarray:
+    """Base nominals where the teacher faced away from the tool's approach, moved behind the gripper.
+
+    A teacher may carry a box by its end and turn to walk on (Task 2: facing the table, the box still held
+    out toward the cabinet): the torso-based nominal then faces up to 90 deg off the approach, beyond the
+    ``heading_max`` the robot's arm allows, and the program starts on the wrong side of the table with no way
+    round it (the footprint rows keep the side the base is on). Where the heading gap passes
+    ``heading_max - ease`` the nominal blends (quintic, over ``ease``) into the base that has the gripper at
+    the nominal reach straight ahead of the shoulder, facing the approach.
+    """
+    gap = np.abs(wrap_angle(base_nom[:, 2] - head))
+    w = np.where(np.isfinite(head), _smooth_step((np.nan_to_num(gap) - (ring.heading_max - ease)) / ease), 0.0)
+    if not np.any(w > 0.0):
+        return base_nom
+    _, _, r_nom = ring.bands(G[:, :3, 0])
+    yaw = np.nan_to_num(head)
+    c, s = np.cos(yaw), np.sin(yaw)
+    ax, ay = ring.shoulder_xy[0] + r_nom, ring.shoulder_xy[1]
+    behind = np.column_stack([G[:, 0, 3] - (c * ax - s * ay), G[:, 1, 3] - (s * ax + c * ay), yaw])
+    out = base_nom.copy()
+    out[:, :2] = (1.0 - w[:, None]) * base_nom[:, :2] + w[:, None] * behind[:, :2]
+    out[:, 2] = base_nom[:, 2] + w * wrap_angle(yaw - base_nom[:, 2])
+    return out
+
+
 def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tightening,
              ready_B: np.ndarray | None = None, footprints: Sequence[_Footprint] = ()) -> _Targets:
     sl = nodes.phase_slices
@@ -564,6 +591,8 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tig
     head = np.arctan2(approach[:, 1], approach[:, 0])
     head = nodes.torso_yaw + wrap_angle(head - nodes.torso_yaw)
     head = np.where(horiz >= cfg.heading_min_horizontal, head, np.nan)
+    if cfg.heading_nominal:
+        base_nom = _behind_the_gripper(base_nom, G, head, ring)
     ready_start = None
     if ready_B is not None and cfg.ready_start and cfg.shape_paths:
         torso = 0.15 if cfg.torso_nominal is None else float(cfg.torso_nominal)  # ready_B was taken at this lift
@@ -906,14 +935,17 @@ def _set_phase_scene(world, action: SegmentedActionLike, name: str) -> None:
 
 
 def _check(world, kin: Kinematics, action: SegmentedActionLike, phases: Mapping[str, PhaseTrajectory],
-           X_OG: np.ndarray, torso: float, hints: Mapping[tuple[str, int], np.ndarray] | None = None
-           ) -> tuple[list[NodeReport], dict[str, np.ndarray]]:
+           X_OG: np.ndarray, torso: float, hints: Mapping[tuple[str, int], np.ndarray] | None = None,
+           restarts: int = 2) -> tuple[list[NodeReport], dict[str, np.ndarray]]:
     """``check_nodes`` and the joint positions it found per phase.
 
     Each phase is tracked in one pass (each node's IK warm-started from the previous node's joints). A node
     that fails and has a hint (the joints of a collision-free IK solution ``_repair`` found for it) is tracked
     once more from the hint, with the base and torso the node has now: IK from a different seed, the same
-    check (base fixed, joint limits, collisions).
+    check (base fixed, joint limits, collisions). A node still failing gets ``Kinematics.solve`` with the base
+    fixed from the previous node's joints and ``restarts`` random seeds (the issue's check: IK at the node's
+    base, joint limits, collisions); its report says so ("reached by IK from another seed"), because the
+    arm reaches it on another branch than its neighbour's (the planner's tracking turns the wrist over there).
     """
     saved_state = world.current_state()
     saved_q = world.robot_positions()
@@ -933,11 +965,20 @@ def _check(world, kin: Kinematics, action: SegmentedActionLike, phases: Mapping[
             res = kin.track(X, bases, torso, q, carried=held, stop_at_failure=False)  # a verdict per node
             for j in np.flatnonzero(~res.feasible):
                 hint = hints.get((name, int(j)))
-                if hint is None:
-                    continue
-                again = kin.track([X[j]], [bases[j]], torso, hint, carried=held, stop_at_failure=False)
-                if again.feasible[0]:
-                    res.q[j], res.feasible[j], res.reasons[j] = again.q[0], True, ""
+                if hint is not None:
+                    again = kin.track([X[j]], [bases[j]], torso, hint, carried=held, stop_at_failure=False)
+                    if again.feasible[0]:
+                        res.q[j], res.feasible[j], res.reasons[j] = again.q[0], True, ""
+                        continue
+                if restarts and not _demonstrated_contact(res.reasons[j], action.object):
+                    # tracking is one warm-started local solve: stuck on its branch it calls a node unreachable
+                    # (or colliding) that IK from other seeds, the base where it is, reaches cleanly
+                    seed = res.q[j - 1] if j > 0 else q
+                    fresh = kin.solve(X[j], base=bases[j], torso=torso, q_seed=seed, carried=held,
+                                      restarts=restarts, rng=np.random.default_rng(int(j)))
+                    if fresh.success:
+                        res.q[j], res.feasible[j] = fresh.q, True
+                        res.reasons[j] = "reached by IK from another seed (tracking: " + res.reasons[j] + ")"
             qs[name] = res.q.copy()
             q = res.q[-1].copy()
             for j in range(len(traj)):
@@ -1190,14 +1231,14 @@ def _chain(world, kin: Kinematics, traj: PhaseTrajectory, t: np.ndarray, q_ph: n
         X = to_rigid_transform(traj.gripper[k])
         q = _ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held)
         reached = None
-        if q is None:  # boxed in: the base may jump (the program and the next round smooth it)
-            res = kin.solve(X, base=None, torso=torso, q_seed=q_ph[prev], carried=held, restarts=0)
-            q = res.q if res.success else None
-        if q is None and free[k] and cfg.deviate:  # a free node: the gripper may leave the hand's path
+        if q is None and free[k] and cfg.deviate:  # a free node: the gripper may leave the hand's path ...
             q = _ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held,
                          deviation=cfg)
             if q is not None:
                 reached = world.tool_pose(kin.side, q).GetAsMatrix4()
+        if q is None:  # ... else, boxed in, the base may jump (the program and the next round smooth it)
+            res = kin.solve(X, base=None, torso=torso, q_seed=q_ph[prev], carried=held, restarts=0)
+            q = res.q if res.success else None
         if q is None:
             return int(k)
         q_ph[k] = q
