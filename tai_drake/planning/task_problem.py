@@ -15,7 +15,7 @@ the search's geometric questions with Drake:
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -79,6 +79,11 @@ class ProblemConfig:
                                                      max_yaw_accel=0.5, carried_clearance=0.02,
                                                      base_clearance=0.02, max_expansions=5000)
     pre_grasp_backoffs: tuple[float, ...] = (0.3, 0.15, 0.5, 0.0)  # m behind the grasp base the drive ends
+    # driving with the object to a base that reaches the place: besides the one IK finds first, bases that
+    # face the place from this many headings around it, this far off (m), the nearest few (this many) tried
+    place_ring_headings: int = 8
+    place_ring_distance: float = 0.7
+    place_ring_tries: int = 2
     release_dwell: float = 0.5  # s the hand holds still after letting go, before the retreat
     settle_range: float = 0.08  # m: a sampled goal is settled onto a support within this height of it
     speed_fraction: float = 0.5  # waypoints are timed so no joint exceeds this share of its URDF speed limit
@@ -643,53 +648,95 @@ class DrakeTaskProblem:
         """Withdraw the object, drive with it held (2-D A* with the object in the collision model) to a
         base behind one from which IK reaches the place, and set it down from there (an arc over what is
         in between, the base easing in): a carry too long or too cluttered for the learned base motion
-        becomes transport plus a short placing motion. The goal itself is still the learned one.
+        becomes transport plus a short placing motion. The goal itself is still the learned one; the bases
+        tried are ``_place_stands``.
         Returns (waypoints, tracking result), else why the last variant failed."""
         w, cfg = self.world, self.config
         X0 = to_rigid_transform(G_grasp)
         here = BasePose.from_array(q0[w.base_indices])
         X_place = O_goal @ skill.grasp
-        place = self._stand_base(after, to_rigid_transform(X_place), carried, hold_torso=True,
-                                 facing_from=here.as_array())
-        if place is None:
-            return "no base reaches the place"
-        why = "no withdrawal distance"
-        for back in cfg.withdraw_distances:
-            W = _withdraw(X0, back, cfg.withdraw_rise)
-            w.set_state(before, robot_base=False)
-            first = self._track_withdrawal(W, here, torso, q0, carried)
-            if not first.all_feasible:
-                why = f"withdraw {back:.2f} m: {first.reasons[first.first_failure]}"
-                continue
-            here_out = BasePose.from_array(first.q[-1][w.base_indices])
-            stowed = self._stow(W[-1], here_out, torso, first.q[-1], carried)
-            if isinstance(stowed, str):
-                why = f"stow after {back:.2f} m: {stowed}"
-                continue
-            X_stow, stow = stowed
-            first = _joined(first, stow)
-            W = W + X_stow
-            q_mid = first.q[-1].copy()
-            c, s_ = np.cos(place.yaw), np.sin(place.yaw)
-            for pre_back in cfg.pre_grasp_backoffs:
-                pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
-                bp = plan_base_path(w, before, here_out, pre, q_mid, carried=carried, config=cfg.carry_drive)
-                if not bp.feasible:
-                    why = f"drive: {bp.reason}"
+        why = "no base reaches the place"
+        withdrawn: dict[float, tuple[list[RigidTransform], TrackResult] | str] = {}
+        for place in self._place_stands(after, to_rigid_transform(X_place), carried, here):
+            for back in cfg.withdraw_distances:
+                if back not in withdrawn:
+                    withdrawn[back] = self._withdraw_and_stow(X0, back, here, torso, q0, carried, before)
+                if isinstance(withdrawn[back], str):
+                    why = withdrawn[back]
                     continue
-                drive = np.array([w.robot_q(b, torso, template=q_mid) for b in bp.sample(cfg.drive_dt)[1:]])
-                q_pre = drive[-1] if len(drive) else q_mid
-                G_pre = w.tool_pose(self.side, q_pre)
-                X_rest = _placing_path(G_pre, to_rigid_transform(X_place), cfg.dt)
-                w.set_state(after, robot_base=False)
-                second = self._track_carry(X_rest, _ease_bases(pre, place, len(X_rest)), torso, q_pre, carried)
-                if not second.all_feasible:
-                    why = f"placing: {second.reasons[second.first_failure]}"
-                    continue
-                n_drive = len(drive)
-                driven = TrackResult(drive.reshape(n_drive, -1), np.ones(n_drive, bool), [""] * n_drive)
-                return W + [G_pre] * n_drive + X_rest, _joined(first, driven, second)
+                W, first = withdrawn[back]
+                q_mid = first.q[-1].copy()
+                here_out = BasePose.from_array(q_mid[w.base_indices])
+                c, s_ = np.cos(place.yaw), np.sin(place.yaw)
+                for pre_back in cfg.pre_grasp_backoffs:
+                    pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
+                    bp = plan_base_path(w, before, here_out, pre, q_mid, carried=carried, config=cfg.carry_drive)
+                    if not bp.feasible:
+                        why = f"drive: {bp.reason}"
+                        continue
+                    drive = np.array([w.robot_q(b, torso, template=q_mid) for b in bp.sample(cfg.drive_dt)[1:]])
+                    q_pre = drive[-1] if len(drive) else q_mid
+                    G_pre = w.tool_pose(self.side, q_pre)
+                    X_rest = _placing_path(G_pre, to_rigid_transform(X_place), cfg.dt)
+                    w.set_state(after, robot_base=False)
+                    second = self._track_carry(X_rest, _ease_bases(pre, place, len(X_rest)), torso, q_pre,
+                                               carried)
+                    if not second.all_feasible:
+                        why = f"placing: {second.reasons[second.first_failure]}"
+                        continue
+                    n_drive = len(drive)
+                    driven = TrackResult(drive.reshape(n_drive, -1), np.ones(n_drive, bool), [""] * n_drive)
+                    return W + [G_pre] * n_drive + X_rest, _joined(first, driven, second)
         return why
+
+    def _withdraw_and_stow(self, X0: RigidTransform, back: float, here: BasePose, torso: float, q0: np.ndarray,
+                           carried: Carried, before: State) -> tuple[list[RigidTransform], TrackResult] | str:
+        """The object withdrawn ``back`` m along the approach and stowed for driving (hand poses, joint
+        path), else why not."""
+        w = self.world
+        W = _withdraw(X0, back, self.config.withdraw_rise)
+        w.set_state(before, robot_base=False)
+        first = self._track_withdrawal(W, here, torso, q0, carried)
+        if not first.all_feasible:
+            return f"withdraw {back:.2f} m: {first.reasons[first.first_failure]}"
+        here_out = BasePose.from_array(first.q[-1][w.base_indices])
+        stowed = self._stow(W[-1], here_out, torso, first.q[-1], carried)
+        if isinstance(stowed, str):
+            return f"stow after {back:.2f} m: {stowed}"
+        X_stow, stow = stowed
+        return W + X_stow, _joined(first, stow)
+
+    def _place_stands(self, after: State, X_place: RigidTransform, carried: Carried, here: BasePose
+                      ) -> Iterator[BasePose]:
+        """Bases from which IK reaches the place holding the object (torso held), to drive to: the one
+        ``_stand_base`` finds first, then up to ``place_ring_tries`` found from seeds facing the place from
+        ``place_ring_headings`` headings around it, nearest to ``here`` first (computed only if asked for).
+
+        The base IK finds first may lie where no drive with the object gets to: in Task 2 a side-grasped box
+        to be set down turned toward the table's far end was reached first from beyond that end, past the
+        0.8 m gap between table and cabinet, though it is reached from the table's near end as well."""
+        w, cfg = self.world, self.config
+        first = self._stand_base(after, X_place, carried, hold_torso=True, facing_from=here.as_array())
+        if first is not None:
+            yield first
+        p = X_place.translation()
+        found: list[BasePose] = []
+        w.set_state(after, robot_base=False)
+        for k in range(cfg.place_ring_headings):
+            yaw = 2.0 * np.pi * k / cfg.place_ring_headings
+            seed = self.q_start.copy()
+            seed[w.base_indices] = [p[0] - cfg.place_ring_distance * np.cos(yaw),
+                                    p[1] - cfg.place_ring_distance * np.sin(yaw), yaw]
+            res = self.kin.solve(X_place, q_seed=seed, carried=carried, torso=self._torso, restarts=1,
+                                 rng=np.random.default_rng(k))
+            if not res.success:
+                continue
+            b = res.base(w)
+            if all(np.hypot(b.x - o.x, b.y - o.y) > 0.05 or abs(wrap_angle(b.yaw - o.yaw)) > 0.2
+                   for o in found + ([first] if first is not None else [])):
+                found.append(b)
+        found.sort(key=lambda b: np.hypot(b.x - here.x, b.y - here.y))
+        yield from found[:cfg.place_ring_tries]
 
     def _stow(self, X_from: RigidTransform, base: BasePose, torso: float, q0: np.ndarray, carried: Carried
               ) -> tuple[list[RigidTransform], TrackResult] | str:
