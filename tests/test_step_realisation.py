@@ -145,3 +145,42 @@ def test_accel_limited_times_only_stretch_and_bound_the_speed_change(steps, a):
     dt = np.diff(out)
     for i in range(1, len(dt)):
         assert np.all(np.abs(v[i] - v[i - 1]) <= np.array([a, 2 * a]) * max(dt[i], dt[i - 1]) + 1e-6)
+
+
+@pytest.mark.slow
+def test_cereal_is_carried_to_a_table_end_it_can_be_set_down_from(scenarios, worlds, learned_models):
+    """Task 2, evaluation trial 2 of seed 2 (the door already open): the cereal, 4 cm nearer the table than
+    in the initial state, is to stand beside the bowl turned 20 deg, its side grasp then pointing at -70 deg.
+    IK reaches that place first from beyond the table's far end, which no drive with the box gets to (the
+    0.8 m gap between table and cabinet); the direct reach's step drives to the table's near end instead and
+    sets the box down from there: every carry waypoint touches nothing, the hand ends at the place."""
+    from tai_drake.planning.motion_plan import RobotContext
+    from tai_drake.world.kinematics import Carried
+
+    task = "task2_cabinet_cereal"
+    s, w = scenarios[task], worlds[task]
+    learned = learned_models(task)
+
+    def pose(xyz, yaw_deg):
+        return RigidTransform(RotationMatrix.MakeZRotation(np.radians(yaw_deg)), xyz)
+
+    start = s.initial()
+    start = start.with_object("cereal", pose([1.029544, -0.717739, 0.75], 87.1))
+    start = start.with_object("bowl", pose([0.848027, 1.042702, 0.72], 29.9))
+    before = start.with_object("cabinet_door", pose([0.848515, -1.102193, 0.02], 79.8))
+    goal = pose([0.905430, 0.850736, 0.719606], 20.3)
+    after = before.with_object("cereal", goal)
+    problem = make_problem(s, learned, w, start)
+    problem.config = dataclasses.replace(problem.config, strategies=("direct",))
+    q = w.robot_q(BasePose(-0.348320, -0.709841, 0.209704), 0.2)  # where the door step left the robot
+    real = problem.realize_step(RobotContext(q), PlanStep("cereal", "table", goal, before, after))
+    assert real.feasible, real.reason
+    m = real.payload
+    carried = Carried("cereal", RigidTransform(m.X_GO))
+    w.set_state(after, robot_base=False)
+    a, b = m.segments["manipulate"]
+    for qi in m.q[a:b]:
+        assert problem.kin.collision_reason(qi, carried) == ""
+    X_place = goal @ RigidTransform(learned.skills["cereal"].grasp)
+    assert np.linalg.norm(w.tool_pose(m.side, m.q[b - 1]).translation() - X_place.translation()) < 0.005
+    assert m.q[b - 1][w.base_indices[0]] < 0.45  # set down from the table's near end (its edge at x = 0.45)

@@ -84,6 +84,7 @@ class ProblemConfig:
     place_ring_headings: int = 8
     place_ring_distance: float = 0.7
     place_ring_tries: int = 2
+    place_above: float = 0.1  # m: a direct place comes straight down from this high over the place
     release_dwell: float = 0.5  # s the hand holds still after letting go, before the retreat
     settle_range: float = 0.08  # m: a sampled goal is settled onto a support within this height of it
     speed_fraction: float = 0.5  # waypoints are timed so no joint exceeds this share of its URDF speed limit
@@ -683,11 +684,53 @@ class DrakeTaskProblem:
                                                carried)
                     if not second.all_feasible:
                         why = f"placing: {second.reasons[second.first_failure]}"
-                        continue
+                        direct = self._direct_place(q_pre, place, to_rigid_transform(X_place), torso, carried)
+                        if isinstance(direct, str):
+                            why += f" (direct: {direct})"
+                            continue
+                        X_rest, second = direct
                     n_drive = len(drive)
                     driven = TrackResult(drive.reshape(n_drive, -1), np.ones(n_drive, bool), [""] * n_drive)
                     return W + [G_pre] * n_drive + X_rest, _joined(first, driven, second)
         return why
+
+    def _direct_place(self, q_pre: np.ndarray, place: BasePose, X_place: RigidTransform, torso: float,
+                      carried: Carried) -> tuple[list[RigidTransform], TrackResult] | str:
+        """Set the object down as a textbook would, when the arc from the stowed hand (``_placing_path``)
+        cannot be tracked: the arm moves in joint space, base still behind the place, into the posture that
+        holds the object ``place_above`` over the place from ``place``; the base eases in with the arm so
+        held; the hand comes straight down. The tracking IK follows the stowed arm's branch: turning a
+        side-grasped box 70 deg on the way, it dropped the elbow onto the table's edge.
+        Returns (hand poses, joint path), else why not."""
+        w, kin, cfg = self.world, self.kin, self.config
+        X_above = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, cfg.place_above])
+        top = kin.solve(X_above, base=place, torso=torso, q_seed=q_pre, carried=carried, restarts=2,
+                        rng=np.random.default_rng(0))
+        if not top.success:
+            return f"over the place: {top.reason}"
+        yaw = w.base_indices[2]
+        q_top = top.q.copy()
+        q_top[yaw] = q_pre[yaw] + wrap_angle(q_top[yaw] - q_pre[yaw])  # no spin between the two
+        q_held = q_top.copy()
+        q_held[w.base_indices] = q_pre[w.base_indices]
+        moves = []
+        for qa, qb in ((q_pre, q_held), (q_held, q_top)):
+            n = max(5, int(np.ceil(np.max(np.abs(qb - qa)) / 0.02)))
+            qs = qa[None] + _smoothstep(np.linspace(0, 1, n + 1)[1:])[:, None] * (qb - qa)[None]
+            for qi in qs:
+                why = kin.collision_reason(qi, carried)
+                if why:
+                    return why
+            moves.append(qs)
+        qs = np.vstack(moves)
+        X_moves = [w.tool_pose(self.side, qi) for qi in qs]
+        n_down = max(2, int(np.ceil(cfg.place_above / (0.1 * cfg.dt))))
+        X_down = [_interpolated(X_above, X_place, float(_smoothstep((i + 1) / n_down))) for i in range(n_down)]
+        down = self._track_relaxed(X_down, [place] * n_down, torso, q_top, carried, {})
+        if not down.all_feasible:
+            return f"down: {down.reasons[down.first_failure]}"
+        moved = TrackResult(qs, np.ones(len(qs), bool), [""] * len(qs))
+        return X_moves + X_down, _joined(moved, down)
 
     def _withdraw_and_stow(self, X0: RigidTransform, back: float, here: BasePose, torso: float, q0: np.ndarray,
                            carried: Carried, before: State) -> tuple[list[RigidTransform], TrackResult] | str:
