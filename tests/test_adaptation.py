@@ -423,10 +423,10 @@ def test_generated_demonstrations(worlds, task, file, obj, share):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(run=False, reason="issue 5 open: cereal demonstrations adapt at 0.72-1.00 of nodes "
-                   "(benchmarks/bench_adaptation_shares.py --task task2 --object cereal: mean 0.87; left: "
-                   "unreachable while placing where the demonstrated box faces its grasp away from the robot, "
-                   "right upper arm / forearm - table while releasing); the acceptance test stays")
+@pytest.mark.xfail(run=False, reason="issue 5 open: 4 of the 5 cereal demonstrations adapt at 1.00 of nodes, "
+                   "action_cereal_003 at 0.91 (benchmarks/bench_adaptation_shares.py --task task2 --object "
+                   "cereal); left there: a finger 14 mm in the cabinet wall as the box is drawn out on its "
+                   "demonstrated path, the reach into the shelf, forearm - table while releasing")
 @pytest.mark.skipif(not (DEMOS / "task2" / "action_cereal_000.json").exists(), reason="no generated demos")
 def test_every_shipped_cereal_demonstration(worlds):
     """Issue 5: every shipped demonstration of Task 2's weakest action (cereal out of the cabinet onto the
