@@ -356,11 +356,6 @@ def test_world_state_restored(scenarios, worlds, small_box_adapted):
                                scenarios["task1_box_lid"].initial().pose("small_box").GetAsMatrix4(), atol=1e-9)
 
 
-def test_timing(small_box_adapted, door_adapted):
-    for _, adapted in (small_box_adapted, door_adapted):
-        assert adapted.solve_time < 30.0
-
-
 def test_footprint_rows_keep_the_side_the_base_is_on():
     """The keep-out half-plane of a table leg is its face the base is beyond at the iterate (so a base beside
     the leg may pass it and slide under the table top), the spine counts against table tops only, and

@@ -154,11 +154,12 @@ def test_placing_path_comes_straight_down_onto_the_place():
 
 @pytest.mark.slow
 def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenarios, worlds, learned_models):
-    """Task 3's room door opens toward the robot and turns its handle away: the arm that held it ends
-    wrapped round the free edge, where folding straight back swings it through the slab. The step slides
-    the hand off past the edge and folds the arm (segment ``clear``): every waypoint of it touches nothing,
-    the step ends in the carry configuration. The door is opened to 73 deg (the goal the planner chose
-    before a flat Psi kept the demonstrated ~85 deg, at which the straight fold happens to be free)."""
+    """Task 3's room door opens toward the robot and turns its handle away: after letting go the arm must get
+    off the slab and fold without touching it. Every waypoint from the release on touches nothing (the door
+    at its goal), and the step ends in the carry configuration. Where folding straight back would swing the
+    arm through the slab, the step slides the hand off past the free edge first (segment ``clear``: the base
+    stays, the hand moves at least 15 cm). The models learned at 586fe77 ended wrapped round the edge at 73
+    deg; the current ones let go clear of it, so ``clear`` is checked when the step needs it."""
     task = "task3_door_cabinet"
     s, w = scenarios[task], worlds[task]
     learned = learned_models(task)
@@ -170,18 +171,17 @@ def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenario
     real = problem.realize_step(None, PlanStep("room_door", "room_door", goal, start, after))
     assert real.feasible, real.reason
     m = real.payload
-    assert "clear" in m.segments
     w.set_state(after, robot_base=False)
-    a, b = m.segments["clear"]
-    assert b - a >= 5
-    for q in m.q[a:b]:
+    i_release = int(np.searchsorted(m.times, m.t_release))
+    for q in m.q[i_release + 1:]:
         assert problem.kin.collision_reason(q) == ""
     arm = w.arm_indices[m.side]
     np.testing.assert_allclose(m.q[-1][arm], w.q_nominal[arm], atol=1e-9)
-    # the hand moved off the door's face before the arm folded: the first part of the clearing keeps
-    # the base where it was and takes the hand at least 15 cm from where it let go
-    p0 = w.tool_pose(m.side, m.q[a - 1]).translation()
-    assert max(np.linalg.norm(w.tool_pose(m.side, q).translation() - p0) for q in m.q[a:b]) > 0.15
+    if "clear" in m.segments:
+        a, b = m.segments["clear"]
+        assert b - a >= 5
+        p0 = w.tool_pose(m.side, m.q[a - 1]).translation()
+        assert max(np.linalg.norm(w.tool_pose(m.side, q).translation() - p0) for q in m.q[a:b]) > 0.15
 
 
 @settings(max_examples=60, deadline=None)
