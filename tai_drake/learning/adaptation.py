@@ -944,8 +944,8 @@ def _check(world, kin: Kinematics, action: SegmentedActionLike, phases: Mapping[
     once more from the hint, with the base and torso the node has now: IK from a different seed, the same
     check (base fixed, joint limits, collisions). A node still failing gets ``Kinematics.solve`` with the base
     fixed from the previous node's joints and ``restarts`` random seeds (the issue's check: IK at the node's
-    base, joint limits, collisions); its report says so ("reached by IK from another seed"), because the
-    arm reaches it on another branch than its neighbour's (the planner's tracking turns the wrist over there).
+    base, joint limits, collisions); its report says so ("reached by IK from another seed"): the arm reaches it
+    on another IK branch than its neighbour, so a path through both changes branch there.
     """
     saved_state = world.current_state()
     saved_q = world.robot_positions()
@@ -1150,9 +1150,10 @@ def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
     base (``repair_speed_share`` of ``v_base`` / ``yaw_rate``) and pulled toward the program's base for it. A
     phase without any feasible node is anchored first: ``Kinematics.solve`` with the base free from eight
     bases around the gripper (0.7 m off, facing it), the heading closest to the program's base first (up to
-    ``repair_fallbacks`` such searches per round). A free node (not ``tg_fixed``) that neither IK solves where
-    the program put the gripper is solved once more with the gripper free to deviate (``deviate_*``). The
-    chain stops at the first node it cannot solve. Every solved node gets ``base_ik`` (held by ``w_ik_base`` / ``w_ik_yaw``), ``grip_ik`` (``w_ik_gripper``) and a
+    ``repair_fallbacks`` such searches per round). A free node (not ``tg_fixed``) the speed-boxed IK cannot
+    solve where the program put the gripper is solved with the gripper free to deviate (``deviate_*``) before
+    its base may jump. The chain stops at the first node it cannot solve. Every solved node gets ``base_ik``
+    (held by ``w_ik_base`` / ``w_ik_yaw``), ``grip_ik`` (``w_ik_gripper``) and a
     hint for the next check. Returns the repaired global node indices.
     """
     saved_state = world.current_state()
