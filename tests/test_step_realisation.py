@@ -64,6 +64,7 @@ def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_m
     small box moved to 3 mm under the lid at mid-carry the same joints are cut by then ("grazes"), with
     it where it stood they pass. (Planned to pass the box's rim at 0.04 mm, a lid was dragged across it in the simulator.)"""
     from tai_drake.world.kinematics import Carried, TrackResult
+    from tai_drake.world.shapes import geometry_bounds_in_body
 
     s, w = scenarios[TASK], worlds[TASK]
     learned = learned_models(TASK)
@@ -94,7 +95,7 @@ def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_m
 
     mid = a + n // 2
     X_lid = lid_at(mid, before)
-    lid_bottom = X_lid.translation()[2] + min(c[2] for c in _corners(w, "lid"))
+    lid_bottom = X_lid.translation()[2] + geometry_bounds_in_body(w, "lid")[0][2]
     box = RigidTransform(X_lid.translation()[:2].tolist() + [lid_bottom - 0.003 - 0.10])  # 0.10 m tall
     for state, cut in ((before.with_object("small_box", box), True), (before, False)):
         w.set_state(state, robot_base=False)
@@ -104,12 +105,6 @@ def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_m
         if cut:
             assert "grazes small_box" in out.reasons[out.first_failure]
             assert out.first_failure <= mid - a
-
-
-def _corners(world, name):
-    from tai_drake.world.shapes import object_primitives
-
-    return np.vstack([p.corners() for p in object_primitives(world, name)])
 
 
 def test_learned_base_path_is_kept_off_the_table_edge(scenarios, worlds, learned_models):
