@@ -718,12 +718,10 @@ class DrakeTaskProblem:
         q_held[w.base_indices] = q_pre[w.base_indices]
         moves = []
         for qa, qb in ((q_pre, q_held), (q_held, q_top)):
-            n = max(5, int(np.ceil(np.max(np.abs(qb - qa)) / 0.02)))
-            qs = qa[None] + _smoothstep(np.linspace(0, 1, n + 1)[1:])[:, None] * (qb - qa)[None]
-            for qi in qs:
-                why = kin.collision_reason(qi, carried)
-                if why:
-                    return why
+            qs, why = self._joint_path(qa, qb, max(5, int(np.ceil(np.max(np.abs(qb - qa)) / 0.02))), eased=True,
+                                       carried=carried)
+            if why:
+                return why
             moves.append(qs)
         qs = np.vstack(moves)
         X_moves = [w.tool_pose(self.side, qi) for qi in qs]
@@ -886,10 +884,11 @@ class DrakeTaskProblem:
                 return pre
         return None
 
-    def _joint_path(self, qa: np.ndarray, qb: np.ndarray, steps: int, *, eased: bool = False
-                    ) -> tuple[np.ndarray, str]:
+    def _joint_path(self, qa: np.ndarray, qb: np.ndarray, steps: int, *, eased: bool = False,
+                    carried: Carried | None = None) -> tuple[np.ndarray, str]:
         """``steps`` configurations from ``qa`` (excluded) to ``qb``, straight in joint space, each collision
-        checked: the waypoints (up to the first collision) and that collision ("" when free). ``eased``
+        checked (with ``carried`` in the hand): the waypoints (up to the first collision) and that collision
+        ("" when free). ``eased``
         spaces them by a smoothstep, so a path timed at uniform steps starts and stops gently (a fold that
         sets off at full joint speed leaves the simulated arm 0.1 rad behind)."""
         s = np.linspace(0, 1, steps + 1)[1:]
@@ -897,7 +896,7 @@ class DrakeTaskProblem:
             s = _smoothstep(s)
         qs = qa[None] + s[:, None] * (qb - qa)[None]
         for i, qi in enumerate(qs):
-            reason = self.kin.collision_reason(qi)
+            reason = self.kin.collision_reason(qi, carried)
             if reason:
                 return qs[:i + 1], reason
         return qs, ""
