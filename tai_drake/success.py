@@ -58,7 +58,9 @@ def _overlap_2d(a: np.ndarray, b: np.ndarray) -> bool:
 
 def _disc_overlaps(c: np.ndarray, r: float, poly: np.ndarray) -> bool:
     """A disc (centre ``c``, radius ``r``) and a convex quadrilateral (4, 2) share area."""
-    side = np.array([np.cross(poly[(i + 1) % 4] - poly[i], c - poly[i]) for i in range(4)])
+    e = np.roll(poly, -1, axis=0) - poly  # edges
+    d = c - poly
+    side = e[:, 0] * d[:, 1] - e[:, 1] * d[:, 0]  # z of each edge x (centre - its start)
     if np.all(side >= 0.0) or np.all(side <= 0.0):  # the centre is inside
         return True
     for i in range(4):

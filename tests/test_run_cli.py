@@ -17,16 +17,8 @@ def _run(*args, timeout=900):
                           text=True, timeout=timeout, cwd=ROOT)
 
 
-TASK3_DOORWAY = pytest.mark.xfail(strict=False, reason=(
-    "issue 6 open, a regression of the models relearned in session 6: with --iterations 40 every Task 3 plan "
-    "fails on 'drive: no path' after the room door step; the door goals sampled from its demonstrations "
-    "(85 +- 6 deg) leave the doorway too narrow for the base's 4 cm clearance (passable from 88 deg: "
-    "plan_base_path from the start base to (0, 0, 0) with the door at 85 / 88 / 95 deg)"))
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("task", [pytest.param(t, marks=TASK3_DOORWAY) if t == "task3_door_cabinet" else t
-                                  for t in TASKS])
+@pytest.mark.parametrize("task", TASKS)
 def test_cli_plans_each_task_and_writes_results(tmp_path, task):
     out = _run(scenario_path(task), "--no-simulate", "--iterations", "40", "--out", tmp_path, "--quiet")
     assert out.returncode == 0, out.stderr[-2000:]

@@ -235,3 +235,74 @@ def test_cereal_is_carried_to_a_table_end_it_can_be_set_down_from(scenarios, wor
     X_place = goal @ RigidTransform(learned.skills["cereal"].grasp)
     assert np.linalg.norm(w.tool_pose(m.side, m.q[b - 1]).translation() - X_place.translation()) < 0.005
     assert m.q[b - 1][w.base_indices[0]] < 0.45  # set down from the table's near end (its edge at x = 0.45)
+
+
+@pytest.mark.slow
+def test_task3_robot_tucks_its_idle_arm_through_the_doorway_and_steps_back_from_the_cabinet_door(
+        scenarios, worlds, learned_models):
+    """Task 3 after the room door is pulled to 85 deg (its demonstrations' mean): the doorway left is 0.81 m,
+    the parked idle arm makes the robot 0.86 m wide, so the drive to the cabinet tucks that arm (over the
+    base) and parks it again on arrival; and the room's wall, 0.6 m behind the cabinet door's grasp base,
+    pushed the learned base so close that the door, swinging open, would hit it: the base steps back from
+    the hinge while the hand pulls. Every drive waypoint is checked here again with the room door where the
+    first step left it, every manipulate waypoint with the cabinet door where the hand holds it (base 1 mm
+    clear of it, at least)."""
+    from tai_drake.planning.base_motion import BASE_LINK
+    from tai_drake.world import pr2
+    from tai_drake.world.kinematics import Carried
+
+    task = "task3_door_cabinet"
+    s, w = scenarios[task], worlds[task]
+    learned = learned_models(task)
+    start = s.initial()
+    problem = make_problem(s, learned, w, start)
+    state, context, motions = start, None, []
+    for obj, ref, deg in (("room_door", "room_door", 85.0), ("cabinet_door", "cabinet", 80.0)):
+        art = learned.skills[obj].motion.articulation
+        goal = RigidTransform(art.pose_at(state.pose(obj).GetAsMatrix4(), np.deg2rad(deg)))
+        after = state.with_object(obj, goal)
+        real = problem.realize_step(context, PlanStep(obj, ref, goal, state, after))
+        assert real.feasible, f"{obj}: {real.reason}"
+        motions.append((real.payload, state, after))
+        context, state = real.end_context, after
+    m, before, after = motions[1]
+    idle = w.arm_indices["l" if m.side == "r" else "r"]
+    parked = w.q_nominal[idle]
+    assert {"tuck", "drive", "park"} <= set(m.segments)
+    a, b = m.segments["drive"]
+    np.testing.assert_allclose(m.q[a:b][:, idle], np.tile(pr2.TUCKED_ARM["l"], (b - a, 1)), atol=1e-9)
+    assert np.ptp(m.q[a:b, w.base_indices[0]]) > 1.0  # it did drive through (from x -1.75 to the cabinet)
+    w.set_state(before, robot_base=False)
+    for qi in m.q[a:b]:
+        assert problem.kin.collision_reason(qi) == ""
+    _, p = m.segments["park"]
+    np.testing.assert_allclose(m.q[p - 1][idle], parked, atol=1e-9)
+    c, d = m.segments["manipulate"]
+    carried = Carried("cabinet_door", RigidTransform(m.X_GO))
+    for qi in m.q[c:d]:
+        w.set_robot_positions(qi)
+        X_door = w.tool_pose(m.side, qi) @ carried.X_GO
+        w.set_state(before.with_object("cabinet_door", X_door), robot_base=False)
+        clearance, what = w.body_clearance(BASE_LINK, 0.05)
+        assert clearance > 0.001 or what != "cabinet_door", (clearance, what)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(-3, 3)), min_size=2, max_size=30),
+       st.floats(0.0, 0.3))
+def test_bases_stepping_back_from_a_hinge_move_radially_and_start_in_place(poses, distance):
+    from tai_drake.planning.task_problem import _away_from
+
+    pivot = np.array([3.0, 3.0])  # outside the sampled square: every base has a direction away from it
+    bases = [BasePose(x, y, yaw) for x, y, yaw in poses]
+    moved = _away_from(bases, pivot, distance)
+    assert len(moved) == len(bases)
+    shifts = []
+    for b, m in zip(bases, moved, strict=True):
+        assert m.yaw == b.yaw
+        r0, r1 = np.hypot(b.x - 3.0, b.y - 3.0), np.hypot(m.x - 3.0, m.y - 3.0)
+        shift = np.hypot(m.x - b.x, m.y - b.y)
+        assert abs((r1 - r0) - shift) < 1e-9  # straight away from the pivot
+        shifts.append(shift)
+    assert shifts[0] <= distance * (1.0 / max(1.0, 0.5 * len(bases))) ** 2 * 3 + 1e-12  # eased in
+    assert np.all(np.diff(shifts) >= -1e-12) and abs(shifts[-1] - distance) < 1e-9

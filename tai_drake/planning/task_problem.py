@@ -88,6 +88,9 @@ class ProblemConfig:
     place_ring_distance: float = 0.7
     place_ring_tries: int = 2
     place_above: float = 0.1  # m: a direct place comes straight down from this high over the place
+    idle_arm_step: float = 0.05  # rad per 0.15 s waypoint when the idle arm tucks to pass a doorway, or parks
+    # m: a base the swinging door would hit backs off its hinge by one of these while the hand pulls
+    door_step_backs: tuple[float, ...] = (0.04, 0.08, 0.12)
     release_dwell: float = 0.5  # s the hand holds still after letting go, before the retreat
     settle_range: float = 0.08  # m: a sampled goal is settled onto a support within this height of it
     speed_fraction: float = 0.5  # waypoints are timed so no joint exceeds this share of its URDF speed limit
@@ -123,7 +126,9 @@ class ProblemCounts:
     time_realize_s: float = 0.0
 
     def note(self, table: dict[str, int], reason: str) -> None:
-        key = reason.split(" (")[0]
+        """Count ``reason`` by kind: each strategy's part ("learned: ...; stand: ...") without its numbers
+        in parentheses (depths, the pair's other details)."""
+        key = "; ".join(part.split(" (")[0] for part in reason.split("; "))
         table[key] = table.get(key, 0) + 1
 
 
@@ -444,12 +449,29 @@ class DrakeTaskProblem:
         if (np.hypot(approach[0] - start_base.x, approach[1] - start_base.y) > 0.02
                 or abs(wrap_angle(approach[2] - start_base.yaw)) > np.deg2rad(2)):
             bp = plan_base_path(w, before, start_base, goal_base, q_ready)
+            q_drive, why = q_ready, ""
             if not bp.feasible:
-                return False, f"drive: {bp.reason}", None
+                q_drive, tuck, why = self._tucked_idle(q_ready, before)
+                if not why:
+                    bp = plan_base_path(w, before, start_base, goal_base, q_drive)
+            if not bp.feasible:
+                return False, f"drive: {bp.reason}" + (f" (idle arm not tucked: {why})" if why else
+                                                       " (idle arm tucked too)"), None
+            if q_drive is not q_ready:
+                append("tuck", tuck, np.full(len(tuck), 0.15))
             poses = bp.sample(cfg.drive_dt)
-            qs = np.array([w.robot_q(b, torso, template=q_ready) for b in poses[1:]])
+            qs = np.array([w.robot_q(b, torso, template=q_drive) for b in poses[1:]])
             if len(qs):
                 append("drive", qs, np.full(len(qs), cfg.drive_dt))
+            if q_drive is not q_ready:
+                q_end = path[-1].copy()
+                q_park = q_end.copy()
+                idle = w.arm_indices[self._idle_side]
+                q_park[idle] = q_ready[idle]
+                park, reason = self._idle_arm_path(q_end, q_park, before)
+                if reason:
+                    return False, f"drive: the idle arm, tucked to pass, cannot park again ({reason})", None
+                append("park", park, np.full(len(park), 0.15))
         q_here = path[-1].copy()
         # 3. generate the action's motion from here
         start_gripper = w.tool_pose(self.side, q_here).GetAsMatrix4()
@@ -489,7 +511,12 @@ class DrakeTaskProblem:
                 # deviate as necessary: carry higher if the object scrapes by; stand still if the learned
                 # base motion takes the gripper out of reach
                 articulated = skill.motion.articulation is not None
-                for base_plan in (bases, "follow", [here] * len(X)):
+                plans: list = [bases, "follow", [here] * len(X)]
+                if articulated:  # the door swings into the base: step back from its hinge while pulling
+                    pivot = O_start @ np.append(skill.motion.articulation.pivot, 1.0)
+                    plans += [_away_from(plan, pivot[:2], d) for d in cfg.door_step_backs
+                              for plan in (bases, [here] * len(X))]
+                for base_plan in plans:
                     if isinstance(base_plan, str):
                         base_plan = self._porter_bases(X, here, after, O_goal @ X_OG, obj)
                         if base_plan is None:
@@ -523,7 +550,8 @@ class DrakeTaskProblem:
                 still = [BasePose.from_array(q_here[w.base_indices])] * len(straight)
                 # fingers around a door's handle bar leave it only along the approach axis: a door, free on
                 # its hinge once let go, would be dragged along by any sideways part of the learned retreat
-                options = ([(straight, still), (X, bases)] if skill.motion.articulation is not None
+                options = ([(straight, still), (X, bases), (straight, _backing_bases(straight, still[0]))]
+                           if skill.motion.articulation is not None
                            else [(X, bases), (straight, still), (straight, _backing_bases(straight, still[0]))])
                 for X, bases in options:  # deviate as necessary: back straight out along the approach, then up
                     res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
@@ -1011,6 +1039,51 @@ class DrakeTaskProblem:
             return sampled, ""
         return qs, first
 
+    @property
+    def _idle_side(self) -> str:
+        return "l" if self.side == "r" else "r"
+
+    def _tucked_idle(self, q: np.ndarray, state: State) -> tuple[np.ndarray, np.ndarray, str]:
+        """The idle arm tucked (ROS's tuck, over the base: |y| < 0.33 m) for driving where the parked arm,
+        turned out 0.49 m to the side, does not pass (a doorway with its door at 85 deg leaves 0.81 m): the
+        tucked configuration, the collision-checked joint path to it and "" -- or ``q``, no path and why."""
+        idle = self.world.arm_indices[self._idle_side]
+        q_tuck = q.copy()
+        q_tuck[idle] = pr2.TUCKED_ARM[self._idle_side]
+        if np.allclose(q_tuck[idle], q[idle]):
+            return q, np.zeros((0, len(q))), "already tucked"
+        qs, reason = self._idle_arm_path(q, q_tuck, state)
+        return (q, qs, reason) if reason else (q_tuck, qs, "")
+
+    def _idle_arm_path(self, qa: np.ndarray, qb: np.ndarray, state: State) -> tuple[np.ndarray, str]:
+        """Joint path of the idle arm from ``qa`` to ``qb`` (nothing else moves), collision checked in
+        ``state``: straight, else the elbow first or last (straight from parked to tucked, the idle hand
+        passes through the working arm's upper arm), at most ``idle_arm_step`` rad per 0.15 s waypoint
+        (the tuck turns the forearm 1.7 rad; in 1.5 s its coupling threw the simulated wrist 0.11 rad off)."""
+        w = self.world
+        idle = np.asarray(w.arm_indices[self._idle_side])
+        w.set_state(state, robot_base=False)
+        first = ""
+        for moved_first in ((), (3,), (0, 1, 2, 4, 5, 6)):  # arm joint 3 is the elbow flex
+            via = [qb]
+            if moved_first:
+                mid = qa.copy()
+                mid[idle[list(moved_first)]] = qb[idle[list(moved_first)]]
+                via = [mid, qb]
+            parts, q_from, why = [], qa, ""
+            for q_to in via:
+                steps = max(self.config.retract_steps,
+                            int(np.ceil(np.max(np.abs(q_to - q_from)) / self.config.idle_arm_step)))
+                part, why = self._joint_path(q_from, q_to, steps, eased=True)
+                if why:
+                    break
+                parts.append(part)
+                q_from = q_to
+            if not why:
+                return np.vstack(parts), ""
+            first = first or why
+        return np.zeros((0, len(qa))), first
+
     def _folded(self, q: np.ndarray) -> np.ndarray:
         """``q`` with the active arm in its carry configuration (base, torso and the other arm kept)."""
         arm = self.world.arm_indices[self.side]
@@ -1428,6 +1501,18 @@ def _position_speed_limits(world: PlanningWorld) -> np.ndarray:
             if 0 <= i < len(v_max) and np.isfinite(limit) and limit > 0:
                 v_max[i] = limit
     return v_max
+
+
+def _away_from(bases: list[BasePose], pivot: np.ndarray, distance: float, share: float = 0.5) -> list[BasePose]:
+    """``bases`` moved radially away from ``pivot`` (x, y) by up to ``distance``, eased in over the first
+    ``share`` of the path (the hand holds a handle from the first pose: the base cannot jump there)."""
+    s = distance * _smoothstep(np.arange(1, len(bases) + 1) / max(1.0, share * len(bases)))
+    out = []
+    for b, si in zip(bases, s, strict=True):
+        u = np.array([b.x, b.y]) - pivot
+        u = u / max(float(np.linalg.norm(u)), 1e-9)
+        out.append(BasePose(b.x + si * u[0], b.y + si * u[1], b.yaw))
+    return out
 
 
 def _ease_bases(start: BasePose, end: BasePose, n: int, share: float = 0.6) -> list[BasePose]:
