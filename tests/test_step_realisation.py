@@ -306,3 +306,29 @@ def test_bases_stepping_back_from_a_hinge_move_radially_and_start_in_place(poses
         shifts.append(shift)
     assert shifts[0] <= distance * (1.0 / max(1.0, 0.5 * len(bases))) ** 2 * 3 + 1e-12  # eased in
     assert np.all(np.diff(shifts) >= -1e-12) and abs(shifts[-1] - distance) < 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(8, 60), st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(0.02, 0.15),
+       st.lists(st.floats(-0.02, 0.02), min_size=3, max_size=3))
+def test_release_backs_straight_out_then_keeps_the_learned_retreats_own_motion(n, yaw, pitch, back, step):
+    from tai_drake.planning.task_problem import _straight_initial_retreat
+
+    R = RotationMatrix.MakeZRotation(yaw) @ RotationMatrix.MakeYRotation(pitch)
+    X0 = RigidTransform(R, [0.5, -0.1, 0.8])
+    # a learned retreat sliding sideways from the release pose while turning about z
+    X = [RigidTransform(RotationMatrix.MakeZRotation(0.01 * (i + 1)) @ R,
+                        X0.translation() + (i + 1) * np.asarray(step)) for i in range(n)]
+    out = _straight_initial_retreat(X, X0, back)
+    assert len(out) == n
+    i_out = int(0.25 * n)
+    x = R.matrix()[:, 0]
+    for j in range(i_out):  # straight back along the approach axis, the release orientation held
+        d = out[j].translation() - X0.translation()
+        assert np.linalg.norm(np.cross(d, x)) < 1e-9 and d @ x <= 1e-12
+        np.testing.assert_allclose(out[j].rotation().matrix(), R.matrix(), atol=1e-9)
+    np.testing.assert_allclose(out[i_out - 1].translation(), X0.translation() - back * x, atol=1e-12)
+    for i in range(i_out, n):  # then the learned motion's own steps
+        np.testing.assert_allclose(out[i].translation() - out[i - 1].translation(),
+                                   X[i].translation() - X[i - 1].translation(), atol=1e-12)
+    np.testing.assert_allclose(out[-1].rotation().matrix(), X[-1].rotation().matrix(), atol=1e-9)  # learned by the end

@@ -552,7 +552,9 @@ class DrakeTaskProblem:
                 # its hinge once let go, would be dragged along by any sideways part of the learned retreat
                 options = ([(straight, still), (X, bases), (straight, _backing_bases(straight, still[0]))]
                            if skill.motion.articulation is not None
-                           else [(X, bases), (straight, still), (straight, _backing_bases(straight, still[0]))])
+                           else [(_straight_initial_retreat(X, to_rigid_transform(traj.gripper[0]),
+                                                            cfg.approach_distance), bases),
+                                 (straight, still), (straight, _backing_bases(straight, still[0]))])
                 for X, bases in options:  # deviate as necessary: back straight out along the approach, then up
                     res = self._track_with_contact_window(X, bases, torso, q_here, obj, at_end=False)
                     if res.all_feasible:
@@ -1455,6 +1457,31 @@ def _reanchored_bases(base: np.ndarray, start: BasePose) -> list[BasePose]:
     for b in base[1:]:
         dx, dy = b[0] - b0[0], b[1] - b0[1]
         out.append(BasePose(start.x + c * dx - s * dy, start.y + s * dx + c * dy, float(wrap_angle(b[2] + dyaw))))
+    return out
+
+
+def _straight_initial_retreat(X: list[RigidTransform], X_release: RigidTransform, back: float
+                              ) -> list[RigidTransform]:
+    """The release's first quarter straight back out along the approach axis (``back`` m) with the
+    release orientation; the rest is the learned retreat's own motion from there (its positions moved to
+    start where the straight part ends, its orientation blended in by half-way). Open fingers still round
+    a lid's handle drag it along with any sideways part of the learned retreat: in the simulator a lid so
+    released slid 16 mm and turned 5 deg, and the next grasp of it pulled the arm 0.12 rad off its path."""
+    n = len(X)
+    if n < 8:
+        return X
+    R_r = X_release.rotation()
+    x = R_r.matrix()[:, 0]
+    p_r = X_release.translation()
+    i_out, i_blend = int(0.25 * n), int(0.5 * n)
+    out = [RigidTransform(R_r, p_r - _smoothstep((j + 1) / i_out) * back * x) for j in range(i_out)]
+    shift = out[-1].translation() - X[i_out - 1].translation()
+    for i in range(i_out, n):
+        a = _smoothstep((i - i_out + 1) / (i_blend - i_out))
+        R = X[i].rotation()
+        dR = (R_r.inverse() @ R).ToAngleAxis()
+        R_i = R_r @ RotationMatrix(type(dR)(a * dR.angle(), dR.axis()))
+        out.append(RigidTransform(R_i, X[i].translation() + shift))
     return out
 
 
