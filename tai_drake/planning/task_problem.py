@@ -63,6 +63,7 @@ class ProblemConfig:
     # m the carried object keeps from everything in transit (the middle 80 % of a carry): a lid planned to
     # pass the box's rim at 0.04 mm was dragged across it in the simulator (the box pushed 7 mm, 3 deg)
     transit_clearance: float = 0.008
+    vertical_tol: float = 0.015  # m: a carried object this near (horizontally) its start or goal is lifted or lowered
     # Away from the object (first part of a reach, end of a retreat) the gripper only has to stay near the
     # learned path; near the grasp it must be on it. Collisions are always checked on the actual joints.
     free_position_tol: float = 0.02
@@ -1243,15 +1244,24 @@ class DrakeTaskProblem:
         at all: a resting-contact allowance there lets a lid slide across the box rim in planning, which the
         simulator's compliant contact turns into tens of newtons pushing the arm off its path. A path that
         grazes (closer than ``transit_clearance``) fails here, and the caller's higher carries (``carry_lifts``)
-        get their turn."""
+        get their turn. Straight above where it was lifted from or is set down (within ``vertical_tol``
+        horizontally) the object may come nearer: a box lowered into a box passes its walls by millimetres."""
         w = self.world
         n = len(res.q)
         margin = self.config.transit_clearance
+
+        def object_at(q):
+            w.set_robot_positions(q)
+            return self.kin.tool.CalcPoseInWorld(w.plant_context) @ carried.X_GO
+
+        ends = [object_at(res.q[0]).translation()[:2], object_at(res.q[-1]).translation()[:2]]
         for i in range(int(0.1 * n), int(0.9 * n)):
             if not res.feasible[i]:
                 break
-            w.set_robot_positions(res.q[i])
-            w.set_object_pose(carried.name, self.kin.tool.CalcPoseInWorld(w.plant_context) @ carried.X_GO)
+            X = object_at(res.q[i])
+            if min(np.linalg.norm(X.translation()[:2] - e) for e in ends) < self.config.vertical_tol:
+                continue
+            w.set_object_pose(carried.name, X)
             d, what = w.object_clearance(carried.name, margin)
             if d < margin:
                 res.feasible[i:] = False
