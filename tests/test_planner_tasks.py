@@ -19,9 +19,16 @@ def _plan(scenarios, worlds, learned_models, task, *, start=None, seed=0, iterat
                      time_budget=time_budget)
 
 
+@pytest.fixture(scope="module")
+def task1_seed3_twice(scenarios, worlds, learned_models):
+    """Task 1 planned twice from its initial state with seed 3 and 40 iterations (each plan ~50 s: the
+    tests below share them)."""
+    return [_plan(scenarios, worlds, learned_models, "task1_box_lid", seed=3, iterations=40) for _ in range(2)]
+
+
 @pytest.mark.slow
-def test_task1_complete_plan_satisfies_the_teachers_intention(scenarios, worlds, learned_models):
-    out = _plan(scenarios, worlds, learned_models, "task1_box_lid")
+def test_task1_complete_plan_satisfies_the_teachers_intention(task1_seed3_twice, learned_models):
+    out = task1_seed3_twice[0]
     plan = out.plan
     assert plan.feasible and plan.complete, plan.stats.get("pruned_by_reason")
     assert [s.action for s in plan.steps][:1] == ["lid"]  # the lid comes off before the small box goes in
@@ -107,9 +114,8 @@ def test_task2_with_ungraspable_cereal_is_the_partial_open_the_cabinet(scenarios
 
 
 @pytest.mark.slow
-def test_same_seed_same_plan(scenarios, worlds, learned_models):
-    a = _plan(scenarios, worlds, learned_models, "task1_box_lid", seed=3, iterations=40).plan
-    b = _plan(scenarios, worlds, learned_models, "task1_box_lid", seed=3, iterations=40).plan
+def test_same_seed_same_plan(task1_seed3_twice):
+    a, b = (out.plan for out in task1_seed3_twice)
     assert [(s.action, s.template) for s in a.steps] == [(s.action, s.template) for s in b.steps]
     for sa, sb in zip(a.steps, b.steps, strict=True):
         assert np.allclose(sa.goal_pose.GetAsMatrix4(), sb.goal_pose.GetAsMatrix4(), atol=1e-12)
