@@ -453,7 +453,7 @@ class DrakeTaskProblem:
             q_drive, why = q_ready, ""
             if not bp.feasible:
                 q_drive, tuck, why = self._tucked_idle(q_ready, before)
-                if not why:
+                if q_drive is not q_ready:
                     bp = plan_base_path(w, before, start_base, goal_base, q_drive)
             if not bp.feasible:
                 return False, f"drive: {bp.reason}" + (f" (idle arm not tucked: {why})" if why else
@@ -1049,12 +1049,13 @@ class DrakeTaskProblem:
     def _tucked_idle(self, q: np.ndarray, state: State) -> tuple[np.ndarray, np.ndarray, str]:
         """The idle arm tucked (ROS's tuck, over the base: |y| < 0.33 m) for driving where the parked arm,
         turned out 0.49 m to the side, does not pass (a doorway with its door at 85 deg leaves 0.81 m): the
-        tucked configuration, the collision-checked joint path to it and "" -- or ``q``, no path and why."""
+        tucked configuration, the collision-checked joint path to it and "" -- or ``q`` itself, no path and
+        why not ("" when it is tucked already)."""
         idle = self.world.arm_indices[self._idle_side]
         q_tuck = q.copy()
         q_tuck[idle] = pr2.TUCKED_ARM[self._idle_side]
         if np.allclose(q_tuck[idle], q[idle]):
-            return q, np.zeros((0, len(q))), "already tucked"
+            return q, np.zeros((0, len(q))), ""
         qs, reason = self._idle_arm_path(q, q_tuck, state)
         return (q, qs, reason) if reason else (q_tuck, qs, "")
 
