@@ -1471,6 +1471,12 @@ def _reanchored_bases(base: np.ndarray, start: BasePose) -> list[BasePose]:
     return out
 
 
+def _turned_toward(R_from: RotationMatrix, R_to: RotationMatrix, a: float) -> RotationMatrix:
+    """``R_from`` turned the share ``a`` of the way to ``R_to`` (about their relative rotation's axis)."""
+    dR = RotationMatrix(R_from.matrix().T @ R_to.matrix()).ToAngleAxis()
+    return R_from @ RotationMatrix(type(dR)(a * dR.angle(), dR.axis()))
+
+
 def _straight_initial_retreat(X: list[RigidTransform], X_release: RigidTransform, back: float
                               ) -> list[RigidTransform]:
     """The release's first quarter straight back out along the approach axis (``back`` m) with the
@@ -1489,10 +1495,7 @@ def _straight_initial_retreat(X: list[RigidTransform], X_release: RigidTransform
     shift = out[-1].translation() - X[i_out - 1].translation()
     for i in range(i_out, n):
         a = _smoothstep((i - i_out + 1) / (i_blend - i_out))
-        R = X[i].rotation()
-        dR = (R_r.inverse() @ R).ToAngleAxis()
-        R_i = R_r @ RotationMatrix(type(dR)(a * dR.angle(), dR.axis()))
-        out.append(RigidTransform(R_i, X[i].translation() + shift))
+        out.append(RigidTransform(_turned_toward(R_r, X[i].rotation(), a), X[i].translation() + shift))
     return out
 
 
@@ -1516,10 +1519,8 @@ def _straight_final_approach(X: list[RigidTransform], X_grasp: RigidTransform, b
     for i in range(i_blend, i_in):
         a = _smoothstep((i - i_blend + 1) / (i_in - i_blend))
         Xi = X[i]
-        R = Xi.rotation().matrix()
-        dR = RotationMatrix(R.T @ R_g.matrix()).ToAngleAxis()
-        R_i = RotationMatrix(R) @ RotationMatrix(type(dR)(a * dR.angle(), dR.axis()))
-        out.append(RigidTransform(R_i, (1 - a) * Xi.translation() + a * pre.translation()))
+        out.append(RigidTransform(_turned_toward(Xi.rotation(), R_g, a),
+                                  (1 - a) * Xi.translation() + a * pre.translation()))
     m = n - i_in
     for j in range(1, m + 1):
         a = _smoothstep(j / m)
