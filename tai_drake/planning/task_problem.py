@@ -610,7 +610,7 @@ class DrakeTaskProblem:
         turn-over swings a held door's hinge 2-7 cm off its axis. Pieces the arm cannot bring onto the path
         stay on the joint line. Ends with ``q_to``."""
         w, kin = self.world, self.kin
-        n = max(1, int(np.ceil(np.max(np.abs(q_to - q_from)) / self.config.jump_piece)))
+        n = _joint_steps(q_from, q_to, self.config.jump_piece)
         X_a, X_b = w.tool_pose(self.side, q_from), w.tool_pose(self.side, q_to)
         out = []
         for k in range(1, n):
@@ -749,7 +749,7 @@ class DrakeTaskProblem:
         q_held[w.base_indices] = q_pre[w.base_indices]
         moves = []
         for qa, qb in ((q_pre, q_held), (q_held, q_top)):
-            qs, why = self._joint_path(qa, qb, max(5, int(np.ceil(np.max(np.abs(qb - qa)) / 0.02))), eased=True,
+            qs, why = self._joint_path(qa, qb, _joint_steps(qa, qb, 0.02, at_least=5), eased=True,
                                        carried=carried)
             if why:
                 return why
@@ -993,7 +993,7 @@ class DrakeTaskProblem:
                 via = [q_up, q_pre]
             parts, qa, why = [], q, ""
             for qb in via:
-                seg, why = self._joint_path(qa, qb, max(5, int(np.ceil(np.max(np.abs(qb - qa)) / 0.05))))
+                seg, why = self._joint_path(qa, qb, _joint_steps(qa, qb, 0.05, at_least=5))
                 parts.append(seg)
                 if why:
                     break
@@ -1076,8 +1076,7 @@ class DrakeTaskProblem:
                 via = [mid, qb]
             parts, q_from, why = [], qa, ""
             for q_to in via:
-                steps = max(self.config.retract_steps,
-                            int(np.ceil(np.max(np.abs(q_to - q_from)) / self.config.idle_arm_step)))
+                steps = _joint_steps(q_from, q_to, self.config.idle_arm_step, at_least=self.config.retract_steps)
                 part, why = self._joint_path(q_from, q_to, steps, eased=True)
                 if why:
                     break
@@ -1130,7 +1129,7 @@ class DrakeTaskProblem:
                     break
                 q_via = sol.q.copy()
                 q_via[w.base_indices] = q[w.base_indices]
-                seg, why = self._joint_path(qa, q_via, max(5, int(np.ceil(np.max(np.abs(q_via - qa)) / 0.02))),
+                seg, why = self._joint_path(qa, q_via, _joint_steps(qa, q_via, 0.02, at_least=5),
                                             eased=True)
                 if why:
                     break
@@ -1143,7 +1142,7 @@ class DrakeTaskProblem:
                     moves = [self._joint_path(qa, qb, max(5, int(np.ceil(back / 0.01))), eased=True)] if back else []
                     target = q_fold.copy()
                     target[w.base_indices] = qb[w.base_indices]
-                    steps = max(cfg.retract_steps, int(np.ceil(np.max(np.abs(target - qb)) / 0.02)))
+                    steps = _joint_steps(qb, target, 0.02, at_least=cfg.retract_steps)
                     moves.append(self._joint_path(qb, target, steps, eased=True))
                     if not any(why for _, why in moves):
                         return np.vstack(path + [m for m, _ in moves])
@@ -1351,6 +1350,12 @@ def _accel_limited_times(q: np.ndarray, times: np.ndarray, a_max: np.ndarray, pa
             need = np.where(same, -u, u) + np.sqrt(u * u + 4.0 * a * d)
             dt[i] = max(dt[i], float(np.max(need / (2.0 * a))))
     return np.concatenate([[times[0]], times[0] + np.cumsum(dt)])
+
+
+def _joint_steps(qa: np.ndarray, qb: np.ndarray, per_step: float, *, at_least: int = 1) -> int:
+    """Waypoints for a joint-space move from ``qa`` to ``qb`` with no joint moving more than ``per_step``
+    (rad or m) between two of them, and at least ``at_least``."""
+    return max(at_least, int(np.ceil(np.max(np.abs(qb - qa)) / per_step)))
 
 
 def _smoothstep(x):
