@@ -418,32 +418,56 @@ def test_generated_demonstrations(worlds, task, file, obj, share):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(run=False, reason="issue 5 open: 4 of the 5 cereal demonstrations adapt at 1.00 of nodes, "
-                   "action_cereal_003 at 0.91 (benchmarks/bench_adaptation_shares.py --task task2 --object "
-                   "cereal); left there: a finger 14 mm in the cabinet wall as the box is drawn out on its "
-                   "demonstrated path, the reach into the shelf, forearm - table while releasing")
-@pytest.mark.skipif(not (DEMOS / "task2" / "action_cereal_000.json").exists(), reason="no generated demos")
-def test_every_shipped_cereal_demonstration(worlds):
-    """Issue 5: every shipped demonstration of Task 2's weakest action (cereal out of the cabinet onto the
-    table) adapts to the PR2 at >= 95 % of nodes, with the grasp constraint within 1 mm while carrying.
-    The learner's protocol: the first demonstration chooses the grasp, the others reuse it."""
+@pytest.mark.skipif(not (DEMOS / "task2" / "action_cereal_003.json").exists(), reason="no generated demos")
+def test_weakest_cereal_demonstration_adapts_as_the_shipped_model_records(scenarios, worlds):
+    """Issue 5, live: Task 2's weakest demonstration (action_cereal_003: the teacher's hand turns ~90 deg in
+    its last 0.6 s into the shelf; 0.91 of nodes before the clamped second attempt) adapts with the learner's
+    shared grasp (the shipped model's) at >= 95 % of nodes, the grasp constraint within 1 mm while carrying,
+    and to exactly the share the shipped model records for it."""
     from tai_drake.learning.adaptation import _interp_poses
     from tai_drake.learning.grasps import grasp_candidates
+    from tai_drake.learning.learned import LearnedTask
+    from tai_drake.learning.pipeline import learning_inputs, shipped_models_dir
 
-    world = worlds["task2_cabinet_cereal"]
-    candidates = grasp_candidates(world, "cereal")
-    chosen, shares = None, {}
-    for path in sorted((DEMOS / "task2").glob("action_cereal_*.json")):
-        action = next(a for a in _segmented(path) if a.object == "cereal")
-        adapted = adapt_action(world, action, candidates=candidates if chosen is None else [chosen])
-        if chosen is None:
-            chosen = min(candidates, key=lambda c: float(np.abs(c.matrix() - adapted.X_OG).max()))
-        shares[path.name] = adapted.feasible_share
-        man = adapted.phases["manipulate"]
-        ph = action.phases["manipulate"]
-        expected = _interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
-        assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
-    assert min(shares.values()) >= 0.95, shares
+    s, world = scenarios["task2_cabinet_cereal"], worlds["task2_cabinet_cereal"]
+    inputs = learning_inputs(s)
+    model = LearnedTask.load(shipped_models_dir(s) / f"{s.name}-{inputs.digest()}.json")
+    X_OG = model.skills["cereal"].grasp
+    chosen = min(grasp_candidates(world, "cereal"), key=lambda c: float(np.abs(c.matrix() - X_OG).max()))
+    assert np.abs(chosen.matrix() - X_OG).max() < 1e-9
+    cereal = [(f.name, a) for f in inputs.action_files for a in _segmented(f) if a.object == "cereal"]
+    k = [name for name, _ in cereal].index("action_cereal_003.json")
+    action = cereal[k][1]
+    adapted = adapt_action(world, action, candidates=[chosen])
+    assert adapted.feasible_share >= 0.95, [r for r in adapted.node_reports if not r.feasible]
+    assert adapted.feasible_share == pytest.approx(model.report["adaptation"]["cereal"]["shares"][k], abs=1e-12)
+    man = adapted.phases["manipulate"]
+    ph = action.phases["manipulate"]
+    expected = _interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
+    assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
+
+
+@pytest.mark.parametrize("task", ["task1_box_lid", "task2_cabinet_cereal", "task3_door_cabinet"])
+def test_every_shipped_demonstration_adapts_to_the_pr2(scenarios, task):
+    """Issue 5: every shipped action demonstration of every task adapted at >= 95 % of its nodes, as the
+    shipped model (learned by this code from these demonstrations: its name is their digest) records it per
+    demonstration. ``test_learning_pipeline`` re-learns Task 1 and finds the same shares; the test above
+    re-adapts the weakest of all."""
+    from tai_drake.learning.learned import LearnedTask
+    from tai_drake.learning.pipeline import learning_inputs, shipped_models_dir
+
+    s = scenarios[task]
+    inputs = learning_inputs(s)
+    path = shipped_models_dir(s) / f"{s.name}-{inputs.digest()}.json"
+    assert path.is_file(), "the shipped model is stale: regenerate scenarios/models (see its README)"
+    report = LearnedTask.load(path).report["adaptation"]
+    examples = [a.object for f in inputs.action_files for a in _segmented(f)]
+    assert set(report) == set(examples)
+    for obj, entry in report.items():
+        shares = entry["shares"]
+        assert len(shares) == entry["demonstrations"] == examples.count(obj)
+        assert min(shares) >= 0.95, (obj, shares)
+        assert np.mean(shares) == pytest.approx(entry["feasible_share"], abs=1e-12)
 
 
 def test_repair_deviates_a_free_node_out_of_the_table(worlds):

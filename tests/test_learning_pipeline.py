@@ -21,7 +21,10 @@ def test_task1_learned_from_scratch_matches_the_shipped_model(scenarios, worlds)
     for name in fresh.skills:
         assert np.allclose(fresh.skills[name].grasp, ref.skills[name].grasp, atol=1e-6)
         assert np.allclose(fresh.skills[name].approach_base, ref.skills[name].approach_base, atol=1e-4)
-    assert fresh.report["adaptation"]["lid"]["feasible_share"] >= 0.7
+    for name in fresh.skills:  # per demonstration, as the shipped model records them (issue 5: all >= 0.95)
+        assert fresh.report["adaptation"][name]["shares"] == pytest.approx(
+            ref.report["adaptation"][name]["shares"], abs=1e-12)
+        assert min(fresh.report["adaptation"][name]["shares"]) >= 0.95
 
 
 def test_digest_changes_with_a_demonstration(tmp_path, scenarios):

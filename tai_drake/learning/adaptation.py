@@ -47,7 +47,9 @@ that does not involve the robot is the demonstration's own object pose (tracking
 box): it is reported ("demonstrated object contact: ...") but counted feasible, since the adaptation keeps the
 demonstrated object path by construction. Failing nodes (and ``tighten_neighbours`` around
 them) get a narrower ring (``tighten_r_max`` / ``tighten_r_min`` per round) and their orientation blended further
-toward the grasp/release orientation; then the program is solved again, at most ``rounds`` rounds.
+toward the grasp/release orientation; then the program is solved again, at most ``rounds`` rounds. A side
+grasp's reach still short of full share is then adapted once more with its orientation clamped within
+``fallback_turn_reach`` of the grasp's, and the better of the two kept.
 
 IK repair (``repair``, before the rules above; ``_repair``). The ring is a conservative summary of the reach
 (the PR2 also reaches with the gripper beside or behind its shoulder, bearings down to -120 deg), and a base
@@ -240,6 +242,12 @@ class AdaptationConfig:
     # None: as mapped
     max_turn: float | None = np.deg2rad(45.0)
     max_turn_reach: float | None = None
+    # ... but a side grasp's reach still short of full share after its rounds is adapted once more with the
+    # clamp at ``fallback_turn_reach`` (same grasp, fresh tightening) and the better attempt kept: Task 2's
+    # cereal demonstration 3 turns the teacher's hand ~90 deg in its last 0.6 s into the shelf (share 0.91 ->
+    # 0.98; in Task 3's world 0.88 -> 0.965), while Task 1's lid keeps its unclamped 1.00 (clamped: 0.94).
+    # None: no second attempt
+    fallback_turn_reach: float | None = np.deg2rad(90.0)
     # free nodes within _APPROACH_ZONE (0.2 m) of the grasp / release pose start blended toward its orientation and
     # approach line by a quintic of their proximity (1 at the pose): fingers come in and leave along the approach
     # axis instead of sweeping sideways into the object (the tightening blend only adds to this)
@@ -1348,8 +1356,37 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
         sol = solve_program(nodes, tg, cfg)
         solved.append((not sol.success, sol.cost + cfg.w_grasp_choice * d * d, X_OG, float(d), tg, sol))
     solved.sort(key=lambda s: (s[0], s[1]))
+    best = _refine(world, kin, action, nodes, [s[2:] for s in solved[:cfg.k_checked]], cfg, ready_B, footprints,
+                   t_start)
+    if (best.share < 1.0 and cfg.fallback_turn_reach is not None and cfg.max_turn_reach is None
+            and _side_grasp(nodes, best.X_OG, cfg)):
+        clamped = replace(cfg, max_turn_reach=cfg.fallback_turn_reach)
+        tg = _targets(nodes, best.X_OG, clamped, _Tightening.zero(N), ready_B, footprints)
+        alt = _refine(world, kin, action, nodes, [(best.X_OG, best.grasp_distance, tg, solve_program(nodes, tg,
+                                                                                                      clamped))],
+                      clamped, ready_B, footprints, t_start)
+        _log.debug("reach clamped to %.0f deg of the grasp: share %.3f (unclamped %.3f)",
+                   np.rad2deg(cfg.fallback_turn_reach), alt.share, best.share)
+        if alt.share > best.share + 1e-9:
+            best = alt
+    return AdaptedAction(action.object, best.X_OG, best.phases, best.share, tuple(best.reports),
+                         time.perf_counter() - t_start, best.torso, best.rounds, best.grasp_distance)
+
+
+def _side_grasp(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig) -> bool:
+    """The tool approaches the object at grasp time as horizontally as the heading constraint asks for."""
+    G_grasp = nodes.object[nodes.phase_slices["reach"].stop - 1] @ X_OG
+    return bool(np.linalg.norm(G_grasp[:2, 0]) >= cfg.heading_min_horizontal)
+
+
+def _refine(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,
+            solved: Sequence[tuple[np.ndarray, float, _Targets, _Solution]], cfg: AdaptationConfig,
+            ready_B: np.ndarray, footprints: Sequence[_Footprint], t_start: float) -> _Attempt:
+    """Check, repair, tighten and re-solve each solved grasp's program for up to ``cfg.rounds`` rounds; the
+    attempt with the largest feasible share (on a tie: the grasp nearer the human's) wins."""
+    N = len(nodes.times)
     best: _Attempt | None = None
-    for _, _, X_OG, d, tg, sol in solved[:cfg.k_checked]:
+    for X_OG, d, tg, sol in solved:
         tight = _Tightening.zero(N)
         for rnd in range(cfg.rounds + 1):
             if rnd > 0:
@@ -1380,8 +1417,7 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
         if best is not None and best.share >= 1.0:
             break
     assert best is not None
-    return AdaptedAction(action.object, best.X_OG, best.phases, best.share, tuple(best.reports),
-                         time.perf_counter() - t_start, best.torso, best.rounds, best.grasp_distance)
+    return best
 
 
 def adapted_follow_error(action: SegmentedActionLike, adapted: AdaptedAction, *,

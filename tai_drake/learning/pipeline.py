@@ -146,6 +146,7 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
         torso = float(np.median([r.torso for r in adapted]))
         skills[obj] = ActionSkill(obj, motion, approach, share, len(demos), torso)
         adaptation_report[obj] = {"demonstrations": len(demos), "feasible_share": share,
+                                  "shares": [float(r.feasible_share) for r in adapted],
                                   "solve_time_s": float(sum(r.solve_time for r in adapted))}
     report = {"task_demonstrations": len(task_demos), "action_demonstrations": len(examples),
               "time_task_model_s": t_task, "time_total_s": time.perf_counter() - t0,
