@@ -17,10 +17,25 @@ def _run(*args, timeout=900):
                           text=True, timeout=timeout, cwd=ROOT)
 
 
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    """``run TASK --no-simulate --iterations 40`` once per task (the start-state test reuses Task 1's)."""
+    runs = {}
+
+    def get(task):
+        if task not in runs:
+            out_dir = tmp_path_factory.mktemp(task)
+            runs[task] = (_run(scenario_path(task), "--no-simulate", "--iterations", "40", "--out", out_dir,
+                               "--quiet"), out_dir)
+        return runs[task]
+
+    return get
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("task", TASKS)
-def test_cli_plans_each_task_and_writes_results(tmp_path, task):
-    out = _run(scenario_path(task), "--no-simulate", "--iterations", "40", "--out", tmp_path, "--quiet")
+def test_cli_plans_each_task_and_writes_results(planned, task):
+    out, tmp_path = planned(task)
     assert out.returncode == 0, out.stderr[-2000:]
     doc = json.loads((tmp_path / "result.json").read_text())
     for key in REQUIRED:
@@ -62,16 +77,15 @@ def test_bad_inputs_exit_2_with_a_message(tmp_path):
 
 
 @pytest.mark.slow
-def test_initial_state_changes_the_plan(tmp_path):
-    a = _run(scenario_path("task1_box_lid"), "--no-simulate", "--iterations", "40", "--out", tmp_path / "a",
-             "--quiet")
+def test_initial_state_changes_the_plan(planned, tmp_path):
+    a, a_dir = planned("task1_box_lid")
     start = tmp_path / "start.yaml"
     start.write_text("objects:\n  box: {xyz: [0.75, 0.12, 0.72], rpy: [0, 0, 8]}\n"
                      "  lid: {xyz: [0.75, 0.12, 0.87], rpy: [0, 0, 8]}\n")
     b = _run(scenario_path("task1_box_lid"), "--no-simulate", "--iterations", "40", "--out", tmp_path / "b",
              "--initial-state", start, "--quiet")
     assert a.returncode == 0 and b.returncode == 0, (a.stderr[-1000:], b.stderr[-1000:])
-    da = json.loads((tmp_path / "a" / "result.json").read_text())
+    da = json.loads((a_dir / "result.json").read_text())
     db = json.loads((tmp_path / "b" / "result.json").read_text())
     assert [s["goal_pose"]["xyz"] for s in da["steps"]] != [s["goal_pose"]["xyz"] for s in db["steps"]]
     # the small box still goes into the box, wherever the box now stands (moved by (+0.03, +0.04) m)
