@@ -434,6 +434,8 @@ def test_incremental_use_and_stats():
     assert sum(st.nodes_by_kind.values()) == len(search.tree)
     assert st.nodes_by_kind["noop"] == sum(1 for n in search.tree.nodes(NodeKind.ACTION) if n.expanded)
     assert set(st.time_s) == {"select", "expand", "check", "retrieve"} and min(st.time_s.values()) >= 0
+    # the plan's stats are taken after the retrieval's own time is booked (they once missed it)
+    assert 0.0 < first.stats["time_s"]["retrieve"] < second.stats["time_s"]["retrieve"] == st.time_s["retrieve"]
     assert "root" in search.tree.format(max_depth=1)
     with pytest.raises(TypeError):
         TreeSearch(world, rng=np.random)  # the global RNG is refused

@@ -488,7 +488,8 @@ class TreeSearch:
                 path = self.recommend()
                 steps, failed = self._realize_path(path)
                 if failed is None:
-                    return self._make_plan(path, steps)
+                    chosen = (path, steps)
+                    break
                 if steps:  # a feasible prefix: remember the best one as the fall-back partial plan
                     prefix = path[:len(steps)]
                     value = prefix[-1].psi - self.cost * len(steps)
@@ -497,13 +498,14 @@ class TreeSearch:
                 self._backup(failed)
                 if budget is not None and time.perf_counter() - t0 > budget:
                     self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_budget"
-                    if best_prefix is not None and best_prefix[0] > self.tree.root.psi:
-                        return self._make_plan(best_prefix[1], best_prefix[2])
-                    return self._make_plan((), [])
+                    improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
+                    chosen = (best_prefix[1], best_prefix[2]) if improving else ((), [])
+                    break
         finally:
-            self._sync_stats()
             elapsed = time.perf_counter() - t0 - (self.stats.time_s["check"] - check_before)
             self.stats.time_s["retrieve"] += elapsed
+            self._sync_stats()
+        return self._make_plan(*chosen)  # after the bookkeeping: the plan's stats include this retrieval
 
     def _realize_path(self, path: tuple[Node, ...]) -> tuple[list[PlanStep], Node | None]:
         steps: list[PlanStep] = []
