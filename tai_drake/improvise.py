@@ -54,17 +54,26 @@ def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld,
                             config=ProblemConfig(goal_samples=p.goal_samples, action_cost=p.action_cost), side=p.arm)
 
 
+RETRIEVE_BUDGET_FACTOR = 5.0
+
+
 def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, start: State, *, seed: int,
               iterations: int | None = None, time_budget: float | None = None, simulate: bool = False,
               meshcat=None, progress: Callable[[int, float], None] | None = None,
               problem: DrakeTaskProblem | None = None) -> Outcome:
-    """Search, retrieve the best feasible plan, execute it if asked, and measure the result."""
+    """Search, retrieve the best feasible plan, execute it if asked, and measure the result.
+
+    The search and the plan retrieval each get the time budget; a retrieval that has not found anything
+    better than the start by then may go on to ``RETRIEVE_BUDGET_FACTOR`` times it (see ``SearchConfig``).
+    """
     p = scenario.planner
     problem = problem or make_problem(scenario, learned, world, start)
+    budget = time_budget or p.time_budget_s
     t = time.perf_counter()
-    result = solve(problem, iterations=iterations or p.iterations, time_budget=time_budget or p.time_budget_s,
+    result = solve(problem, iterations=iterations or p.iterations, time_budget=budget,
                    rng=np.random.default_rng(seed),
-                   config=SearchConfig(max_depth=p.max_depth, retrieve_budget=time_budget or p.time_budget_s),
+                   config=SearchConfig(max_depth=p.max_depth, retrieve_budget=budget,
+                                       retrieve_budget_max=RETRIEVE_BUDGET_FACTOR * budget),
                    progress=progress)
     out = Outcome(result.plan, result, problem, timings={"plan_s": time.perf_counter() - t})
     if simulate and out.plan.steps:

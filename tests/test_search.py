@@ -304,6 +304,31 @@ def test_realize_failure_prunes_the_first_choice_and_returns_the_alternative():
     assert result.plan.stats["retrievals"] == result.stats.retrievals
 
 
+@pytest.mark.parametrize("hard_budget,found", [(None, True), (60.0, True), (0.01, False)])
+def test_retrieval_past_its_budget_goes_on_until_something_improves(hard_budget, found):
+    """The retrieval budget (0.01 s) is spent by the first failed realisation (0.03 s each); with nothing
+    better than the start in hand, retrieval goes on to the feasible alternative unless the hard limit is
+    spent too (then: the empty plan)."""
+    import time as _time
+
+    def oracle(step):
+        if step.template == "T1":
+            _time.sleep(0.03)
+            return "arm collides with the T1 shelf"
+        return None
+
+    world = two_targets_world(step_oracle=oracle)
+    result = solve(world, iterations=200, rng=np.random.default_rng(0),
+                   config=SearchConfig(max_depth=3, repeat_actions=True, retrieve_budget=0.01,
+                                       retrieve_budget_max=hard_budget))
+    if found:  # (the feasible A-on-T2 may come as the proven prefix of a path failing later at T1)
+        assert result.plan.actions == (("A", "T2"),) and result.plan.psi_final == pytest.approx(0.9)
+        assert result.stats.retrievals >= 2  # it went on past the budget
+    else:
+        assert result.plan.steps == () and result.stats.retrievals == 1
+        assert result.stats.stop_reason.endswith("+retrieve_budget")
+
+
 def test_partial_solution_when_the_second_action_is_always_infeasible():
     heavy = "B is too heavy to lift"
     world = stack_world(step_oracle=lambda s: heavy if s.action == "B" else None)

@@ -71,8 +71,12 @@ class SearchConfig:
     # the search fills its depth with small re-adjustments of the most heavily weighted object.
     repeat_actions: bool = False
     # Wall-clock limit of plan retrieval (realising steps is the dear part). When it runs out, the best
-    # prefix proven feasible so far is returned: a partial plan that stops where realisation stopped.
+    # prefix proven feasible so far is returned: a partial plan that stops where realisation stopped. If no
+    # prefix improves on the start yet, retrieval goes on (Algorithm 1 retrieves until a plan is found)
+    # until one does or ``retrieve_budget_max`` is spent too: Task 1's trial 4 (evaluation seed 2) found
+    # its complete plan in the 9th retrieval, 247 s in, after a 60 s budget had returned the empty plan.
     retrieve_budget: float | None = None
+    retrieve_budget_max: float | None = None
 
     def temperature(self, visits: int) -> float:
         return max(self.tau_min, self.tau0 / (1.0 + self.tau_decay * visits))
@@ -496,9 +500,11 @@ class TreeSearch:
                     if best_prefix is None or value > best_prefix[0]:
                         best_prefix = (value, prefix, steps)
                 self._backup(failed)
-                if budget is not None and time.perf_counter() - t0 > budget:
+                spent = time.perf_counter() - t0
+                improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
+                hard = self.config.retrieve_budget_max
+                if budget is not None and spent > budget and (improving or (hard is not None and spent > hard)):
                     self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_budget"
-                    improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
                     chosen = (best_prefix[1], best_prefix[2]) if improving else ((), [])
                     break
         finally:
