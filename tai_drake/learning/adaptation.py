@@ -1362,9 +1362,9 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
             and _side_grasp(nodes, best.X_OG, cfg)):
         clamped = replace(cfg, max_turn_reach=cfg.fallback_turn_reach)
         tg = _targets(nodes, best.X_OG, clamped, _Tightening.zero(N), ready_B, footprints)
-        alt = _refine(world, kin, action, nodes, [(best.X_OG, best.grasp_distance, tg, solve_program(nodes, tg,
-                                                                                                      clamped))],
-                      clamped, ready_B, footprints, t_start)
+        sol = solve_program(nodes, tg, clamped)
+        alt = _refine(world, kin, action, nodes, [(best.X_OG, best.grasp_distance, tg, sol)], clamped, ready_B,
+                      footprints, t_start)
         _log.debug("reach clamped to %.0f deg of the grasp: share %.3f (unclamped %.3f)",
                    np.rad2deg(cfg.fallback_turn_reach), alt.share, best.share)
         if alt.share > best.share + 1e-9:

@@ -485,7 +485,7 @@ class TreeSearch:
         t0 = time.perf_counter()
         check_before = self.stats.time_s["check"]
         best_prefix: tuple[float, tuple[Node, ...], list[PlanStep]] | None = None
-        budget = self.config.retrieve_budget
+        budget, hard = self.config.retrieve_budget, self.config.retrieve_budget_max
         try:
             while True:
                 self.stats.retrievals += 1
@@ -502,7 +502,6 @@ class TreeSearch:
                 self._backup(failed)
                 spent = time.perf_counter() - t0
                 improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
-                hard = self.config.retrieve_budget_max
                 if budget is not None and spent > budget and (improving or (hard is not None and spent > hard)):
                     self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_budget"
                     chosen = (best_prefix[1], best_prefix[2]) if improving else ((), [])
