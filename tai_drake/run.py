@@ -46,6 +46,8 @@ def build_arg_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-simulate", action="store_true", help="plan only; do not execute in the simulator")
     p.add_argument("--html", metavar="PATH", help="write the Meshcat replay here (default: OUT/replay.html)")
     p.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view and print its URL")
+    p.add_argument("--demos", action="store_true",
+                   help="draw the task demonstrations (hand, torso, moved objects) into the replay")
     p.add_argument("--out", metavar="DIR", default=None, help="output directory (default: out/<scenario name>)")
     p.add_argument("--json", metavar="PATH", help="machine-readable result (default: OUT/result.json)")
     p.add_argument("--no-cache", action="store_true", help="relearn even if a cached model matches")
@@ -151,6 +153,15 @@ def run(scenario: Scenario, start: State, args) -> int:
     else:
         kinematic_playback(scenario, plan, meshcat, start=start, q_start=problem.q_start)
     draw_plan(meshcat, world, plan, learned)
+    demos_drawn = 0
+    if args.demos:
+        from tai_drake.demos.format import load_demonstration
+        from tai_drake.learning.pipeline import learning_inputs
+        from tai_drake.visualization.plan_drawing import draw_demonstrations
+
+        files = learning_inputs(scenario).task_files
+        demos_drawn = draw_demonstrations(meshcat, {f.stem: load_demonstration(f)[0] for f in files})
+        rep.detail(f"drew {demos_drawn} demonstrations into the replay")
     html = Path(args.html) if args.html else out / "replay.html"
     html_written = write_replay(meshcat, html)
     rep.stage(f"replay written to {html_written}")
@@ -185,6 +196,7 @@ def run(scenario: Scenario, start: State, args) -> int:
         "model_cached": cached,
         "plan_file": str(plan_path),
         "html": str(html_written),
+        "html_demonstrations": demos_drawn,
     }
     json_path = Path(args.json) if args.json else out / "result.json"
     from tai_drake.demos.format import write_json_atomic

@@ -19,14 +19,14 @@ def _run(*args, timeout=900):
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
-    """``run TASK --no-simulate --iterations 40`` once per task (the start-state test reuses Task 1's)."""
+    """``run TASK --no-simulate --iterations 40 --demos`` once per task (the start-state test reuses Task 1's)."""
     runs = {}
 
     def get(task):
         if task not in runs:
             out_dir = tmp_path_factory.mktemp(task)
             runs[task] = (_run(scenario_path(task), "--no-simulate", "--iterations", "40", "--out", out_dir,
-                               "--quiet"), out_dir)
+                               "--demos", "--quiet"), out_dir)
         return runs[task]
 
     return get
@@ -47,6 +47,10 @@ def test_cli_plans_each_task_and_writes_results(planned, task):
 
     assert html_has_animation(html.read_text())
     assert (tmp_path / "plan.json").is_file()
+    from tai_drake.learning.pipeline import learning_inputs
+    from tai_drake.scenario import load_scenario
+
+    assert doc["html_demonstrations"] == len(learning_inputs(load_scenario(scenario_path(task))).task_files) >= 3
 
 
 @pytest.mark.slow

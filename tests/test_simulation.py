@@ -244,3 +244,23 @@ def test_a_held_box_dragged_along_the_table_is_an_unplanned_contact(scenarios, w
     g = plan.grasps[0]
     assert g.t_grasp + 1.0 < held[0].t_first and held[0].t_last < g.t_release - 1.0
     assert not result.succeeded and "small_box (held)" in result.failure
+
+
+def test_demonstrations_drawn_into_the_replay(scenarios):
+    """``run --demos``: each task demonstration's hand, torso and moved objects become Meshcat paths; objects
+    that only jitter with the tracker's noise (the table, the box: ~2 cm) are left out."""
+    from pydrake.geometry import Meshcat
+
+    from tai_drake.demos.format import load_demonstration
+    from tai_drake.learning.pipeline import learning_inputs
+    from tai_drake.visualization.plan_drawing import draw_demonstrations
+
+    files = learning_inputs(scenarios["task1_box_lid"]).task_files[:2]
+    demos = {f.stem: load_demonstration(f)[0] for f in files}
+    meshcat = Meshcat()
+    assert draw_demonstrations(meshcat, demos) == 2
+    for name, demo in demos.items():
+        for part in ("hand", "torso", "lid", "small_box"):
+            assert meshcat.HasPath(f"/demos/{name}/{part}"), part
+        assert not meshcat.HasPath(f"/demos/{name}/table") and not meshcat.HasPath(f"/demos/{name}/box")
+        assert np.ptp(demo.objects["lid"][:, :3, 3], axis=0).max() > 0.1  # the lid is taken off in each

@@ -1,9 +1,11 @@
 """A plan drawn into Meshcat: goal ghosts, gripper and base paths, the motion models' mixture centres,
-and (without a simulation) a kinematic playback of the planned joint trajectory."""
+optionally the teacher's demonstrations, and (without a simulation) a kinematic playback of the planned
+joint trajectory."""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
+from tai_drake.demos.format import Demonstration
 from tai_drake.learning.learned import LearnedTask
 from tai_drake.learning.motion import phase_frames
 from tai_drake.planning.motion_plan import StepMotion, concatenate_motions
@@ -23,6 +26,9 @@ from tai_drake.world.assembly import add_scenario_models
 
 GRIPPER_RGBA = Rgba(0.85, 0.1, 0.75, 1.0)  # magenta, as in the paper's figures
 BASE_RGBA = Rgba(0.1, 0.45, 0.95, 1.0)
+DEMO_HAND_RGBA = Rgba(0.95, 0.5, 0.05, 0.8)  # orange: the teacher's hand
+DEMO_TORSO_RGBA = Rgba(0.35, 0.35, 0.4, 0.8)  # grey, at the floor: the teacher's torso (the base's counterpart)
+DEMO_OBJECT_RGBA = Rgba(0.55, 0.55, 0.55, 0.6)
 PHASE_RGBA = {"reach": Rgba(0.95, 0.75, 0.1, 0.55), "manipulate": Rgba(0.9, 0.2, 0.2, 0.55),
               "release": Rgba(0.2, 0.75, 0.3, 0.55)}
 
@@ -60,6 +66,25 @@ def draw_plan(meshcat: Meshcat, world, plan: Plan, learned: LearnedTask | None =
         if learned is not None:
             for phase, c in mixture_centres(learned, step).items():
                 draw_spheres(meshcat, f"{root}/gmm_{phase}", c, 0.012, PHASE_RGBA.get(phase, PHASE_RGBA["reach"]))
+
+
+def draw_demonstrations(meshcat: Meshcat, demonstrations: Mapping[str, Demonstration],
+                        moved_at_least: float = 0.05) -> int:
+    """The teacher's hand, torso (at the floor) and every object that moved more than ``moved_at_least`` m (the
+    tracker's noise spans ~2 cm), as paths under ``/demos/<name>`` (toggle them in Meshcat's control panel);
+    returns how many demonstrations were drawn."""
+    meshcat.Delete("/demos")
+    for name, demo in demonstrations.items():
+        root = f"/demos/{name}"
+        draw_path(meshcat, f"{root}/hand", np.asarray(demo.hand)[:, :3, 3].T, DEMO_HAND_RGBA, 2.0)
+        torso = np.asarray(demo.torso)[:, :3, 3].copy()
+        torso[:, 2] = 0.01
+        draw_path(meshcat, f"{root}/torso", torso.T, DEMO_TORSO_RGBA, 2.0)
+        for obj, T in demo.objects.items():
+            p = np.asarray(T)[:, :3, 3]
+            if np.ptp(p, axis=0).max() > moved_at_least:
+                draw_path(meshcat, f"{root}/{obj}", p.T, DEMO_OBJECT_RGBA, 2.0)
+    return len(demonstrations)
 
 
 def kinematic_playback(scenario: Scenario, plan: Plan, meshcat: Meshcat, *, dt: float = 0.1,
