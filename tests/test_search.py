@@ -329,6 +329,21 @@ def test_retrieval_past_its_budget_goes_on_until_something_improves(hard_budget,
         assert result.stats.stop_reason.endswith("+retrieve_budget")
 
 
+def test_retrieval_checks_the_whole_path_before_realising_any_step():
+    """A path whose last goal fails its lazy check realises none of its steps (realisation is the dear part)."""
+    world = stack_world(goal_oracle=lambda action, template, P: "B cannot go there" if action == "B" else None)
+    search = TreeSearch(world, rng=np.random.default_rng(0), config=SearchConfig(max_depth=3, repeat_actions=True))
+    search.run(6)
+    two_step = [n for n in search.tree.nodes(NodeKind.ACTION)
+                if n.action == "B" and not n.checked and n.previous is not None and n.previous.depth == 1]
+    assert two_step
+    last = two_step[0]
+    calls = sum(world.realize_calls.values())
+    steps, failed = search._realize_path((last.previous, last))
+    assert failed is last and steps == [] and last.value == -math.inf and last.checked
+    assert sum(world.realize_calls.values()) == calls  # the first step was not realised for nothing
+
+
 def test_partial_solution_when_the_second_action_is_always_infeasible():
     heavy = "B is too heavy to lift"
     world = stack_world(step_oracle=lambda s: heavy if s.action == "B" else None)

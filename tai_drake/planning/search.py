@@ -513,12 +513,16 @@ class TreeSearch:
         return self._make_plan(*chosen)  # after the bookkeeping: the plan's stats include this retrieval
 
     def _realize_path(self, path: tuple[Node, ...]) -> tuple[list[PlanStep], Node | None]:
+        # every lazy check of the path before any realisation: a path whose last goal fails its check then
+        # costs no re-realisation of the steps before it (Task 3 from its initial state: 15 retrievals, each
+        # realising both doors anew for other door goals, before a cereal goal failed its check)
+        for node in path:
+            if not node.checked and not self._check(node):
+                return [], node
         steps: list[PlanStep] = []
         context = None
         prev = self.tree.root
         for node in path:
-            if not node.checked and not self._check(node):
-                return steps, node
             step = PlanStep(node.action, node.template, node.goal_pose, prev.state, node.state, None)
             cached = self._realized.get(node.id)
             if cached is not None and cached[0] is context:
