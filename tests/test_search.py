@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import itertools
 import math
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -309,11 +310,10 @@ def test_retrieval_past_its_budget_goes_on_until_something_improves(hard_budget,
     """The retrieval budget (0.01 s) is spent by the first failed realisation (0.03 s each); with nothing
     better than the start in hand, retrieval goes on to the feasible alternative unless the hard limit is
     spent too (then: the empty plan)."""
-    import time as _time
 
     def oracle(step):
         if step.template == "T1":
-            _time.sleep(0.03)
+            time.sleep(0.03)
             return "arm collides with the T1 shelf"
         return None
 

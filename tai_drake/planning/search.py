@@ -501,11 +501,12 @@ class TreeSearch:
                         best_prefix = (value, prefix, steps)
                 self._backup(failed)
                 spent = time.perf_counter() - t0
-                improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
-                if budget is not None and spent > budget and (improving or (hard is not None and spent > hard)):
-                    self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_budget"
-                    chosen = (best_prefix[1], best_prefix[2]) if improving else ((), [])
-                    break
+                if budget is not None and spent > budget:
+                    improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
+                    if improving or (hard is not None and spent > hard):
+                        self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_budget"
+                        chosen = (best_prefix[1], best_prefix[2]) if improving else ((), [])
+                        break
         finally:
             elapsed = time.perf_counter() - t0 - (self.stats.time_s["check"] - check_before)
             self.stats.time_s["retrieve"] += elapsed
