@@ -120,3 +120,35 @@ def test_same_seed_same_plan(task1_seed3_twice):
     for sa, sb in zip(a.steps, b.steps, strict=True):
         assert np.allclose(sa.goal_pose.GetAsMatrix4(), sb.goal_pose.GetAsMatrix4(), atol=1e-12)
     assert a.psi_final == pytest.approx(b.psi_final, abs=1e-12)
+
+
+def test_a_place_next_to_an_unreachable_one_is_judged_without_ik(scenarios, worlds, learned_models):
+    """Task 1's lid set flat on the table near the robot with its rim grasp puts the forearm into the table:
+    the place check fails after trying every base seed. A second place 8 mm and 0.8 deg from it (other
+    objects unmoved) fails without any IK query, and IK agrees (checked on a problem without the memory);
+    a place 6 cm away is asked of IK again and is reachable."""
+    from dataclasses import replace
+
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    task = "task1_box_lid"
+    s, w, learned = scenarios[task], worlds[task], learned_models(task)
+    start = s.initial()
+
+    def lid_at(x, y, yaw):
+        return start.with_object("lid", RigidTransform(RollPitchYaw(0, 0, yaw), [x, y, 0.72]))
+
+    problem = make_problem(s, learned, w, start)
+    first = problem.check_goal(start, "lid", "table", lid_at(0.705, 0.366, -0.034))
+    assert not first.feasible and first.reason.startswith("place unreachable (collision"), first.reason
+    assert first.counts["ik"] >= 6  # every base seed was tried
+    near = lid_at(0.713, 0.366, -0.020)
+    second = problem.check_goal(start, "lid", "table", near)
+    assert second.reason == "place unreachable (near an unreachable place)" and second.counts["ik"] == 0
+    alone = make_problem(s, learned, w, start)
+    alone.config = replace(alone.config, place_failure_radius=0.0)
+    alone.check_goal(start, "lid", "table", lid_at(0.705, 0.366, -0.034))
+    assert not alone.check_goal(start, "lid", "table", near).feasible
+    assert alone.counts.goal_infeasible == {"place unreachable": 2}
+    away = problem.check_goal(start, "lid", "table", lid_at(0.658, 0.329, 0.113))
+    assert away.feasible and away.counts["ik"] > 0, away.reason

@@ -31,7 +31,7 @@ from tai_drake.planning.joint_rrt import RrtConfig, densify, rrt_connect
 from tai_drake.planning.motion_plan import RobotContext, StepMotion
 from tai_drake.planning.plan import PlanStep
 from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization
-from tai_drake.poses import invert, rotation_angle, to_rigid_transform, wrap_angle
+from tai_drake.poses import invert, rotation_angle, rotation_distance, to_rigid_transform, wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world import pr2
 from tai_drake.world.kinematics import Carried, Kinematics, TrackResult
@@ -56,6 +56,13 @@ class ProblemConfig:
     drive_dt: float = 0.1  # s between base-path waypoints
     retract_steps: int = 10
     check_drive: bool = True  # lazy check: the grasp base can be driven to from the start (2-D A*)
+    # lazy check: a place within this distance (m) and angle (rad) of one found unreachable, with every
+    # other object where it was, is unreachable too without asking IK again. A failing place check tries
+    # every base seed (~1.3 s); in Task 1 a third of them repeat an earlier failure this closely (a lid set
+    # flat on the table with its rim grasp puts the forearm in the table) and none of the feasible goals
+    # checked lay this near a failure (4 did at 10 cm / 30 deg). 0 turns it off.
+    place_failure_radius: float = 0.02
+    place_failure_angle: float = float(np.deg2rad(10.0))
     # learned: the skill's base and hand motion; stand: the base where IK reaches the grasp, the learned hand
     # motion; direct: that base, a joint-space move to a pre-grasp and a straight approach (reach only)
     strategies: tuple[str, ...] = ("learned", "stand", "direct")
@@ -151,6 +158,8 @@ class DrakeTaskProblem:
         self._excluded: set[str] = set()
         self._retracts: dict[bytes, tuple[np.ndarray, str]] = {}
         self._grasp_checks: dict[tuple[str, bytes], tuple[np.ndarray | None, str]] = {}
+        # unreachable places by (action, the other objects' poses): the object's pose matrices (n, 4, 4)
+        self._place_failures: dict[tuple[str, bytes], list[np.ndarray]] = {}
         q_tucked = pr2.named_positions(world.plant, "tucked", side_active=self.side)
         off = world._robot_offset
         self._q_tucked = q_tucked[off:off + len(self.q_start)].copy()
@@ -295,12 +304,26 @@ class DrakeTaskProblem:
         grasp_xy, why = self._grasp_checks[key]
         if grasp_xy is None:
             return False, why
+        others = (action, np.round(child.matrices([n for n in child.names if n != action]), 5).tobytes())
+        X_place = child.pose(action).GetAsMatrix4()
+        if self._near_place_failure(others, X_place):
+            return False, "place unreachable (near an unreachable place)"
         w.set_state(child, robot_base=False)
         res = self.kin.reachable(self.grasp_pose(action, child), carried=Carried(action, X_GO),
                                  rng=np.random.default_rng(0), torso=self._torso, facing_from=grasp_xy)
         if not res.success:
+            self._place_failures.setdefault(others, []).append(X_place)
             return False, f"place unreachable ({res.reason})"
         return True, ""
+
+    def _near_place_failure(self, others: tuple[str, bytes], X_place: np.ndarray) -> bool:
+        failed = self._place_failures.get(others)
+        if not failed or self.config.place_failure_radius <= 0:
+            return False
+        F = np.asarray(failed)
+        near = np.linalg.norm(F[:, :3, 3] - X_place[:3, 3], axis=1) <= self.config.place_failure_radius
+        turned = rotation_distance(F[:, :3, :3], X_place[:3, :3]) <= self.config.place_failure_angle
+        return bool(np.any(near & turned))
 
     def _check_grasp(self, parent: State, action: str) -> tuple[np.ndarray | None, str]:
         """The grasp base (x, y, yaw) in ``parent``, or None and why there is none."""
