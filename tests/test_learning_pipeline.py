@@ -9,6 +9,11 @@ from tai_drake.learning.pipeline import learn_task, learning_inputs, shipped_mod
 
 @pytest.mark.slow
 def test_task1_learned_from_scratch_matches_the_shipped_model(scenarios, worlds):
+    """The task model and the grasps come out as shipped to round-off. The adaptation is a nonconvex program
+    (SNOPT, numpy's BLAS) whose last bits can differ from machine to machine: on 2026-12-17's machine (AMD
+    EPYC, same packages) one node of the lid's fifth demonstration (of 40) adapted that had failed where the
+    shipped model was made (share 1.0 vs 0.975), and the approach bases moved by up to 5 mm / 0.006 rad;
+    on one machine the result is the same run to run. So those are compared to one node and 2 cm."""
     s, w = scenarios["task1_box_lid"], worlds["task1_box_lid"]
     shipped = shipped_models_dir(s) / f"{s.name}-{learning_inputs(s).digest()}.json"
     assert shipped.is_file(), "the shipped Task 1 model is stale: regenerate scenarios/models (see its README)"
@@ -20,10 +25,10 @@ def test_task1_learned_from_scratch_matches_the_shipped_model(scenarios, worlds)
     assert fresh.task.reference_score() == pytest.approx(ref.task.reference_score(), abs=1e-9)
     for name in fresh.skills:
         assert np.allclose(fresh.skills[name].grasp, ref.skills[name].grasp, atol=1e-6)
-        assert np.allclose(fresh.skills[name].approach_base, ref.skills[name].approach_base, atol=1e-4)
+        assert np.allclose(fresh.skills[name].approach_base, ref.skills[name].approach_base, atol=0.02)
     for name in fresh.skills:  # per demonstration, as the shipped model records them (issue 5: all >= 0.95)
         assert fresh.report["adaptation"][name]["shares"] == pytest.approx(
-            ref.report["adaptation"][name]["shares"], abs=1e-12)
+            ref.report["adaptation"][name]["shares"], abs=0.026)
         assert min(fresh.report["adaptation"][name]["shares"]) >= 0.95
 
 
