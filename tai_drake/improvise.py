@@ -27,7 +27,7 @@ from tai_drake.world.planning_world import PlanningWorld
 @dataclass
 class Outcome:
     plan: Plan
-    search: SearchResult
+    search: SearchResult | None  # None: a saved plan executed again (``execute_saved``)
     problem: DrakeTaskProblem
     execution: ExecutionResult | None = None
     success_relations: dict[str, bool] = field(default_factory=dict)
@@ -76,6 +76,24 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
                                        retrieve_budget_max=RETRIEVE_BUDGET_FACTOR * budget),
                    progress=progress)
     out = Outcome(result.plan, result, problem, timings={"plan_s": time.perf_counter() - t})
+    return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat)
+
+
+def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, plan: Plan, *,
+                  simulate: bool = True, meshcat=None) -> Outcome:
+    """A saved plan (``run``'s plan.json, an evaluation's plans/trial_NNN.json) executed again from the
+    state its first step starts in, and measured as ``improvise`` measures a new one: a failing trial
+    replays without searching again."""
+    if not plan.steps:
+        raise ValueError("the plan has no steps to execute")
+    start = plan.steps[0].state_before
+    problem = make_problem(scenario, learned, world, start)
+    out = Outcome(plan, None, problem, timings={"plan_s": 0.0})
+    return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat)
+
+
+def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld, start: State, *,
+                         simulate: bool, meshcat) -> Outcome:
     if simulate and out.plan.steps:
         from tai_drake.execution.plan_conversion import execution_plan_from
         from tai_drake.visualization.replay import record_execution
@@ -89,6 +107,6 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
 
             out.execution = execute(scenario, exec_plan, record=False)
         out.timings["simulate_s"] = time.perf_counter() - t
-        out.psi_simulated = problem.score(out.execution.final_state)
+        out.psi_simulated = out.problem.score(out.execution.final_state)
     out.success_relations = check_success(scenario, out.final_state, start, world=world)
     return out

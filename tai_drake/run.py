@@ -44,6 +44,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=None, help="search iterations K (default: planner.iterations)")
     p.add_argument("--time-budget", type=float, default=None, metavar="S", help="search wall-clock budget in s")
     p.add_argument("--no-simulate", action="store_true", help="plan only; do not execute in the simulator")
+    p.add_argument("--plan", metavar="PLAN.json",
+                   help="execute this saved plan (run's OUT/plan.json, evaluate's OUT/plans/trial_NNN.json) "
+                        "from its first step's start state instead of searching")
     p.add_argument("--html", metavar="PATH", help="write the Meshcat replay here (default: OUT/replay.html)")
     p.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view and print its URL")
     p.add_argument("--demos", action="store_true",
@@ -77,13 +80,47 @@ def main(argv: list[str] | None = None) -> int:
         _positive(args.iterations, "--iterations")
         _positive(args.time_budget, "--time-budget")
         scenario = load_scenario(args.scenario)
-        start = load_initial_state(args.initial_state, scenario) if args.initial_state else scenario.initial()
-        return run(scenario, start, args)
+        saved = None
+        if args.plan:
+            if args.initial_state:
+                raise ScenarioError("<command line>", "--initial-state",
+                                    "a saved plan starts where its first step does; drop --initial-state")
+            saved = load_saved_plan(args.plan, scenario)
+            start = saved.steps[0].state_before
+        else:
+            start = load_initial_state(args.initial_state, scenario) if args.initial_state else scenario.initial()
+        return run(scenario, start, args, saved=saved)
     except ScenarioError as e:
         return _fail(str(e))
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+
+
+def load_saved_plan(path: str, scenario: Scenario):
+    """A plan file with its joint trajectories, for this scenario's objects, or a ScenarioError naming it."""
+    import json
+
+    from tai_drake.planning.motion_plan import StepMotion
+    from tai_drake.planning.plan import Plan
+
+    try:
+        plan = Plan.load(path, payload_loader=StepMotion.from_dict)
+    except FileNotFoundError:
+        raise ScenarioError(path, "--plan", "plan file not found") from None
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as e:
+        what = "not JSON" if isinstance(e, json.JSONDecodeError) else f"{type(e).__name__}: {e}"
+        raise ScenarioError(path, "--plan", f"not a readable plan file ({what})") from None
+    if not plan.steps:
+        raise ScenarioError(path, "steps", "the plan has no steps to execute")
+    expected, got = set(scenario.initial().names), set(plan.steps[0].state_before.names)
+    if got != expected:
+        raise ScenarioError(path, "steps[0].state_before.objects",
+                            f"objects {sorted(got)} are not the scenario's {sorted(expected)}")
+    if any(s.payload is None for s in plan.steps):
+        raise ScenarioError(path, "steps[].payload", "a step has no joint trajectory (a plan from the search "
+                            "alone, before realisation, cannot be executed)")
+    return plan
 
 
 def _check_start(world, state: State, source: str) -> None:
@@ -99,7 +136,7 @@ def _check_start(world, state: State, source: str) -> None:
         raise ScenarioError(source, "initial_state", "start state is not valid: " + "; ".join(bad))
 
 
-def run(scenario: Scenario, start: State, args) -> int:
+def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     from tai_drake.learning.pipeline import learn_or_load
     from tai_drake.world.planning_world import PlanningWorld
 
@@ -112,7 +149,7 @@ def run(scenario: Scenario, start: State, args) -> int:
     t = time.perf_counter()
     rep.stage(f"building the Drake world of {scenario.name}")
     world = PlanningWorld(scenario)
-    _check_start(world, start, args.initial_state or scenario.source)
+    _check_start(world, start, args.plan or args.initial_state or scenario.source)
     timings["world_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -124,7 +161,7 @@ def run(scenario: Scenario, start: State, args) -> int:
 
     from pydrake.geometry import Meshcat
 
-    from tai_drake.improvise import improvise
+    from tai_drake.improvise import execute_saved, improvise
     from tai_drake.visualization.plan_drawing import draw_plan, kinematic_playback, write_replay
 
     meshcat = Meshcat()
@@ -132,17 +169,23 @@ def run(scenario: Scenario, start: State, args) -> int:
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
     iterations = args.iterations or scenario.planner.iterations
     budget = args.time_budget or scenario.planner.time_budget_s
-    rep.stage(f"searching ({iterations} iterations, {budget:.0f} s budget)"
-              + ("" if args.no_simulate else ", then executing in Drake's simulator"))
-    last = [0.0]
+    if saved is not None:
+        rep.stage(f"the saved plan {args.plan}: {len(saved.steps)} steps"
+                  + ("" if args.no_simulate else ", executing it in Drake's simulator"))
+        outcome = execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat)
+    else:
+        rep.stage(f"searching ({iterations} iterations, {budget:.0f} s budget)"
+                  + ("" if args.no_simulate else ", then executing in Drake's simulator"))
+        last = [0.0]
 
-    def progress(it: int, best: float) -> None:
-        if time.perf_counter() - last[0] > 2.0:
-            last[0] = time.perf_counter()
-            rep.stage(f"  iteration {it}/{iterations}, best value {best:.3f}")
+        def progress(it: int, best: float) -> None:
+            if time.perf_counter() - last[0] > 2.0:
+                last[0] = time.perf_counter()
+                rep.stage(f"  iteration {it}/{iterations}, best value {best:.3f}")
 
-    outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations, time_budget=budget,
-                        simulate=not args.no_simulate, meshcat=meshcat, progress=progress)
+        outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations,
+                            time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,
+                            progress=progress)
     plan, problem, execution = outcome.plan, outcome.problem, outcome.execution
     timings.update(outcome.timings)
     plan_path = plan.save(out / "plan.json")
@@ -195,6 +238,7 @@ def run(scenario: Scenario, start: State, args) -> int:
         "timings": timings,
         "model_cached": cached,
         "plan_file": str(plan_path),
+        "replayed_plan": args.plan,  # the saved plan executed instead of a search (--plan), else None
         "html": str(html_written),
         "html_demonstrations": demos_drawn,
     }

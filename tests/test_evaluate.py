@@ -54,7 +54,8 @@ def stub_trial(ctx, spec: TrialSpec, start):
     return TrialResult(index=spec.index, outcome=outcome, planning_seed=spec.planning_seed,
                        plan=(("lid", "box"), ("small_box", "box"))[:n_steps], feasible=True,
                        psi_start=psi_start, psi_final_planned=psi_final, success_relations=relations,
-                       plan_time_s=float(u[3] * 2.0))
+                       plan_time_s=float(u[3] * 2.0),
+                       plan_doc={"stub_plan_of": spec.index, "steps": n_steps} if n_steps else None)
 
 
 def info(trials: int = 12, seed: int = 3, **kw) -> RunInfo:
@@ -160,8 +161,17 @@ def test_report_files_and_summary(inline_run):
     md = res.files.results_md.read_text()
     assert "| 5 | error |" in md and "median" in md
     assert res.files.figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    lines = (res.files.results_json.parent / TRIALS_FILE).read_text().splitlines()
+    out = res.files.results_json.parent
+    lines = (out / TRIALS_FILE).read_text().splitlines()
     assert len(lines) == 12 and all(json.loads(x)["index"] in range(12) for x in lines)
+    # each trial's plan is saved beside the table (for ``run --plan``); the row names it, never holds it
+    with_steps = [r for r in rows if r.plan]
+    assert with_steps and all(r.plan_file == f"plans/trial_{r.index:03d}.json" for r in with_steps)
+    assert all(r.plan_file is None for r in rows if not r.plan)
+    for r in with_steps:
+        assert json.loads((out / r.plan_file).read_text()) == {"stub_plan_of": r.index, "steps": len(r.plan)}
+    assert sorted(p.name for p in (out / "plans").iterdir()) == [f"trial_{r.index:03d}.json" for r in with_steps]
+    assert all("plan_doc" not in json.loads(x) and "plan_file" in json.loads(x) for x in lines)
 
 
 def test_interrupt_and_resume_gives_the_same_table(tmp_path, inline_run):

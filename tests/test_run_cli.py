@@ -54,10 +54,19 @@ def test_cli_plans_each_task_and_writes_results(planned, task):
 
 
 @pytest.mark.slow
-def test_task1_executed_in_simulation_meets_the_success_relations(tmp_path):
-    out = _run(scenario_path("task1_box_lid"), "--iterations", "60", "--out", tmp_path, "--quiet")
+def test_saved_task1_plan_executed_in_simulation_meets_the_success_relations(planned, tmp_path):
+    """``run --plan``: the plan the Task 1 CLI run saved, executed in Drake's simulator without a new search,
+    meets every success relation; the result names the same steps and planned Psi."""
+    a, a_dir = planned("task1_box_lid")
+    assert a.returncode == 0, a.stderr[-2000:]
+    da = json.loads((a_dir / "result.json").read_text())
+    assert da["complete"], da["steps"]
+    out = _run(scenario_path("task1_box_lid"), "--plan", a_dir / "plan.json", "--out", tmp_path, "--quiet")
     assert out.returncode == 0, out.stderr[-2000:]
     doc = json.loads((tmp_path / "result.json").read_text())
+    assert doc["replayed_plan"] == str(a_dir / "plan.json")
+    assert doc["steps"] == da["steps"] and doc["psi_final_planned"] == pytest.approx(da["psi_final_planned"], abs=1e-9)
+    assert doc["queries"]["check_goal"] == 0 and doc["timings"]["plan_s"] == 0.0  # nothing was searched
     assert doc["execution"] is not None and not doc["execution"]["diverged"], doc["execution"]
     assert doc["success_relations"] and all(doc["success_relations"].values()), doc["success_relations"]
     assert doc["psi_final_simulated"] > doc["psi_start"]
@@ -78,6 +87,24 @@ def test_bad_inputs_exit_2_with_a_message(tmp_path):
     colliding.write_text("objects:\n  small_box: {xyz: [0.72, 0.08, 0.72]}\n")  # inside the box's walls
     out = _run(scenario_path("task1_box_lid"), "--initial-state", colliding, "--out", tmp_path)
     assert out.returncode == 2 and "start state is not valid" in out.stderr
+    out = _run(scenario_path("task1_box_lid"), "--plan", tmp_path / "missing.json")
+    assert out.returncode == 2 and "missing.json: --plan: plan file not found" in out.stderr
+    junk = tmp_path / "junk.json"
+    junk.write_text("{not json")
+    out = _run(scenario_path("task1_box_lid"), "--plan", junk)
+    assert out.returncode == 2 and "not a readable plan file (not JSON)" in out.stderr
+    from pydrake.math import RigidTransform
+
+    from tai_drake.planning.plan import Plan, PlanStep
+    from tai_drake.state import State
+
+    lone = State({"lid": RigidTransform([0.7, 0.1, 0.72])})
+    other = tmp_path / "other.json"
+    Plan((PlanStep("lid", "table", RigidTransform(), lone, lone),), 0.0, 0.1, 0.02, True, False).save(other)
+    out = _run(scenario_path("task1_box_lid"), "--plan", other)
+    assert out.returncode == 2 and "steps[0].state_before.objects" in out.stderr and "Traceback" not in out.stderr
+    out = _run(scenario_path("task1_box_lid"), "--plan", other, "--initial-state", bad)
+    assert out.returncode == 2 and "drop --initial-state" in out.stderr
 
 
 @pytest.mark.slow

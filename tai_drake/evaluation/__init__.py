@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +46,7 @@ from tai_drake.evaluation.trials import (
 
 RUN_FILE = "run.json"
 MODEL_FILE = "model.json"
+PLANS_DIR = "plans"  # OUT/plans/trial_NNN.json: each trial's plan, for ``run --plan``
 
 __all__ = [
     "OUTCOMES", "BackendError", "EvaluationResult", "InlineBackend", "ProcessBackend", "RayBackend",
@@ -93,6 +94,7 @@ def evaluate(out_dir: str | Path, info: RunInfo, backend, *, resume: bool = Fals
 
     ``indices`` restricts this call to some trials (the others stay missing until a resumed run).
     """
+    from tai_drake.atomic_files import write_json_atomic as write_plan_atomic
     from tai_drake.demos.format import write_json_atomic
 
     out = Path(out_dir)
@@ -111,6 +113,10 @@ def evaluate(out_dir: str | Path, info: RunInfo, backend, *, resume: bool = Fals
     rows = dict(done)
     try:
         for r in backend.run(specs):
+            if r.plan_doc is not None:  # the plan first: a row on disk never names a plan that is not
+                name = f"{PLANS_DIR}/trial_{r.index:03d}.json"
+                write_plan_atomic(out / name, r.plan_doc, indent=1, allow_nan=True)
+                r = replace(r, plan_file=name, plan_doc=None)
             log.append(r)
             rows[r.index] = r
             bar.update(r)

@@ -80,6 +80,9 @@ class TrialResult:
     trial_time_s: float | None = None
     error: str | None = None
     worker: str = ""
+    plan_file: str | None = None  # the saved plan (steps with their joint trajectories), relative to OUT
+    # the plan itself on its way from the worker to the driver, which saves it as ``plan_file``; never in a row
+    plan_doc: dict[str, Any] | None = field(default=None, compare=False, repr=False)
 
     @property
     def psi_final(self) -> float | None:
@@ -87,14 +90,15 @@ class TrialResult:
         return self.psi_final_simulated if self.psi_final_simulated is not None else self.psi_final_planned
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
+        d = asdict(replace(self, plan_doc=None))
+        del d["plan_doc"]
         d["plan"] = [{"object": a, "reference": r} for a, r in self.plan]
         return d
 
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> TrialResult:
         known = set(TrialResult.__dataclass_fields__)
-        kw = {k: v for k, v in d.items() if k in known}
+        kw = {k: v for k, v in d.items() if k in known and k != "plan_doc"}
         kw["plan"] = tuple((s["object"], s["reference"]) for s in d.get("plan", ()))
         if kw.get("outcome") not in OUTCOMES:
             raise ValueError(f"trial {d.get('index')}: unknown outcome {kw.get('outcome')!r}")
@@ -188,7 +192,7 @@ def improvise_trial(ctx: WorkerContext, spec: TrialSpec, start: State) -> TrialR
                                            "reason": ex.failure},
         queries=out.queries(ctx.world), start_state=_rounded_state(start),
         final_state=_rounded_state(out.final_state), plan_time_s=out.timings.get("plan_s"),
-        simulate_time_s=out.timings.get("simulate_s"))
+        simulate_time_s=out.timings.get("simulate_s"), plan_doc=plan.to_dict() if plan.steps else None)
 
 
 def _worker_name() -> str:
