@@ -1,0 +1,57 @@
+"""A real 3-trial evaluation of each task through ``python -m tai_drake.evaluate``, on both backends.
+
+These run the actual search from sampled start states (about 2-5 min for all three tasks on 2 cores), so the
+default test command leaves them out (``-m "not evaluation"`` in pyproject) to keep the suite under 10 min;
+``.ci/run`` runs them in their own step: ``python -m pytest -q -n 0 -m evaluation``. The searches are
+bounded by iterations (the wall-clock budget set far out of reach), so the outcome table is a function of
+the seed alone: the process pool and Ray must write the same one.
+"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT, TASKS, scenario_path
+
+from tai_drake.evaluation import OUTCOMES
+from tai_drake.evaluation.trials import TrialResult
+
+# a few iterations keep each trial to seconds; Task 3 needs its door steps realised, so a little more
+ITERATIONS = {"task1_box_lid": "12", "task2_cabinet_cereal": "12", "task3_door_cabinet": "15"}
+
+
+def _evaluate(task: str, out, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "tai_drake.evaluate", str(scenario_path(task)), "--trials", "3", "--seed", "2",
+         "--iterations", ITERATIONS[task], "--time-budget", "3600", "--workers", "2", "--out", str(out),
+         "--quiet", *extra],
+        capture_output=True, text=True, timeout=1800, cwd=ROOT)
+
+
+def _table(out) -> list[dict]:
+    rows = [TrialResult.from_dict(json.loads(x)) for x in (out / "trials.jsonl").read_text().splitlines()]
+    return [r.table_row() for r in sorted(rows, key=lambda r: r.index)]
+
+
+@pytest.mark.evaluation
+@pytest.mark.parametrize("task", TASKS)
+def test_three_trial_evaluation_same_table_on_both_backends(task, tmp_path):
+    pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[ray]')")
+    a = _evaluate(task, tmp_path / "process")
+    assert a.returncode == 0, a.stderr[-2000:]
+    doc = json.loads((tmp_path / "process" / "results.json").read_text())
+    s = doc["summary"]
+    assert s["trials"] == 3 and sum(s[o] for o in OUTCOMES) == 3
+    assert s["error"] == 0, [t["error"] for t in doc["trials"]]
+    assert s["median_plan_time_s"] > 0 and s["p90_plan_time_s"] >= s["median_plan_time_s"]
+    for t in doc["trials"]:  # every trial searched for real, from its own sampled start
+        assert t["queries"]["check_goal"] > 0 and t["queries"]["ik"] > 0
+        assert (t["plan_file"] is not None) == bool(t["plan"])
+    assert len({json.dumps(t["start_state"], sort_keys=True) for t in doc["trials"]}) == 3
+    assert (tmp_path / "process" / "results.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    md = (tmp_path / "process" / "results.md").read_text()
+    assert all(f"| {i} |" in md for i in range(3))
+    b = _evaluate(task, tmp_path / "ray", "--backend", "ray")
+    assert b.returncode == 0, b.stderr[-2000:]
+    assert _table(tmp_path / "ray") == _table(tmp_path / "process")
