@@ -94,8 +94,7 @@ def evaluate(out_dir: str | Path, info: RunInfo, backend, *, resume: bool = Fals
 
     ``indices`` restricts this call to some trials (the others stay missing until a resumed run).
     """
-    from tai_drake.atomic_files import write_json_atomic as write_plan_atomic
-    from tai_drake.demos.format import write_json_atomic
+    from tai_drake.atomic_files import write_json_atomic
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -104,7 +103,7 @@ def evaluate(out_dir: str | Path, info: RunInfo, backend, *, resume: bool = Fals
     if resume:
         _check_resumable(out, info)
         done = {i: r for i, r in log.read().items() if 0 <= i < info.trials}
-    write_json_atomic(out / RUN_FILE, info.to_dict())
+    write_json_atomic(out / RUN_FILE, info.to_dict(), compact=True)
     log.start(done.values())
     specs = [s for s in trial_specs(info, indices) if s.index not in done]
     bar = ProgressBar(info.trials if indices is None else len(done) + len(specs), done.values(),
@@ -113,9 +112,9 @@ def evaluate(out_dir: str | Path, info: RunInfo, backend, *, resume: bool = Fals
     rows = dict(done)
     try:
         for r in backend.run(specs):
-            if r.plan_doc is not None:  # the plan first: a row on disk never names a plan that is not
+            if r.plan_doc is not None:  # the plan first, so that no row on disk names a missing plan file
                 name = f"{PLANS_DIR}/trial_{r.index:03d}.json"
-                write_plan_atomic(out / name, r.plan_doc, indent=1, allow_nan=True)
+                write_json_atomic(out / name, r.plan_doc, indent=1, allow_nan=True)
                 r = replace(r, plan_file=name, plan_doc=None)
             log.append(r)
             rows[r.index] = r

@@ -19,7 +19,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from tai_drake.demos.format import write_json_atomic
+from tai_drake.atomic_files import write_json_atomic
 from tai_drake.evaluation.trials import OUTCOMES, TrialResult
 
 RESULTS_FORMAT = "tai_drake.evaluation"
@@ -239,7 +239,7 @@ class ReportFiles:
 def write_report(out_dir: Path, info: RunInfo, rows: Sequence[TrialResult]) -> ReportFiles:
     out_dir.mkdir(parents=True, exist_ok=True)
     files = ReportFiles(out_dir / RESULTS_JSON, out_dir / RESULTS_MD, out_dir / FIGURE)
-    write_json_atomic(files.results_json, results_document(info, rows))
+    write_json_atomic(files.results_json, results_document(info, rows), compact=True)
     files.results_md.write_text(markdown(info, rows))
     figure(info, rows, files.figure)
     return files
