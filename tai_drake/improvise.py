@@ -63,8 +63,9 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
               problem: DrakeTaskProblem | None = None) -> Outcome:
     """Search, retrieve the best feasible plan, execute it if asked, and measure the result.
 
-    The search and the plan retrieval each get the time budget; a retrieval that has not found anything
-    better than the start by then may go on to ``RETRIEVE_BUDGET_FACTOR`` times it (see ``SearchConfig``).
+    The search and the plan retrieval each get the time budget; a retrieval that has not found a plan
+    completing the task by then may go on to ``RETRIEVE_BUDGET_FACTOR`` times it, and an incomplete plan
+    grows the tree again (``planner.regrow_rounds`` times; see ``SearchConfig``).
     """
     p = scenario.planner
     problem = problem or make_problem(scenario, learned, world, start)
@@ -73,7 +74,8 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     result = solve(problem, iterations=iterations or p.iterations, time_budget=budget,
                    rng=np.random.default_rng(seed),
                    config=SearchConfig(max_depth=p.max_depth, retrieve_budget=budget,
-                                       retrieve_budget_max=RETRIEVE_BUDGET_FACTOR * budget),
+                                       retrieve_budget_max=RETRIEVE_BUDGET_FACTOR * budget,
+                                       regrow_rounds=p.regrow_rounds),
                    progress=progress)
     out = Outcome(result.plan, result, problem, timings={"plan_s": time.perf_counter() - t})
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat)

@@ -166,6 +166,8 @@ class PlannerSpec:
     goal_samples: int = 30
     arm: str = "r"
     max_depth: int = 6
+    # rounds of more search on the same tree while the retrieved plan is incomplete (SearchConfig)
+    regrow_rounds: int = 1
 
 
 @dc.dataclass
@@ -464,6 +466,8 @@ def validate_scenario(s: Scenario, raw: dict | None = None) -> None:
         raise ScenarioError(f, "planner.time_budget_s", "must be positive")
     if p.arm not in ("r", "l"):
         raise ScenarioError(f, "planner.arm", "must be 'r' or 'l'")
+    if p.regrow_rounds < 0:
+        raise ScenarioError(f, "planner.regrow_rounds", "must be at least 0")
     if p.goal_samples < 1:
         raise ScenarioError(f, "planner.goal_samples", "must be at least 1")
 

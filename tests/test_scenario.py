@@ -51,6 +51,12 @@ def test_wrong_type(tmp_path):
     assert e.field == "planner.iterations" and "integer" in e.problem
 
 
+def test_negative_regrow_rounds(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["planner"].update(regrow_rounds=-1))
+    e = _error(p)
+    assert e.file == str(p) and e.field == "planner.regrow_rounds" and "at least 0" in e.problem
+
+
 def test_missing_section(tmp_path):
     p = _write_variant(tmp_path, lambda r: r.pop("success"))
     e = _error(p)

@@ -329,6 +329,55 @@ def test_retrieval_past_its_budget_goes_on_until_something_improves(hard_budget,
         assert result.stats.stop_reason.endswith("+retrieve_budget")
 
 
+@pytest.mark.parametrize("hard_budget", [None, 60.0, 0.01])
+def test_retrieval_past_its_budget_goes_on_while_its_best_prefix_is_partial(hard_budget):
+    """Past its budget, retrieval stops early only with a prefix that completes the task (Algorithm 1
+    retrieves until a feasible plan is found). Here the best path's second step (B on A) fails once, after
+    the budget (0.01 s) is spent, leaving the proven prefix "A on T1" (Psi 0.5, partial); a second B-on-A
+    goal 0.1 mm away realises. Only a spent hard limit returns the partial prefix."""
+    world = stack_world()
+    world.offsets[("B", "A")] = [((0.0, 0.0, 0.1), 0.6), ((0.0, 0.0, 0.1001), 0.3), ((0.15, 0.0, 0.0), 0.1)]
+
+    def oracle(step):
+        if step.action == "B" and step.goal_pose.translation()[2] == pytest.approx(0.1, abs=1e-6):
+            time.sleep(0.03)
+            return "carried B grazes T1"
+        return None
+
+    world.step_oracle = oracle
+    result = solve(world, iterations=300, rng=np.random.default_rng(0),
+                   config=SearchConfig(max_depth=3, retrieve_budget=0.01, retrieve_budget_max=hard_budget))
+    failed = [p for p in result.tree.pruned() if p.stage == "realize_step"]
+    assert failed and all(p.node.action == "B" for p in failed)
+    if hard_budget == 0.01:
+        assert result.plan.actions == (("A", "T1"),) and not result.plan.complete
+        assert result.plan.psi_final == pytest.approx(0.5, abs=0.01)
+        assert result.stats.stop_reason.endswith("+retrieve_budget")
+    else:
+        assert result.plan.actions == (("A", "T1"), ("B", "A")) and result.plan.complete
+        assert result.plan.steps[-1].goal_pose.translation()[2] == pytest.approx(0.1001, abs=1e-9)
+        assert result.plan.psi_final == pytest.approx(1.0, abs=1e-4)
+        assert result.stats.retrievals == len(failed) + 1
+        assert not result.stats.stop_reason.endswith("+retrieve_budget")
+
+
+def test_an_incomplete_plan_grows_the_tree_again_and_retrieves_again():
+    """Algorithm 1 repeats until a feasible plan is found: five iterations leave the stack world's best
+    plan partial (Psi 0.54); one more round of five on the same tree finds the complete one (Psi 1). A
+    complete plan never regrows."""
+    partial = solve(stack_world(), iterations=5, rng=np.random.default_rng(0),
+                    config=SearchConfig(max_depth=3, regrow_rounds=0)).plan
+    assert not partial.complete and partial.psi_final == pytest.approx(0.541, abs=1e-3)
+    result = solve(stack_world(), iterations=5, rng=np.random.default_rng(0),
+                   config=SearchConfig(max_depth=3, regrow_rounds=3))
+    assert result.plan.complete and result.plan.psi_final == pytest.approx(1.0, abs=1e-4)
+    assert result.stats.regrows == 1 and result.stats.iterations == 10 and result.stats.retrievals == 2
+    assert result.plan.stats["regrows"] == 1 and "+regrow:" in result.plan.stats["stop_reason"]
+    done = solve(stack_world(), iterations=300, rng=np.random.default_rng(0),
+                 config=SearchConfig(max_depth=3, regrow_rounds=3))
+    assert done.plan.complete and done.stats.regrows == 0
+
+
 def test_retrieval_checks_the_whole_path_before_realising_any_step():
     """A path whose last goal fails its lazy check realises none of its steps (realisation is the dear part)."""
     world = stack_world(goal_oracle=lambda action, template, P: "B cannot go there" if action == "B" else None)

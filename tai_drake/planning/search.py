@@ -70,13 +70,21 @@ class SearchConfig:
     # reaches the same state for one action cost (and the goal sampling offers such poses too). Without this
     # the search fills its depth with small re-adjustments of the most heavily weighted object.
     repeat_actions: bool = False
-    # Wall-clock limit of plan retrieval (realising steps is the dear part). When it runs out, the best
-    # prefix proven feasible so far is returned: a partial plan that stops where realisation stopped. If no
-    # prefix improves on the start yet, retrieval goes on (Algorithm 1 retrieves until a plan is found)
-    # until one does or ``retrieve_budget_max`` is spent too: Task 1's trial 4 (evaluation seed 2) found
-    # its complete plan in the 9th retrieval, 247 s in, after a 60 s budget had returned the empty plan.
+    # Wall-clock limits of plan retrieval (realising steps is the dear part). Algorithm 1 retrieves until a
+    # feasible plan is found, so past ``retrieve_budget`` retrieval stops early only with a proven prefix
+    # that already completes the task; otherwise it goes on until a path realises whole or
+    # ``retrieve_budget_max`` is spent too, and then returns the best prefix proven feasible (a partial
+    # plan that stops where realisation stopped), or the empty plan if none improves on the start.
+    # Task 1's trial 4 (evaluation seed 2) found its complete plan in the 9th retrieval, 247 s in, after a
+    # 60 s budget had returned the empty plan; trials 9, 11, 45 and 46 (2026-12-17) returned the lid-only
+    # prefix after one or two failed small-box realisations, with other small-box goals still untried.
     retrieve_budget: float | None = None
     retrieve_budget_max: float | None = None
+    # Rounds of "grow the tree again, retrieve again" that ``solve`` runs while the retrieved plan does not
+    # complete the task: realisation failures prune the valuable branches, and the tree may then hold
+    # nothing better than a partial plan, though more iterations would find other goals (Task 1's trial 9,
+    # evaluation seed 2: the second failed small-box step left a three-step partial plan the best).
+    regrow_rounds: int = 0
 
     def temperature(self, visits: int) -> float:
         return max(self.tau_min, self.tau0 / (1.0 + self.tau_decay * visits))
@@ -242,6 +250,7 @@ class SearchStats:
     realize_step_calls: int = 0
     realize_cache_hits: int = 0
     retrievals: int = 0
+    regrows: int = 0
     depth_limited: int = 0
     stop_reason: str = ""
     root_value: float = NEG_INF
@@ -259,6 +268,7 @@ class SearchStats:
             "realize_step_calls": self.realize_step_calls,
             "realize_cache_hits": self.realize_cache_hits,
             "retrievals": self.retrievals,
+            "regrows": self.regrows,
             "depth_limited": self.depth_limited,
             "stop_reason": self.stop_reason,
             "root_value": self.root_value,
@@ -503,7 +513,8 @@ class TreeSearch:
                 spent = time.perf_counter() - t0
                 if budget is not None and spent > budget:
                     improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
-                    if improving or (hard is not None and spent > hard):
+                    completing = improving and bool(self.problem.is_complete(best_prefix[1][-1].state))
+                    if completing or (hard is not None and spent > hard):
                         self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_budget"
                         chosen = (best_prefix[1], best_prefix[2]) if improving else ((), [])
                         break
@@ -584,8 +595,21 @@ def solve(
     config: SearchConfig | None = None,
     progress: ProgressFn | None = None,
 ) -> SearchResult:
-    """Run Algorithm 1: grow the tree (K iterations / time budget / solved root), then retrieve."""
+    """Run Algorithm 1: grow the tree (K iterations / time budget / solved root), then retrieve; while the
+    plan is incomplete, grow the same tree again and retrieve again (``config.regrow_rounds`` times), keeping
+    the best plan by objective."""
     search = TreeSearch(problem, rng=rng, config=config)
     search.run(iterations, time_budget=time_budget, progress=progress)
     plan = search.retrieve()
+    for _ in range(search.config.regrow_rounds):
+        if plan.complete or search.tree.root.solved:
+            break
+        search.stats.regrows += 1
+        reason = search.stats.stop_reason
+        search.run(iterations, time_budget=time_budget, progress=progress)
+        search.stats.stop_reason = f"{reason}+regrow:{search.stats.stop_reason}"
+        again = search.retrieve()
+        if again.complete or again.objective > plan.objective + search.config.tie_tolerance:
+            plan = again
+    plan = replace(plan, stats=search.stats.as_dict())
     return SearchResult(plan, search.tree, search.stats)
