@@ -378,6 +378,34 @@ def test_an_incomplete_plan_grows_the_tree_again_and_retrieves_again():
     assert done.plan.complete and done.stats.regrows == 0
 
 
+def test_an_exhausted_tree_samples_fresh_goals_when_it_regrows():
+    """Goals are sampled once per node; when the checks prune every one (here: the first three A goals
+    checked, all of the first step's), the tree is exhausted and the plan empty. A regrow round draws new
+    goals from the same distributions for the exhausted goal nodes, and the search finds A near T1."""
+
+    def world():
+        rejected = []
+
+        def oracle(action, template, P):
+            if len(rejected) < 3:
+                rejected.append(template)
+                return "goal in collision"
+            return None
+
+        return reach_world(movable=("A",), jitter=0.01, goal_oracle=oracle)
+
+    stuck = solve(world(), iterations=50, rng=np.random.default_rng(0), config=SearchConfig(max_depth=3))
+    assert stuck.plan.steps == () and stuck.tree.root.solved
+    assert stuck.stats.pruned_by_reason == {"check_goal: goal in collision": 3}
+    result = solve(world(), iterations=50, rng=np.random.default_rng(0),
+                   config=SearchConfig(max_depth=3, regrow_rounds=1))
+    assert result.stats.regrows == 1 and result.plan.actions == (("A", "T1"),)
+    assert result.plan.psi_final == pytest.approx(1.0, abs=0.05) and result.plan.complete
+    goals = [n for n in result.tree.nodes(NodeKind.GOAL) if n.template == "T1"]
+    assert len(goals) == 1 and len(goals[0].children) == 2  # the pruned goal and the fresh one
+    assert sum(c.pruned is not None for c in goals[0].children) == 1
+
+
 def test_retrieval_checks_the_whole_path_before_realising_any_step():
     """A path whose last goal fails its lazy check realises none of its steps (realisation is the dear part)."""
     world = stack_world(goal_oracle=lambda action, template, P: "B cannot go there" if action == "B" else None)

@@ -381,27 +381,7 @@ class TreeSearch:
             t_node = self._add(leaf, NodeKind.TEMPLATE, state, action=action)
             for template in p.templates(action):
                 g_node = self._add(t_node, NodeKind.GOAL, state, action=action, template=template)
-                options = list(p.sample_goals(state, action, template, self.rng))
-                probs = np.array([max(float(o.probability), 0.0) for o in options], float)
-                if len(options) and probs.sum() > 0.0:
-                    probs = probs / probs.sum()
-                else:  # no usable probabilities: treat the options as equally likely
-                    probs = np.full(len(options), 1.0 / max(len(options), 1))
-                for option, prob in zip(options, probs, strict=True):
-                    psi = self._score(option.state)
-                    self._add(
-                        g_node,
-                        NodeKind.ACTION,
-                        option.state,
-                        action=action,
-                        template=template,
-                        probability=float(prob),
-                        goal_pose=option.goal_pose,
-                        psi=psi,
-                        value=psi,
-                        depth=leaf.depth + 1,
-                    )
-                if not options:
+                if not self._add_goal_options(g_node):
                     self._prune(g_node, "sample_goals", "no goal options")
                 else:
                     self._refresh(g_node)
@@ -410,6 +390,51 @@ class TreeSearch:
             else:
                 self._refresh(t_node)
         leaf.expanded = True
+
+    def _add_goal_options(self, g_node: Node) -> int:
+        """Sample the goal node's action goals into new action-selection children; returns how many."""
+        action, template, state = g_node.action, g_node.template, g_node.state
+        options = list(self.problem.sample_goals(state, action, template, self.rng))
+        probs = np.array([max(float(o.probability), 0.0) for o in options], float)
+        if len(options) and probs.sum() > 0.0:
+            probs = probs / probs.sum()
+        else:  # no usable probabilities: treat the options as equally likely
+            probs = np.full(len(options), 1.0 / max(len(options), 1))
+        for option, prob in zip(options, probs, strict=True):
+            psi = self._score(option.state)
+            self._add(g_node, NodeKind.ACTION, option.state, action=action, template=template,
+                      probability=float(prob), goal_pose=option.goal_pose, psi=psi, value=psi,
+                      depth=g_node.depth + 1)
+        return len(options)
+
+    def resample_exhausted(self) -> int:
+        """Fresh goal samples for every goal node whose options were all pruned, below live nodes only.
+
+        Goals are sampled once, when their node is expanded; when the lazy checks and realisations have
+        pruned a whole subtree the tree is exhausted, although the goal distributions may hold feasible
+        goals the first draw missed (Task 1's trial 42, evaluation seed 2: every first-step lid goal was in
+        collision, unsupported or out of reach; the fresh draw had feasible lid goals, though no small-box
+        goal after them was). Returns the number of goal nodes resampled; the caller runs more iterations.
+        """
+        exhausted = []
+        for g in self.tree.nodes(NodeKind.GOAL):
+            if g.pruned is not None or not g.children or any(c.pruned is None for c in g.children):
+                continue
+            if any(a.pruned is not None for a in self._ancestors(g)):
+                continue
+            exhausted.append(g)
+        for g in exhausted:
+            if self._add_goal_options(g):
+                self._backup(g)
+        self._sync_stats()
+        return len(exhausted)
+
+    @staticmethod
+    def _ancestors(node: Node) -> Iterator[Node]:
+        node = node.parent
+        while node is not None:
+            yield node
+            node = node.parent
 
     def _add(self, parent: Node, kind: NodeKind, state: State, *, depth: int | None = None, **kw) -> Node:
         depth = parent.depth if depth is None else depth
@@ -602,7 +627,7 @@ def solve(
     search.run(iterations, time_budget=time_budget, progress=progress)
     plan = search.retrieve()
     for _ in range(search.config.regrow_rounds):
-        if plan.complete or search.tree.root.solved:
+        if plan.complete or (search.tree.root.solved and not search.resample_exhausted()):
             break
         search.stats.regrows += 1
         reason = search.stats.stop_reason
