@@ -173,7 +173,7 @@ class PlannerSpec:
 @dc.dataclass
 class SimulationSpec:
     plant_config: MultibodyPlantConfig = dc.field(
-        default_factory=lambda: MultibodyPlantConfig(time_step=0.004, discrete_contact_approximation="sap")
+        default_factory=lambda: MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap")
     )
     settle_time_s: float = 0.5
 

@@ -3,7 +3,7 @@
 Unlike the planning world, doors hang on revolute hinges, task objects are free bodies under gravity and
 contact, and grasps are SAP weld constraints (declared before ``Finalize``, one per planned grasp, switched
 on and off at run time). The robot's 22 actuators are PD controllers inside the plant (implicit in SAP, so
-high gains stay stable at a 4 ms step) fed by trajectory sources:
+high gains stay stable at a 2 ms step) fed by trajectory sources:
 
     q_d(t), v_d(t) (robot layout) --+
                                     +--> Multiplexer --> selector matrix --> plant desired state (actuator order)
@@ -67,9 +67,7 @@ class PdGains:
 
 # Chosen for ~critical damping against each joint's reflected inertia (base 255 kg, theta ~25 kg m^2, torso
 # ~120 kg, shoulder ~1.5 kg m^2, wrist ~0.01 kg m^2), stiff enough that a 0.3 kg payload at arm's length bends
-# the arm by ~1 mrad. SAP treats PD actuators implicitly, so these are stable at the scenarios'
-# 4 ms step: the Task 1 pick-and-place tracks to 2.5 mrad at 2, 3.5, 4 and 4.5 ms (at 5 ms the shoulder
-# loses it at the grasp), and 4 ms runs it 2.2x faster than 2 ms, the box ending within 0.1 mm.
+# the arm by ~1 mrad. SAP treats PD actuators implicitly, so these are stable at a 2 ms step.
 DEFAULT_GAINS: dict[str, PdGains] = {
     "x": PdGains(2e5, 2e4),
     "y": PdGains(2e5, 2e4),
