@@ -423,11 +423,13 @@ class TreeSearch:
             if any(a.pruned is not None for a in self._ancestors(g)):
                 continue
             exhausted.append(g)
+        resampled = 0
         for g in exhausted:
             if self._add_goal_options(g):
                 self._backup(g)
+                resampled += 1
         self._sync_stats()
-        return len(exhausted)
+        return resampled
 
     @staticmethod
     def _ancestors(node: Node) -> Iterator[Node]:
