@@ -57,3 +57,22 @@ def test_digest_changes_with_a_demonstration(tmp_path, scenarios):
     f = sorted(d.glob("*.json"))[0]
     f.write_text(f.read_text().replace('"times"', '"times" ', 1))
     assert learning_inputs(s2).digest() != before
+
+
+def test_code_fingerprint_ignores_docstrings_and_comments_but_not_code(tmp_path):
+    """Explaining the learner keeps its models valid; changing what it computes does not."""
+    from tai_drake.learning.pipeline import _code_fingerprint
+
+    def fp(src):
+        f = tmp_path / "m.py"
+        f.write_text(src)
+        return _code_fingerprint(f)
+
+    base = fp("def f(x):\n    return x + 1\n\n\nclass A:\n    n: int = 2\n")
+    explained = fp('"""Module."""\n# a comment\ndef f(x):\n    """Why."""\n    return x + 1  # note\n\n\n'
+                   'class A:\n    """An A."""\n    n: int = 2\n')
+    assert explained == base
+    assert fp("def f(x):\n    return x + 2\n\n\nclass A:\n    n: int = 2\n") != base
+    assert fp("def f(x):\n    return x + 1\n\n\nclass A:\n    n: int = 3\n") != base
+    only_doc = fp('def g():\n    """Only a docstring."""\n')
+    assert only_doc != fp("def g():\n    return None\n")

@@ -9,6 +9,7 @@ is relearned exactly when a demonstration changes.
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import os
 import time
@@ -29,7 +30,7 @@ from tai_drake.learning.task_model import TaskModel
 from tai_drake.scenario import Scenario, ScenarioError
 from tai_drake.world.planning_world import PlanningWorld
 
-LEARNER_VERSION = "tai_drake.learner/1"
+LEARNER_VERSION = "tai_drake.learner/2"  # 2: the code is fingerprinted without docstrings
 
 Progress = Callable[[str], None]
 
@@ -55,8 +56,22 @@ def _learning_modules():
 _LEARNING_CODE = _learning_modules()
 
 
+def _code_fingerprint(path: Path) -> bytes:
+    """The module's syntax tree without docstrings: what the learner computes, not how it is explained, so
+    editing a comment or a docstring keeps the cached and shipped models valid."""
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
+                and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree).encode()
+
+
 @dataclass(frozen=True)
 class LearningInputs:
+    """The files a model is learned from; its digest names the cached model."""
     task_files: tuple[Path, ...]
     action_files: tuple[Path, ...]
     symmetric: tuple[str, ...] = ()  # objects symmetric about their z axis (the scenario says so)
@@ -64,7 +79,7 @@ class LearningInputs:
     def digest(self) -> str:
         h = hashlib.sha256(LEARNER_VERSION.encode())
         for module in _LEARNING_CODE:  # a change to the learner's code invalidates cached models too
-            h.update(Path(module.__file__).read_bytes())
+            h.update(_code_fingerprint(Path(module.__file__)))
         for group in (self.task_files, self.action_files):
             h.update(b"|group|")
             for f in group:
@@ -76,6 +91,7 @@ class LearningInputs:
 
 
 def learning_inputs(scenario: Scenario) -> LearningInputs:
+    """The scenario's demonstration files, checked to exist (a missing glob names its field)."""
     task = tuple(scenario.demonstration_files("task"))
     actions = tuple(scenario.demonstration_files("actions"))
     if not task:
@@ -88,6 +104,7 @@ def learning_inputs(scenario: Scenario) -> LearningInputs:
 
 
 def cache_dir() -> Path:
+    """Where learned models are cached: ``$TAI_DRAKE_CACHE``, else ``~/.cache/tai_drake``."""
     return Path(os.environ.get("TAI_DRAKE_CACHE", Path.home() / ".cache" / "tai_drake"))
 
 
