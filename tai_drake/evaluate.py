@@ -21,6 +21,7 @@ from tai_drake.scenario import ScenarioError, load_scenario
 
 
 def build_arg_parser() -> argparse.ArgumentParser:
+    """The evaluation CLI's options (the README's CLI reference lists them)."""
     p = argparse.ArgumentParser(prog="python -m tai_drake.evaluate", description=__doc__.splitlines()[0])
     p.add_argument("scenario", help="scenario YAML file (see scenarios/)")
     p.add_argument("--trials", type=int, default=50, help="number of trials (default 50)")
@@ -53,6 +54,7 @@ def _positive(value, name: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m tai_drake.evaluate``; returns the exit code (2 on bad input, 130 when interrupted)."""
     parser = build_arg_parser()
     try:
         args = parser.parse_args(argv)
@@ -75,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def evaluate_cli(scenario, args) -> int:
+    """Learn or load once, run the trials on the chosen backend and write the report; returns the exit code."""
     from tai_drake.evaluation import MODEL_FILE, RunInfo, WorkerSetup, default_workers, evaluate, make_backend
     from tai_drake.evaluation.backends import import_ray
     from tai_drake.learning.learned import LearnedTask

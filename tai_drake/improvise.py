@@ -26,6 +26,7 @@ from tai_drake.world.planning_world import PlanningWorld
 
 @dataclass
 class Outcome:
+    """One episode's result: the plan, the search behind it, the execution and what was measured."""
     plan: Plan
     search: SearchResult | None  # None: a saved plan executed again (``execute_saved``)
     problem: DrakeTaskProblem
@@ -49,6 +50,7 @@ class Outcome:
 
 
 def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld, start: State) -> DrakeTaskProblem:
+    """The Drake task problem the search solves from ``start``, configured by the scenario's planner section."""
     p = scenario.planner
     return DrakeTaskProblem(learned, world, start,
                             config=ProblemConfig(goal_samples=p.goal_samples, action_cost=p.action_cost), side=p.arm)

@@ -20,6 +20,7 @@ def from_xyz_rpy_deg(xyz: Sequence[float], rpy_deg: Sequence[float]) -> RigidTra
 
 
 def to_xyz_rpy_deg(X: RigidTransform) -> tuple[np.ndarray, np.ndarray]:
+    """Position and roll-pitch-yaw in degrees: the scenario files' and reports' convention."""
     return X.translation().copy(), np.rad2deg(RollPitchYaw(X.rotation()).vector())
 
 
@@ -37,6 +38,7 @@ def to_pq(X: RigidTransform) -> tuple[np.ndarray, np.ndarray]:
 
 
 def planar(x: float, y: float, yaw: float, z: float = 0.0) -> RigidTransform:
+    """A pose turned ``yaw`` about the world z axis at (x, y, z): furniture, bases, sampled placements."""
     return RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, z])
 
 
@@ -149,6 +151,7 @@ def rotation_distance(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
 
 
 def translation_distance(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
+    """Distances between the positions of two (stacks of) 4x4 transforms."""
     return np.linalg.norm(np.asarray(T_a)[..., :3, 3] - np.asarray(T_b)[..., :3, 3], axis=-1)
 
 

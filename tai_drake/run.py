@@ -37,6 +37,7 @@ class Reporter:
 
 
 def build_arg_parser() -> argparse.ArgumentParser:
+    """The run CLI's options (the README's CLI reference lists them)."""
     p = argparse.ArgumentParser(prog="python -m tai_drake.run", description=__doc__.splitlines()[0])
     p.add_argument("scenario", help="scenario YAML file (see scenarios/)")
     p.add_argument("--initial-state", metavar="FILE.yaml", help="start state overriding the scenario's initial_state")
@@ -71,6 +72,7 @@ def _positive(value, name: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m tai_drake.run``; returns the exit code (0 plan, 1 no plan, 2 bad input, 130 interrupted)."""
     parser = build_arg_parser()
     try:
         args = parser.parse_args(argv)
@@ -137,6 +139,7 @@ def _check_start(world, state: State, source: str) -> None:
 
 
 def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
+    """Learn or load, plan (or take ``saved``), execute, write the results and replay; returns the exit code."""
     from tai_drake.learning.pipeline import learn_or_load
     from tai_drake.world.planning_world import PlanningWorld
 
@@ -254,6 +257,7 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
 
 
 def summary_text(doc: dict) -> str:
+    """The run's result document as the CLI prints it: plan steps, Psi, relations, timings."""
     lines = [f"{doc['scenario']} (seed {doc['seed']}): "
              + ("complete plan" if doc["complete"] else "partial plan" if doc["partial"] else "no plan")]
     for i, s in enumerate(doc["steps"], 1):

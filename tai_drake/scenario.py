@@ -77,12 +77,14 @@ class ObjectSpec:
 
 @dc.dataclass
 class RobotStateSpec:
+    """The robot in a state file: base ``[x (m), y (m), yaw (deg)]`` and torso height (m)."""
     base: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])  # x (m), y (m), yaw (deg)
     torso: float = 0.15  # torso lift (m), 0 ... 0.31
 
 
 @dc.dataclass
 class InitialStateSpec:
+    """A start state as written in YAML: the robot and per object ``{xyz, rpy}``."""
     robot: RobotStateSpec = dc.field(default_factory=RobotStateSpec)
     objects: dict[str, PoseSpec] = dc.field(default_factory=dict)
 
@@ -100,6 +102,7 @@ class RangeSpec:
 
 @dc.dataclass
 class SamplingSpec:
+    """Ranges that new start states are drawn from (the evaluation's new settings)."""
     robot: RangeSpec = dc.field(default_factory=RangeSpec)
     objects: dict[str, RangeSpec] = dc.field(default_factory=dict)
     max_attempts: int = 200
@@ -159,6 +162,7 @@ class TeacherSpec:
 
 @dc.dataclass
 class PlannerSpec:
+    """The search's budgets and knobs for this task (``SearchConfig``, ``ProblemConfig``)."""
     iterations: int = 300
     time_budget_s: float = 120.0
     seed: int = 0
@@ -172,6 +176,7 @@ class PlannerSpec:
 
 @dc.dataclass
 class SimulationSpec:
+    """Drake's plant configuration for execution and how long objects settle after the plan."""
     plant_config: MultibodyPlantConfig = dc.field(
         default_factory=lambda: MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap")
     )
@@ -180,6 +185,7 @@ class SimulationSpec:
 
 @dc.dataclass
 class Scenario:
+    """One task: its world (model directives, objects), start states, demonstrations, success and budgets."""
     name: str = ""
     description: str = ""
     directives: list[ModelDirective] = dc.field(default_factory=list)
@@ -228,6 +234,7 @@ class Scenario:
 
 
 def state_from_spec(spec: InitialStateSpec, names: typing.Iterable[str]) -> State:
+    """The state an ``initial_state``-shaped spec describes (poses of ``names`` and the robot)."""
     x, y, yaw_deg = spec.robot.base
     objects = {n: spec.objects[n].transform() for n in names}
     return State(objects, BasePose(float(x), float(y), math.radians(yaw_deg)), float(spec.robot.torso))
@@ -383,6 +390,7 @@ def _check_interval(values: list[float], field: str, file: str) -> None:
 
 
 def validate_robot_state(robot: RobotStateSpec, field: str, file: str) -> None:
+    """Check a robot spec (base triple, torso within its range), naming ``field`` of ``file`` on failure."""
     if len(robot.base) != 3:
         raise ScenarioError(file, f"{field}.base", "expected [x (m), y (m), yaw (deg)]")
     if not TORSO_RANGE[0] <= robot.torso <= TORSO_RANGE[1]:
@@ -390,6 +398,7 @@ def validate_robot_state(robot: RobotStateSpec, field: str, file: str) -> None:
 
 
 def validate_initial_state(spec: InitialStateSpec, names: tuple[str, ...], field: str, file: str) -> None:
+    """Check an initial state against the scenario's objects, naming ``field`` of ``file`` on failure."""
     validate_robot_state(spec.robot, f"{field}.robot", file)
     for name in spec.objects:
         if name not in names:

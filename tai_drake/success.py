@@ -21,6 +21,7 @@ Bounds = Mapping[str, tuple[np.ndarray, np.ndarray]]  # name -> (lo, hi) in the 
 
 
 def relation_key(rel: RelationSpec) -> str:
+    """The relation's name in reports and results: ``kind(object, reference)``."""
     return f"{rel.kind}({rel.object})" if rel.kind == "rotated" else f"{rel.kind}({rel.object}, {rel.reference})"
 
 
@@ -147,4 +148,5 @@ def check_success(scenario: Scenario, state: State, start_state: State, *, world
 
 def all_hold(scenario: Scenario, state: State, start_state: State, *, world=None,
              bounds: Bounds | None = None) -> bool:
+    """Whether every success relation of the scenario holds in ``state``."""
     return all(check_success(scenario, state, start_state, world=world, bounds=bounds).values())

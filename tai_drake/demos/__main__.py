@@ -63,6 +63,7 @@ def _run(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``python -m tai_drake.demos`` CLI; returns the exit code (2 on bad input, with one message)."""
     args = _parser().parse_args(argv)
     try:
         return _run(args)

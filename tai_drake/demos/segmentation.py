@@ -99,6 +99,7 @@ class SegmentedAction:
 
 @dataclass(frozen=True, eq=False)
 class SegmentedDemonstration:
+    """A demonstration cut into its actions, with the states before the first and after the last (what learning reads)."""
     demo: Demonstration
     actions: tuple[SegmentedAction, ...]
     initial_state: State

@@ -156,6 +156,7 @@ class SceneKnowledge:
 
 
 def scene_knowledge(world, scenario: Scenario) -> SceneKnowledge:
+    """What the simulated teacher knows of the scene: the doors' handles and hinges (never the learner's input)."""
     plant = world.plant
     handles, hinges = {}, {}
     init = scenario.initial()

@@ -62,6 +62,7 @@ class ResumeError(ValueError):
 
 @dataclass(frozen=True)
 class EvaluationResult:
+    """A finished (or resumed) evaluation: its rows, the summary the report prints, and where it wrote them."""
     rows: tuple[TrialResult, ...]  # sorted by trial index
     summary: dict[str, Any]
     files: ReportFiles

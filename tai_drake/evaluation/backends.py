@@ -32,6 +32,7 @@ class BackendError(RuntimeError):
 
 
 def default_workers() -> int:
+    """One worker per core: trials are CPU-bound and single-threaded."""
     return os.cpu_count() or 1
 
 
@@ -106,6 +107,7 @@ class _TrialActor:
 
 
 def import_ray():
+    """Ray, or an error saying how to install the optional extra (``pip install -e ".[ray]"``)."""
     try:
         import ray
     except ImportError:

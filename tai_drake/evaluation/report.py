@@ -106,6 +106,7 @@ def summarize(rows: Sequence[TrialResult]) -> dict[str, Any]:
 
 
 def summary_text(scenario: str, summary: Mapping[str, Any]) -> str:
+    """The summary as the CLI prints it: outcome counts and shares, planning times, relation rates."""
     n = summary["trials"]
 
     def share(k: str) -> str:
@@ -155,6 +156,7 @@ class RunInfo:
 
 
 def results_document(info: RunInfo, rows: Sequence[TrialResult]) -> dict[str, Any]:
+    """The ``results.json`` document: the run, the summary and one row per trial, in trial order."""
     rows = sorted(rows, key=lambda r: r.index)
     return {"format": RESULTS_FORMAT, "version": RESULTS_VERSION, "run": info.to_dict(),
             "summary": summarize(rows), "trials": [r.to_dict() for r in rows]}
@@ -169,6 +171,7 @@ def _plan_text(r: TrialResult) -> str:
 
 
 def markdown(info: RunInfo, rows: Sequence[TrialResult]) -> str:
+    """The ``results.md`` table: outcomes, planning times, relations, then one line per trial."""
     rows = sorted(rows, key=lambda r: r.index)
     s = summarize(rows)
     out = [f"# Evaluation: {info.scenario}", "",
@@ -231,12 +234,14 @@ def figure(info: RunInfo, rows: Sequence[TrialResult], path: Path) -> Path:
 
 @dataclass(frozen=True)
 class ReportFiles:
+    """Where ``write_report`` put the JSON, the Markdown and the figure."""
     results_json: Path
     results_md: Path
     figure: Path
 
 
 def write_report(out_dir: Path, info: RunInfo, rows: Sequence[TrialResult]) -> ReportFiles:
+    """Write the JSON, Markdown and PNG report of ``rows`` into ``out_dir`` (each file atomically)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     files = ReportFiles(out_dir / RESULTS_JSON, out_dir / RESULTS_MD, out_dir / FIGURE)
     write_json_atomic(files.results_json, results_document(info, rows), compact=True)

@@ -57,6 +57,7 @@ class ContactEvent:
 
 @dataclass(frozen=True, eq=False)
 class ExecutionResult:
+    """An execution measured in the simulated plant: final state, object errors, contacts, divergence."""
     final_state: State
     object_errors: dict[str, ObjectError]
     contacts: tuple[ContactEvent, ...]

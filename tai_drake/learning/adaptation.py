@@ -104,6 +104,7 @@ _log = logging.getLogger(__name__)
 
 
 class PhaseDataLike(Protocol):
+    """What adaptation needs of one phase of a demonstrated action: synchronised hand, torso and object poses."""
     times: np.ndarray  # (F,)
     hand: np.ndarray  # (F, 4, 4) world pose of the human hand
     torso: np.ndarray  # (F, 4, 4) world pose of the human torso (yaw only)
@@ -111,6 +112,7 @@ class PhaseDataLike(Protocol):
 
 
 class SegmentedActionLike(Protocol):
+    """What adaptation needs of a segmented action (``demos.segmentation.SegmentedAction`` has it)."""
     object: str
     reach_start: float
     grasp: float
@@ -268,6 +270,7 @@ class AdaptationConfig:
 
 @dataclass(frozen=True)
 class NodeReport:
+    """One graph node's verdict after adaptation: feasible for the PR2, or why not (the shares come from these)."""
     phase: str
     index: int  # within the phase
     time: float

@@ -20,6 +20,7 @@ from tai_drake.poses import invert, wrap_angle
 
 
 def planar_matrix(x: float, y: float, yaw: float) -> np.ndarray:
+    """The 4x4 transform of a planar pose (x, y, yaw): how robot bases are stored relative to objects."""
     c, s = np.cos(yaw), np.sin(yaw)
     T = np.eye(4)
     T[:2, :2] = [[c, -s], [s, c]]
@@ -39,6 +40,7 @@ def base_in_object(base: np.ndarray, T_WO: np.ndarray) -> np.ndarray:
 
 
 def base_in_world(rel: np.ndarray, T_WO: np.ndarray) -> np.ndarray:
+    """A base pose stored relative to an object (x, y, yaw in its planar frame) put back in the world."""
     T = planar_of(T_WO) @ planar_matrix(*rel)
     return np.array([T[0, 3], T[1, 3], float(wrap_angle(np.arctan2(T[1, 0], T[0, 0])))])
 
@@ -73,6 +75,7 @@ class ActionSkill:
 
 @dataclass
 class LearnedTask:
+    """What learning produces and planning reads: the task model (Psi, templates) and one skill per action."""
     task: TaskModel
     skills: dict[str, ActionSkill] = field(default_factory=dict)
     report: dict[str, Any] = field(default_factory=dict)

@@ -311,6 +311,7 @@ class FrameModel:
 
 
 def encode(traj: PhaseTrajectory, T_WF: np.ndarray, rotation_ref: np.ndarray, yaw_ref: float) -> np.ndarray:
+    """A phase trajectory as the motion model's features: phase, gripper position and rotation, base x, y, yaw in frame F."""
     g, b = express_in_frame(traj.gripper, traj.base, T_WF)
     s = (traj.times - traj.times[0]) / max(traj.duration, 1e-12)
     r = so3_log(g[:, :3, :3] @ rotation_ref.T)

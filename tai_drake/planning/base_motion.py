@@ -190,6 +190,7 @@ def _bisection_order(n: int) -> list[int]:
 
 
 def path_length(poses: Sequence[BasePose]) -> float:
+    """Driven distance of a base path (m), rotations not counted."""
     return float(sum(math.hypot(b.x - a.x, b.y - a.y) for a, b in zip(poses, poses[1:], strict=False)))
 
 

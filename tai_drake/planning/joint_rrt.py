@@ -16,6 +16,7 @@ import numpy as np
 
 @dataclass(frozen=True)
 class RrtConfig:
+    """Budgets of the joint-space RRT-Connect (step, goal bias, iterations)."""
     step: float = 0.3  # largest joint-space extension per tree step (rad, infinity norm)
     resolution: float = 0.03  # edges are checked at this joint-space spacing (rad, infinity norm)
     max_iterations: int = 1500  # tree extensions per tree before giving up
@@ -25,6 +26,7 @@ class RrtConfig:
 
 @dataclass
 class RrtResult:
+    """A joint path (or none) and how much searching it took."""
     path: np.ndarray | None  # (N, n) waypoints from start to goal, or None
     iterations: int
     checks: int

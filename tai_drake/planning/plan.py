@@ -119,15 +119,18 @@ class Plan:
 
 
 def pose_to_json(X: RigidTransform) -> dict:
+    """A pose as plain JSON (``xyz`` and ``wxyz``), the plan files' format."""
     p, q = to_pq(X)
     return {"xyz": [float(v) for v in p], "wxyz": [float(v) for v in q]}
 
 
 def pose_from_json(d: dict) -> RigidTransform:
+    """The inverse of ``pose_to_json``."""
     return from_pq(d["xyz"], d["wxyz"])
 
 
 def state_to_json(s: State) -> dict:
+    """A state as plain JSON (object poses, base, torso), the plan and result files' format."""
     return {
         "objects": {name: pose_to_json(X) for name, X in s.objects.items()},
         "base": [float(v) for v in s.base.as_array()],
@@ -136,6 +139,7 @@ def state_to_json(s: State) -> dict:
 
 
 def state_from_json(d: dict) -> State:
+    """The inverse of ``state_to_json``."""
     objects = {name: pose_from_json(p) for name, p in d["objects"].items()}
     x, y, yaw = (float(v) for v in d["base"])
     return State(objects, BasePose(x, y, yaw), float(d["torso"]))

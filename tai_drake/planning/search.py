@@ -39,6 +39,7 @@ NEG_INF = -math.inf
 
 
 class NodeKind(str, Enum):
+    """The tree's node kinds (Fig. 4 of the paper) plus the no-op terminal."""
     ACTION = "action"
     TEMPLATE = "template"
     GOAL = "goal"
@@ -156,6 +157,7 @@ class Branch:
 
 @dataclass(frozen=True)
 class PrunedNode:
+    """A node set to -inf, with the stage that pruned it and why (for inspecting the tree)."""
     node: Node
     stage: str  # "check_goal", "realize_step", "sample_goals", "templates"
     reason: str
@@ -278,6 +280,7 @@ class SearchStats:
 
 @dataclass(frozen=True)
 class SearchResult:
+    """What ``solve`` returns: the plan, the tree to inspect and the counters."""
     plan: Plan
     tree: SearchTree
     stats: SearchStats

@@ -125,6 +125,7 @@ class ProblemConfig:
 
 @dataclass
 class ProblemCounts:
+    """How often and why goals and steps were judged infeasible, and the time spent on them."""
     check_goal: int = 0
     goal_infeasible: dict[str, int] = field(default_factory=dict)
     realize: int = 0

@@ -139,4 +139,5 @@ def kinematic_playback(scenario: Scenario, plan: Plan, meshcat: Meshcat, *, dt: 
 
 
 def write_replay(meshcat: Meshcat, path: str | os.PathLike) -> Path:
+    """Save what Meshcat shows as one self-contained HTML file (``write_html``)."""
     return write_html(meshcat, path)

@@ -37,6 +37,7 @@ class ScenarioModels:
 
 
 def make_parser(plant: MultibodyPlant) -> Parser:
+    """A Drake ``Parser`` that resolves our packages offline (no ``drake_models`` download)."""
     return offline_parser(plant)
 
 

@@ -45,6 +45,7 @@ class Carried:
 
 @dataclass(frozen=True)
 class IkResult:
+    """An IK answer: the joint positions, or why none was found, with the residual errors and the solve time."""
     success: bool
     q: np.ndarray  # robot-instance position vector
     reason: str = ""

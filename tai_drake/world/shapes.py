@@ -59,5 +59,6 @@ def object_primitives(world, name: str) -> list[Primitive]:
 
 
 def geometry_bounds_in_body(world, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounds of an object's collision primitives in its body frame (min, max corners)."""
     corners = np.vstack([p.corners() for p in object_primitives(world, name)])
     return corners.min(axis=0), corners.max(axis=0)
