@@ -10,6 +10,7 @@ is relearned exactly when a demonstration changes.
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 import os
 import time
@@ -69,6 +70,12 @@ def _code_fingerprint(path: Path) -> bytes:
     return ast.dump(tree).encode()
 
 
+@functools.cache
+def _learner_fingerprints() -> tuple[bytes, ...]:
+    """Once per process: parsing the learner's modules takes ~0.3 s, and its code cannot change meanwhile."""
+    return tuple(_code_fingerprint(Path(module.__file__)) for module in _LEARNING_CODE)
+
+
 @dataclass(frozen=True)
 class LearningInputs:
     """The files a model is learned from; its digest names the cached model."""
@@ -78,8 +85,8 @@ class LearningInputs:
 
     def digest(self) -> str:
         h = hashlib.sha256(LEARNER_VERSION.encode())
-        for module in _LEARNING_CODE:  # a change to the learner's code invalidates cached models too
-            h.update(_code_fingerprint(Path(module.__file__)))
+        for fingerprint in _learner_fingerprints():  # a change to the learner's code invalidates models too
+            h.update(fingerprint)
         for group in (self.task_files, self.action_files):
             h.update(b"|group|")
             for f in group:
