@@ -29,6 +29,12 @@ def models_root() -> Path:
     )
 
 
+def cache_dir() -> Path:
+    """Where learned models and other derived tables are cached: ``$TAI_DRAKE_CACHE``, else
+    ``~/.cache/tai_drake``."""
+    return Path(os.environ.get("TAI_DRAKE_CACHE", Path.home() / ".cache" / "tai_drake"))
+
+
 def add_tai_drake_package(package_map) -> None:
     """Register ``package://tai_drake`` in a Drake ``PackageMap`` (idempotent)."""
     if not package_map.Contains(PACKAGE_NAME):

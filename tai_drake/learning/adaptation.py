@@ -79,10 +79,8 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
-from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 from pydrake.math import RigidTransform
-from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.solvers import ClarabelSolver, IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
+from pydrake.solvers import ClarabelSolver, IpoptSolver, MathematicalProgram, SnoptSolver
 from pydrake.symbolic import cos, sin
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -1084,69 +1082,15 @@ def _ik_step(world, kin: Kinematics, X_WG: RigidTransform, q_seed: np.ndarray, t
     """One node of a chained IK: tool at ``X_WG``, torso fixed, base free inside ``[base_lo, base_hi]`` (the
     base-speed box around the previous node's base), pulled toward ``base_ref`` (weight 1 per m^2, 0.3 per
     rad^2) and the arm toward the seed (0.1 per rad^2); joint limits and a ``min_distance`` clearance to
-    everything but the carried object. The answer is verified like ``Kinematics.track`` verifies a node
-    (pose within 1 mm / 1 deg, joint limits, collision query with the carried object placed); ``None`` if not.
-    ``deviation`` given: the tool only has to stay within its ``deviate_position`` / ``deviate_angle`` of
-    ``X_WG`` and pays its ``w_deviate_*`` costs for leaving it (read the pose reached off the answer).
+    everything but the carried object (``Kinematics.solve_in_base_box``, verified there as ``Kinematics.track``
+    verifies a node); ``None`` if not found. ``deviation`` given: the tool only has to stay within its
+    ``deviate_position`` / ``deviate_angle`` of ``X_WG`` and pays its ``w_deviate_*`` costs for leaving it
+    (read the pose reached off the answer).
     """
-    w = world
-    plant = w.plant
-    off = w._robot_offset
-    n = len(q_seed)
-    q_full = plant.GetPositions(w.plant_context).copy()
-    q_full[off:off + n] = q_seed
-    q_full[off + w.torso_index] = torso
-    if carried is not None:  # its pose follows the (known) tool pose
-        plant.SetPositions(w.plant_context, q_full)
-        w.set_object_pose(carried.name, X_WG @ carried.X_GO)
-        q_full = plant.GetPositions(w.plant_context).copy()
-    plant.SetPositions(w.plant_context, q_full)
-    ik = InverseKinematics(plant, w.plant_context, with_joint_limits=True)
-    qv = ik.q()
-    prog = ik.get_mutable_prog()
-    bx = off + w.base_indices
-    free = np.zeros(plant.num_positions(), bool)
-    free[kin._arm_full_q] = True
-    free[bx] = True
-    fixed = np.flatnonzero(~free)
-    prog.AddBoundingBoxConstraint(q_full[fixed], q_full[fixed], qv[fixed])
-    prog.AddBoundingBoxConstraint(base_lo, base_hi, qv[bx])
-    q_full[bx] = np.clip(q_full[bx], base_lo, base_hi)
-    box, cone = (2e-4, np.deg2rad(0.2)) if deviation is None else (deviation.deviate_position,
-                                                                   deviation.deviate_angle)
-    ik.AddPositionConstraint(kin.tool, np.zeros(3), plant.world_frame(),
-                             X_WG.translation() - box, X_WG.translation() + box)
-    ik.AddOrientationConstraint(kin.tool, RigidTransform().rotation(), plant.world_frame(), X_WG.rotation(), cone)
-    if deviation is not None:
-        ik.AddPositionCost(plant.world_frame(), X_WG.translation(), kin.tool, np.zeros(3),
-                           deviation.w_deviate_position * np.eye(3))
-        ik.AddOrientationCost(plant.world_frame(), X_WG.rotation(), kin.tool, RigidTransform().rotation(),
-                              deviation.w_deviate_angle)
-    arm = kin._arm_full_q
-    prog.AddQuadraticErrorCost(0.1 * np.eye(len(arm)), q_full[arm], qv[arm])
-    prog.AddQuadraticErrorCost(np.diag([1.0, 1.0, 0.3]), base_ref, qv[bx])
-    manager = w.scene_graph.collision_filter_manager(w.sg_context)
-    decl = CollisionFilterDeclaration().ExcludeWithin(kin._non_robot_geoms)
-    if carried is not None:
-        decl.ExcludeBetween(GeometrySet(w._geoms_of_object[carried.name]), GeometrySet(w._robot_geoms))
-    handle = manager.ApplyTransient(decl)
-    try:
-        ik.AddMinimumDistanceLowerBoundConstraint(min_distance, influence_distance_offset=0.03)
-        options = SolverOptions()
-        options.SetOption(SnoptSolver().id(), "Major iterations limit", 150)
-        result = kin._snopt.Solve(prog, q_full, options)
-    finally:
-        w.scene_graph.collision_filter_manager(w.sg_context).RemoveDeclaration(handle)
-    q = result.GetSolution(qv)[off:off + n]
-    dp, da = kin.pose_error(q, X_WG)
-    if deviation is not None:
-        p_err = np.abs(w.tool_pose(kin.side, q).translation() - X_WG.translation()).max()
-        far = p_err > box + 1e-3 or da > cone + np.deg2rad(1.0)
-    else:
-        far = dp > 1e-3 or da > np.deg2rad(1.0)
-    if far or not kin.in_limits(q) or kin.collision_reason(q, carried):
-        return None
-    return q
+    dev = None if deviation is None else (deviation.deviate_position, deviation.deviate_angle,
+                                          deviation.w_deviate_position, deviation.w_deviate_angle)
+    return kin.solve_in_base_box(X_WG, q_seed, torso, base_lo, base_hi, base_ref, carried,
+                                 min_distance=min_distance, deviation=dev)
 
 
 def _repair(world, kin: Kinematics, action: SegmentedActionLike, nodes: _Nodes,

@@ -47,19 +47,42 @@ class Contact:
 class QueryCounts:
     """How many queries of each kind were asked, and the time spent in them (the planner reports them).
 
-    ``query_s`` is time inside SceneGraph queries; ``ik_s`` time inside IK (its own collision checks
-    included), so the two overlap.
+    SceneGraph: penetration queries (``collision``) and signed-distance queries (``distance``). IK in three
+    kinds: closed-form batches (numpy, no Drake), damped Gauss-Newton runs on Drake's Jacobians, and
+    ``InverseKinematics`` programs solved by SNOPT; each has its count and its time (a Newton run's or a
+    program's own collision checks are counted as collision queries, not in its time).
     """
 
     collision: int = 0
     distance: int = 0
-    ik: int = 0
-    query_s: float = 0.0
-    ik_s: float = 0.0
+    ik_closed_form: int = 0
+    ik_newton: int = 0
+    ik_drake: int = 0
+    collision_s: float = 0.0
+    distance_s: float = 0.0
+    ik_closed_form_s: float = 0.0
+    ik_newton_s: float = 0.0
+    ik_drake_s: float = 0.0
+
+    @property
+    def ik(self) -> int:
+        return self.ik_closed_form + self.ik_newton + self.ik_drake
+
+    @property
+    def ik_s(self) -> float:
+        return self.ik_closed_form_s + self.ik_newton_s + self.ik_drake_s
+
+    @property
+    def query_s(self) -> float:
+        """Time inside SceneGraph queries."""
+        return self.collision_s + self.distance_s
 
     def as_dict(self) -> dict[str, float]:
-        return {"collision": self.collision, "distance": self.distance, "ik": self.ik,
-                "query_s": round(self.query_s, 4), "ik_s": round(self.ik_s, 4)}
+        counts = {k: getattr(self, k) for k in ("collision", "distance", "ik", "ik_closed_form", "ik_newton",
+                                                 "ik_drake")}
+        times = {k: round(getattr(self, k), 4) for k in ("query_s", "collision_s", "distance_s", "ik_s",
+                                                          "ik_closed_form_s", "ik_newton_s", "ik_drake_s")}
+        return counts | times
 
 
 class PlanningWorld:
@@ -85,6 +108,8 @@ class PlanningWorld:
         self.movable = scenario.movable_objects
         self._index_robot()
         self._index_geometry()
+        self._pair_roots: list = []
+        self._make_pair_contexts()
         q = pr2.named_positions(plant, "ready", side_active=self.arm)
         self.q_nominal = q[self._robot_offset:self._robot_offset + len(self._robot_slice_all)].copy()
         self.q_nominal[self.gripper_indices[self.arm]] = 0.5 * pr2.GRIPPER_MAX_OPENING  # planning: hand open
@@ -148,6 +173,31 @@ class PlanningWorld:
     def geometry_owner(self, gid) -> str:
         return self._owner[gid]
 
+    @property
+    def robot_position_slice(self) -> slice:
+        """Where the robot's positions sit in the plant's full position vector."""
+        return slice(self._robot_offset, self._robot_offset + len(self._robot_slice_all))
+
+    def arm_velocity_indices(self, side: str) -> np.ndarray:
+        """The arm joints' indices in the plant's full velocity vector (Jacobian columns)."""
+        return np.array([self.plant.GetJointByName(j, self.robot).velocity_start() for j in pr2.arm_joints(side)])
+
+    def robot_geometries(self) -> list:
+        """The robot's proximity geometries."""
+        return list(self._robot_geoms)
+
+    def object_geometries(self, name: str) -> list:
+        """A task object's proximity geometries."""
+        return list(self._geoms_of_object[name])
+
+    def non_robot_geometries(self) -> list:
+        """Every proximity geometry that is not the robot's: task objects and scenery."""
+        return [g for g, k in self._kind.items() if k != ROBOT]
+
+    def geometry_kind(self, gid) -> str:
+        """``ROBOT``, ``OBJECT`` or ``SCENE``."""
+        return self._kind[gid]
+
     # ------------------------------------------------------------------------------ state in/out
 
     def set_state(self, state: State, *, robot_base: bool = True) -> None:
@@ -195,25 +245,90 @@ class PlanningWorld:
 
     # ------------------------------------------------------------------------------ collisions
 
-    def _query(self):
-        return self.scene_graph.get_query_output_port().Eval(self.sg_context)
+    def _query(self, pairs: str = "all"):
+        """The query object of one of the world's contexts: ``"all"`` pairs (the main context), ``"robot"``
+        (the robot against itself and everything; object and scenery pairs filtered), ``"objects"`` (objects
+        and scenery among themselves; the robot filtered) or ``"base"`` (the base link against everything but
+        the robot). The filtered contexts get the main context's positions first: a query computes only the
+        pairs it is asked about, and no caller sorts through the rest. Held objects (``carrying``) are
+        filtered against their grippers in every context that has robot pairs."""
+        port = self.scene_graph.get_query_output_port()
+        if pairs == "all":
+            self.sync_filters()
+            return port.Eval(self.sg_context)
+        if pairs in ("robot", "robot_env"):
+            plant_ctx, sg_ctx = self._robot_context(frozenset(self._held), pairs == "robot_env")
+        else:
+            plant_ctx, sg_ctx = self._pair_contexts[pairs]
+        self.plant.SetPositions(plant_ctx, self.plant.GetPositions(self.plant_context))
+        return port.Eval(sg_ctx)
+
+    def _new_context(self, decl: CollisionFilterDeclaration):
+        ctx = self.diagram.CreateDefaultContext()
+        sg_ctx = self.scene_graph.GetMyMutableContextFromRoot(ctx)
+        self.scene_graph.collision_filter_manager(sg_ctx).Apply(decl)
+        self._pair_roots.append(ctx)
+        return self.plant.GetMyMutableContextFromRoot(ctx), sg_ctx
+
+    def _make_pair_contexts(self) -> None:
+        robot = GeometrySet(self._robot_geoms)
+        rest = GeometrySet(self.non_robot_geometries())
+        base = [g for g in self._robot_geoms if self._owner[g] == "pr2/base_link"]
+        not_base = GeometrySet([g for g in self._robot_geoms if self._owner[g] != "pr2/base_link"])
+        self._pair_contexts = {"objects": self._new_context(
+            CollisionFilterDeclaration().ExcludeWithin(robot).ExcludeBetween(robot, rest))}
+        if base:
+            self._pair_contexts["base"] = self._new_context(
+                CollisionFilterDeclaration().ExcludeWithin(rest).ExcludeWithin(robot).ExcludeBetween(not_base, rest))
+        self._robot_contexts: dict[tuple[frozenset, bool], tuple] = {}
+        self._held: list[tuple[str, str]] = []  # objects in a gripper (``carrying``), innermost last
+        self._main_held: dict[tuple[str, str], object] = {}  # their transient filters on the main context
+
+    def _held_filter(self, held) -> CollisionFilterDeclaration:
+        decl = CollisionFilterDeclaration()
+        for name, side in held:
+            decl.ExcludeBetween(self._gripper_geoms[side], GeometrySet(self._geoms_of_object[name]))
+        return decl
+
+    def _robot_context(self, held: frozenset, env_only: bool = False):
+        """The robot-pairs context with these (object, side) grasps filtered (``env_only``: the robot's own
+        pairs too), made on first use and kept."""
+        ctx = self._robot_contexts.get((held, env_only))
+        if ctx is None:
+            decl = self._held_filter(held).ExcludeWithin(GeometrySet(self.non_robot_geometries()))
+            if env_only:
+                decl.ExcludeWithin(GeometrySet(self._robot_geoms))
+            ctx = self._robot_contexts[(held, env_only)] = self._new_context(decl)
+        return ctx
+
+    def sync_filters(self) -> None:
+        """The main context's collision filters brought in line with the objects held now (``carrying``), for
+        queries that read it directly (Drake's IK constraints): transient filters added or removed."""
+        manager = self.scene_graph.collision_filter_manager(self.sg_context)
+        want = set(self._held)
+        for key in [k for k in self._main_held if k not in want]:
+            manager.RemoveDeclaration(self._main_held.pop(key))
+        for key in want - set(self._main_held):
+            self._main_held[key] = manager.ApplyTransient(self._held_filter([key]))
 
     def has_collisions(self) -> bool:
         """Any penetration at all (robot, objects, scenery)."""
         self.counts.collision += 1
         t = time.perf_counter()
         out = self._query().HasCollisions()
-        self.counts.query_s += time.perf_counter() - t
+        self.counts.collision_s += time.perf_counter() - t
         return out
 
-    def contacts(self, *, object_tolerance: float = 1e-3) -> list[Contact]:
-        """Penetrating pairs. Object-object and object-scenery touches shallower than ``object_tolerance``
-        are resting contact, not collisions; anything touching the robot counts at any depth."""
+    def _penetrations(self, pairs: str) -> list:
         self.counts.collision += 1
         t = time.perf_counter()
+        query = self._query(pairs)
+        out = [] if pairs == "robot" and not query.HasCollisions() else query.ComputePointPairPenetration()
+        self.counts.collision_s += time.perf_counter() - t
+        return out
+
+    def _as_contacts(self, pairs, object_tolerance: float) -> list[Contact]:
         out: list[Contact] = []
-        pairs = self._query().ComputePointPairPenetration()
-        self.counts.query_s += time.perf_counter() - t
         for pair in pairs:
             ka, kb = self._kind[pair.id_A], self._kind[pair.id_B]
             if ROBOT not in (ka, kb) and pair.depth < object_tolerance:
@@ -223,45 +338,46 @@ class PlanningWorld:
             out.append(Contact(self._owner[pair.id_A], self._owner[pair.id_B], float(pair.depth), ka, kb))
         return out
 
+    def contacts(self, *, object_tolerance: float = 1e-3) -> list[Contact]:
+        """Penetrating pairs. Object-object and object-scenery touches shallower than ``object_tolerance``
+        are resting contact, not collisions; anything touching the robot counts at any depth (the robot's
+        own links only beyond ``SELF_TOLERANCE``)."""
+        return self._as_contacts(self._penetrations("all"), object_tolerance)
+
     def robot_contacts(self, *, ignore_objects: Sequence[str] = (), ignore_depth: float = 1e-2) -> list[Contact]:
         """Robot contacts; touching an object in ``ignore_objects`` (the one being grasped) is allowed up to
         ``ignore_depth`` of penetration — a pushing gripper is still a collision."""
         ignore = set(ignore_objects)
-        return [c for c in self.contacts()
-                if ROBOT in (c.kind_a, c.kind_b)
-                and not ({c.a, c.b} & ignore and c.depth < ignore_depth)]
+        return [c for c in self._as_contacts(self._penetrations("robot"), 0.0)
+                if not ({c.a, c.b} & ignore and c.depth < ignore_depth)]
 
     def object_contacts(self, names: Sequence[str] | None = None, *, tolerance: float = 1e-3) -> list[Contact]:
         """Collisions of the given objects (default all) with anything but the robot."""
         wanted = set(self.object_names if names is None else names)
-        return [c for c in self.contacts(object_tolerance=tolerance)
-                if ROBOT not in (c.kind_a, c.kind_b) and ({c.a, c.b} & wanted)]
+        return [c for c in self._as_contacts(self._penetrations("objects"), tolerance) if {c.a, c.b} & wanted]
+
+    def _distances(self, pairs: str, max_distance: float) -> list:
+        self.counts.distance += 1
+        t = time.perf_counter()
+        out = self._query(pairs).ComputeSignedDistancePairwiseClosestPoints(max_distance)
+        self.counts.distance_s += time.perf_counter() - t
+        return out
 
     def robot_min_distance(self, max_distance: float = 0.1) -> float:
         """Smallest signed distance between the robot and anything else (or itself), capped at max_distance."""
-        self.counts.distance += 1
-        t = time.perf_counter()
-        pairs = self._query().ComputeSignedDistancePairwiseClosestPoints(max_distance)
-        self.counts.query_s += time.perf_counter() - t
-        best = max_distance
-        for d in pairs:
-            if ROBOT in (self._kind[d.id_A], self._kind[d.id_B]):
-                best = min(best, d.distance)
-        return best
+        return min([d.distance for d in self._distances("robot", max_distance)] + [max_distance])
+
+    def robot_clearance(self, max_distance: float) -> float:
+        """Smallest signed distance between the robot and anything not the robot (held objects' grasps
+        filtered), capped at ``max_distance``."""
+        return min([d.distance for d in self._distances("robot_env", max_distance)] + [max_distance])
 
     def object_clearance(self, name: str, max_distance: float) -> tuple[float, str]:
         """Smallest signed distance from object ``name`` to anything but the robot, capped at ``max_distance``,
         and what it is closest to ("" beyond the cap): a carried box must keep clear of the furniture by
         more than the arm's tracking error, not merely not touch it."""
-        self.counts.distance += 1
-        t = time.perf_counter()
-        pairs = self._query().ComputeSignedDistancePairwiseClosestPoints(max_distance)
-        self.counts.query_s += time.perf_counter() - t
         best, what = max_distance, ""
-        for d in pairs:
-            ka, kb = self._kind[d.id_A], self._kind[d.id_B]
-            if ROBOT in (ka, kb):
-                continue
+        for d in self._distances("objects", max_distance):
             a, b = self._owner[d.id_A], self._owner[d.id_B]
             if name in (a, b) and a != b and d.distance < best:
                 best, what = float(d.distance), b if a == name else a
@@ -272,13 +388,10 @@ class PlanningWorld:
         """Smallest signed distance from a robot body (``"pr2/base_link"``) to anything not the robot and
         not in ``ignore``, capped at ``max_distance``, and what it is closest to ("" beyond the cap): a base
         the simulator drives a few cm off its path must not be planned to brush a door frame."""
-        self.counts.distance += 1
-        t = time.perf_counter()
-        pairs = self._query().ComputeSignedDistancePairwiseClosestPoints(max_distance)
-        self.counts.query_s += time.perf_counter() - t
         best, what = max_distance, ""
         skip = set(ignore)
-        for d in pairs:
+        pairs = "base" if body == "pr2/base_link" and "base" in self._pair_contexts else "robot"
+        for d in self._distances(pairs, max_distance):
             a, b = self._owner[d.id_A], self._owner[d.id_B]
             if body not in (a, b):
                 continue
@@ -286,6 +399,30 @@ class PlanningWorld:
             if kind != ROBOT and other not in skip and d.distance < best:
                 best, what = float(d.distance), other
         return best, what
+
+    def robot_reach(self, q: np.ndarray, carried: str | None = None) -> float:
+        """Radius (m) of the vertical cylinder round the base centre that holds all of the robot at ``q``, and
+        the object ``carried`` where it is: whatever stays farther from the base centre cannot touch them."""
+        from tai_drake.world.shapes import shape_points
+
+        self.set_robot_positions(q)
+        inspector = self.scene_graph.model_inspector()
+        query = self._query()
+        centre = np.asarray(q, float)[self.base_indices[:2]]
+        gids = self._robot_geoms + (self._geoms_of_object[carried] if carried is not None else [])
+        pts = np.vstack([shape_points(inspector.GetShape(g), query.GetPoseInWorld(g)) for g in gids])
+        return float(np.max(np.linalg.norm(pts[:, :2] - centre, axis=1)))
+
+    def object_footprint(self, name: str) -> tuple[np.ndarray, float]:
+        """Centre (x, y) and radius (m) of a disc on the floor holding the object's geometry where it is now."""
+        from tai_drake.world.shapes import shape_points
+
+        inspector = self.scene_graph.model_inspector()
+        query = self._query()
+        pts = np.vstack([shape_points(inspector.GetShape(g), query.GetPoseInWorld(g))
+                         for g in self._geoms_of_object[name]])[:, :2]
+        c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        return c, float(np.max(np.linalg.norm(pts - c, axis=1)))
 
     def is_supported(self, name: str, *, gap: float = 0.015) -> bool:
         """Rests on something, stably: another body (not the robot) within ``gap`` at or below its centre,
@@ -299,10 +436,10 @@ class PlanningWorld:
         body = self.models.object_bodies[name]
         com = self.plant.EvalBodyPoseInWorld(self.plant_context, body) @ body.default_com()
         mine = set(self._geoms_of_object[name])
-        query = self._query()
         t = time.perf_counter()
+        query = self._query("objects")
         pairs = query.ComputeSignedDistancePairwiseClosestPoints(gap)
-        self.counts.query_s += time.perf_counter() - t
+        self.counts.distance_s += time.perf_counter() - t
         below = []
         for d in pairs:
             if (d.id_A in mine) == (d.id_B in mine):
@@ -327,15 +464,19 @@ class PlanningWorld:
 
     @contextmanager
     def carrying(self, name: str, side: str | None = None) -> Iterator[None]:
-        """While the gripper holds ``name``: the gripper-object contact is the grasp, not a collision."""
-        manager = self.scene_graph.collision_filter_manager(self.sg_context)
-        decl = CollisionFilterDeclaration().ExcludeBetween(
-            self._gripper_geoms[side or self.arm], GeometrySet(self._geoms_of_object[name]))
-        handle = manager.ApplyTransient(decl)
+        """While the gripper holds ``name``: the gripper-object contact is the grasp, not a collision.
+
+        Cheap to enter and leave: the robot queries go to a context kept per set of held objects, and the
+        main context's transient filter is applied only when something reads the main context."""
+        key = (name, side or self.arm)
+        self._held.append(key)
         try:
             yield
         finally:
-            manager.RemoveDeclaration(handle)
+            del self._held[len(self._held) - 1 - self._held[::-1].index(key)]
+            if key in self._main_held and key not in self._held:
+                self.scene_graph.collision_filter_manager(self.sg_context).RemoveDeclaration(
+                    self._main_held.pop(key))
 
     # ------------------------------------------------------------------------------ summaries
 

@@ -62,3 +62,16 @@ def geometry_bounds_in_body(world, name: str) -> tuple[np.ndarray, np.ndarray]:
     """Axis-aligned bounds of an object's collision primitives in its body frame (min, max corners)."""
     corners = np.vstack([p.corners() for p in object_primitives(world, name)])
     return corners.min(axis=0), corners.max(axis=0)
+
+
+def shape_points(shape, X_WG: RigidTransform) -> np.ndarray:
+    """Points whose convex hull contains a shape posed at ``X_WG``: its bounding box corners for a primitive,
+    its convex hull's vertices for a mesh (``(K, 3)``, world frame)."""
+    prim = _primitive(shape, RigidTransform())
+    if prim is not None:
+        local = prim.corners()
+    elif hasattr(shape, "GetConvexHull"):
+        local = np.asarray(shape.GetConvexHull().vertices(), float).reshape(-1, 3)
+    else:
+        raise ValueError(f"no bounds for a {type(shape).__name__} shape")
+    return (X_WG.rotation().matrix() @ local.T).T + X_WG.translation()

@@ -1,0 +1,75 @@
+"""The IK seam on a real Drake world: the closed form answers what Drake's program answers, and only with
+configurations the plant confirms."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from tai_drake.state import BasePose
+from tai_drake.world.kinematics import ANGLE_TOL, POSITION_TOL, Carried, Kinematics
+
+TASK = "task1_box_lid"
+
+
+def test_an_unknown_solver_is_refused(worlds):
+    with pytest.raises(ValueError, match="unknown IK solver 'ikfast'"):
+        Kinematics(worlds[TASK], solver="ikfast")
+
+
+def test_a_fixed_base_solve_from_a_solution_returns_that_solution(worlds):
+    """With the base and torso fixed the closed form returns the solution nearest the seed: the seed itself
+    when it is one (to the pan grid's resolution, which contains the seed's pan)."""
+    w = worlds[TASK]
+    w.set_state(w.scenario.initial())
+    kin = Kinematics(w)
+    q = w.q_nominal.copy()
+    q[w.arm_indices["r"]] = [-0.3, 0.4, -0.5, -1.3, 2.5, -0.9, 2.8]
+    X = w.tool_pose("r", q)
+    res = kin.solve(X, base=BasePose(), torso=float(q[w.torso_index]), q_seed=q, collision_free=False)
+    assert res.success
+    assert np.abs(res.q - q).max() < 1e-9
+    assert res.position_error < 1e-9 and res.angle_error < 1e-9
+
+
+def _queries(s):
+    """Task 1 grasp and place queries: the small box and the lid where they start and set down on a grid of
+    places round the box, turned four ways (the lazy check's questions)."""
+    start = s.initial()
+    out = []
+    for x in (0.5, 0.6, 0.7):
+        for y in (0.28, 0.38, 0.48):
+            for yaw in (0.0, 0.8, 1.6, 3.0):
+                out.append(start.with_object("lid", RigidTransform(RollPitchYaw(0, 0, yaw), [x, y, 0.72])))
+    return out
+
+
+@pytest.mark.slow
+def test_the_closed_form_reaches_whatever_drakes_program_reaches(worlds, learned_models):
+    """36 lid places beside the box in Task 1: wherever Drake's multi-seed program finds a collision-
+    free base and arm configuration, so does the closed form; every configuration it accepts puts the plant's
+    tool on the pose (1 mm, 1 deg), is within the joint limits and touches nothing (checked again here, the
+    carried lid placed)."""
+    w = worlds[TASK]
+    s = w.scenario
+    learned = learned_models(TASK)
+    closed, drake = Kinematics(w, solver="closed_form"), Kinematics(w, solver="drake")
+    q_start = w.robot_q(s.initial().base, s.initial().torso)
+    X_OG = RigidTransform(learned.skills["lid"].grasp)
+    carried = Carried("lid", X_OG.inverse())
+    agree = {"both": 0, "neither": 0, "closed_form only": 0}
+    for state in _queries(s):
+        w.set_robot_positions(q_start)
+        w.set_state(state, robot_base=False)
+        X = state.pose("lid") @ X_OG
+        a = closed.reachable(X, carried=carried, torso=s.initial().torso, facing_from=np.zeros(2))
+        w.set_state(state, robot_base=False)
+        b = drake.reachable(X, carried=carried, torso=s.initial().torso, facing_from=np.zeros(2),
+                            rng=np.random.default_rng(0))
+        assert a.success or not b.success, f"Drake reaches {X.translation()}, the closed form does not: {a.reason}"
+        agree["both" if a.success and b.success else "closed_form only" if a.success else "neither"] += 1
+        if a.success:
+            w.set_state(state, robot_base=False)
+            dp, da = closed.pose_error(a.q, X)
+            assert dp <= POSITION_TOL and da <= ANGLE_TOL and closed.in_limits(a.q)
+            assert closed.collision_reason(a.q, carried) == ""
+    assert agree["both"] >= 10 and agree["neither"] >= 1, agree  # both kinds occur among these places
