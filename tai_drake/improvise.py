@@ -42,18 +42,43 @@ class Outcome:
         return self.plan.steps[-1].state_after if self.plan.steps else self.problem.initial_state
 
     def queries(self, world: PlanningWorld) -> dict[str, Any]:
+        """Counters of the plan's search, flat: query counts and times (keys ending in ``_s``) per kind,
+        the lazy checks' and realisations' verdicts, and each stage's time (``profile`` groups them)."""
         c = self.problem.counts
+        stages = {f"{name}_s": round(v["s"], 4) for name, v in self.profile(world)["stages"].items()}
         return {**world.counts.as_dict(), "check_goal": c.check_goal, "realize_step": c.realize,
                 "goal_infeasible": dict(c.goal_infeasible), "realize_failed": dict(c.realize_failed),
                 "sampled_retract": dict(c.sampled_retract),
-                "time_check_s": c.time_check_s, "time_realize_s": c.time_realize_s}
+                "time_check_s": c.time_check_s, "time_realize_s": c.time_realize_s, **stages}
+
+    def profile(self, world: PlanningWorld) -> dict[str, dict[str, dict[str, float]]]:
+        """Where the planning time went: per stage of the search (count, seconds: growing the tree, sharpening
+        goals, the lazy checks, realising steps, the rest of retrieval) and per kind of query asked of the
+        world (collision, distance, closed-form IK, Newton IK, Drake's IK program). Stages are disjoint; the
+        queries are inside the stages."""
+        st = (self.search.stats.as_dict() if self.search is not None else {}) or {}
+        t = st.get("time_s", {})
+        c, q = self.problem.counts, world.counts
+        stages = {
+            "select": (st.get("iterations", 0), t.get("select", 0.0)),
+            "expand": (st.get("iterations", 0), t.get("expand", 0.0)),
+            "refine": (st.get("refined_goals", 0), t.get("refine", 0.0)),
+            "check": (c.check_goal, t.get("check", 0.0)),
+            "realize": (c.realize, c.time_realize_s),
+            "retrieve": (st.get("retrievals", 0), max(0.0, t.get("retrieve", 0.0) - c.time_realize_s)),
+        }
+        kinds = {k: (getattr(q, k), getattr(q, f"{k}_s"))
+                 for k in ("collision", "distance", "ik_closed_form", "ik_newton", "ik_drake")}
+        return {"stages": {k: {"n": n, "s": s} for k, (n, s) in stages.items()},
+                "queries": {k: {"n": n, "s": s} for k, (n, s) in kinds.items()}}
 
 
 def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld, start: State) -> DrakeTaskProblem:
     """The Drake task problem the search solves from ``start``, configured by the scenario's planner section."""
     p = scenario.planner
     return DrakeTaskProblem(learned, world, start,
-                            config=ProblemConfig(goal_samples=p.goal_samples, action_cost=p.action_cost), side=p.arm)
+                            config=ProblemConfig(goal_samples=p.goal_samples, action_cost=p.action_cost, ik=p.ik),
+                            side=p.arm)
 
 
 RETRIEVE_BUDGET_FACTOR = 5.0

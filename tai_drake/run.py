@@ -238,6 +238,7 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
             "knocked_over": list(execution.knocked_over), "wall_time_s": execution.wall_time},
         "search": plan.stats,
         "queries": outcome.queries(world),
+        "profile": outcome.profile(world),
         "timings": timings,
         "model_cached": cached,
         "plan_file": str(plan_path),
@@ -273,6 +274,9 @@ def summary_text(doc: dict) -> str:
     if rel:
         lines.append("  success relations: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in rel.items()))
     lines.append("  timings: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in doc["timings"].items()))
+    stages = doc.get("profile", {}).get("stages", {})
+    if stages:
+        lines.append("  planning: " + ", ".join(f"{k} {v['s']:.1f} s ({v['n']})" for k, v in stages.items()))
     if doc["html"]:
         lines.append(f"  replay: {doc['html']}")
     return "\n".join(lines)

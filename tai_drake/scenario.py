@@ -172,6 +172,9 @@ class PlannerSpec:
     max_depth: int = 6
     # rounds of more search on the same tree while the retrieved plan is incomplete (SearchConfig)
     regrow_rounds: int = 1
+    # inverse kinematics: "closed_form" (the PR2 arm's closed form, inverse reachability for the base) or
+    # "drake" (InverseKinematics programs solved by SNOPT from several seeds, the reference)
+    ik: str = "closed_form"
 
 
 @dc.dataclass
@@ -477,6 +480,8 @@ def validate_scenario(s: Scenario, raw: dict | None = None) -> None:
         raise ScenarioError(f, "planner.arm", "must be 'r' or 'l'")
     if p.regrow_rounds < 0:
         raise ScenarioError(f, "planner.regrow_rounds", "must be at least 0")
+    if p.ik not in ("closed_form", "drake"):
+        raise ScenarioError(f, "planner.ik", f"must be 'closed_form' or 'drake', got {p.ik!r}")
     if p.goal_samples < 1:
         raise ScenarioError(f, "planner.goal_samples", "must be at least 1")
 

@@ -123,10 +123,11 @@ def test_same_seed_same_plan(task1_seed3_twice):
 
 
 def test_a_place_next_to_an_unreachable_one_is_judged_without_ik(scenarios, worlds, learned_models):
-    """Task 1's lid set flat on the table near the robot with its rim grasp puts the forearm into the table:
-    the place check fails after trying every base seed. A second place 8 mm and 0.8 deg from it (other
-    objects unmoved) fails without any IK query, and IK agrees (checked on a problem without the memory);
-    a place 6 cm away is asked of IK again and is reachable."""
+    """Task 1's lid set down on the table turned a quarter turn at (0.6, 0.37) puts the forearm into the table
+    with its rim grasp, wherever the base stands: the place check fails after asking IK. A second place 8 mm
+    and 0.8 deg from it (other objects unmoved) fails without any IK query, and IK agrees (checked on a
+    problem without the memory); the lid unturned there is asked of IK again and is reachable. Both solvers
+    (the closed form and Drake's multi-seed program) judge the three places alike."""
     from dataclasses import replace
 
     from pydrake.math import RigidTransform, RollPitchYaw
@@ -138,17 +139,19 @@ def test_a_place_next_to_an_unreachable_one_is_judged_without_ik(scenarios, worl
     def lid_at(x, y, yaw):
         return start.with_object("lid", RigidTransform(RollPitchYaw(0, 0, yaw), [x, y, 0.72]))
 
-    problem = make_problem(s, learned, w, start)
-    first = problem.check_goal(start, "lid", "table", lid_at(0.705, 0.366, -0.034))
-    assert not first.feasible and first.reason.startswith("place unreachable (collision"), first.reason
-    assert first.counts["ik"] >= 6  # every base seed was tried
-    near = lid_at(0.713, 0.366, -0.020)
-    second = problem.check_goal(start, "lid", "table", near)
-    assert second.reason == "place unreachable (near an unreachable place)" and second.counts["ik"] == 0
-    alone = make_problem(s, learned, w, start)
-    alone.config = replace(alone.config, place_failure_radius=0.0)
-    alone.check_goal(start, "lid", "table", lid_at(0.705, 0.366, -0.034))
-    assert not alone.check_goal(start, "lid", "table", near).feasible
-    assert alone.counts.goal_infeasible == {"place unreachable": 2}
-    away = problem.check_goal(start, "lid", "table", lid_at(0.658, 0.329, 0.113))
-    assert away.feasible and away.counts["ik"] > 0, away.reason
+    for ik in ("closed_form", "drake"):
+        scenario = replace(s, planner=replace(s.planner, ik=ik))
+        problem = make_problem(scenario, learned, w, start)
+        first = problem.check_goal(start, "lid", "table", lid_at(0.6, 0.366, 1.5))
+        assert not first.feasible and first.reason.startswith("place unreachable (collision"), first.reason
+        assert first.counts["ik"] >= 1
+        near = lid_at(0.608, 0.366, 1.514)
+        second = problem.check_goal(start, "lid", "table", near)
+        assert second.reason == "place unreachable (near an unreachable place)" and second.counts["ik"] == 0
+        alone = make_problem(scenario, learned, w, start)
+        alone.config = replace(alone.config, place_failure_radius=0.0)
+        alone.check_goal(start, "lid", "table", lid_at(0.6, 0.366, 1.5))
+        assert not alone.check_goal(start, "lid", "table", near).feasible
+        assert alone.counts.goal_infeasible == {"place unreachable": 2}
+        away = problem.check_goal(start, "lid", "table", lid_at(0.6, 0.366, -0.034))
+        assert away.feasible and away.counts["ik"] > 0, away.reason

@@ -51,6 +51,14 @@ def test_wrong_type(tmp_path):
     assert e.field == "planner.iterations" and "integer" in e.problem
 
 
+def test_unknown_ik_solver(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["planner"].update(ik="ikfast"))
+    with pytest.raises(ScenarioError) as ei:
+        load_scenario(p)
+    e = ei.value
+    assert e.file == str(p) and e.field == "planner.ik" and "'closed_form' or 'drake'" in e.problem
+
+
 def test_negative_regrow_rounds(tmp_path):
     p = _write_variant(tmp_path, lambda r: r["planner"].update(regrow_rounds=-1))
     e = _error(p)

@@ -8,6 +8,7 @@ oracle. Optima are checked against brute-force enumeration of the same discrete 
 from __future__ import annotations
 
 import ast
+import dataclasses
 import itertools
 import math
 import time
@@ -100,6 +101,9 @@ class PointWorld:
             X = RigidTransform(p)
             out.append(GoalOption(state.with_object(action, X), prob, X))
         return out
+
+    def refine_goal(self, parent_state, action, template, option):
+        return option  # sampled goals are final (see LazyPointWorld)
 
     def is_complete(self, state) -> bool:
         return self.score(state) >= self.complete_threshold
@@ -550,7 +554,8 @@ def test_incremental_use_and_stats():
     assert st.iterations == 320
     assert sum(st.nodes_by_kind.values()) == len(search.tree)
     assert st.nodes_by_kind["noop"] == sum(1 for n in search.tree.nodes(NodeKind.ACTION) if n.expanded)
-    assert set(st.time_s) == {"select", "expand", "check", "retrieve"} and min(st.time_s.values()) >= 0
+    assert set(st.time_s) == {"select", "expand", "refine", "check", "retrieve"}
+    assert st.time_s["refine"] == 0.0 and st.refined_goals == 0  # this world's goals come final
     # the plan's stats are taken after the retrieval's own time is booked (they once missed it)
     assert 0.0 < first.stats["time_s"]["retrieve"] < second.stats["time_s"]["retrieve"] == st.time_s["retrieve"]
     assert "root" in search.tree.format(max_depth=1)
@@ -597,3 +602,55 @@ def test_exhausted_tree_matches_brute_force(offsets, blocked, seed):
     obj, psi, _ = brute_force(world, depth=2)
     assert res.plan.objective == pytest.approx(obj, abs=1e-9)
     assert res.plan.feasible and not set(res.plan.actions) & blocked
+
+
+@dataclass
+class LazyPointWorld(PointWorld):
+    """Goals come 4 cm too high, to be sharpened when the search first selects them (``refine_goal``)."""
+
+    refine_calls: int = 0
+    error: float = 0.04
+
+    def sample_goals(self, state, action, template, rng):
+        out = []
+        for option in super().sample_goals(state, action, template, rng):
+            X = RigidTransform(option.goal_pose.translation() + [0.0, 0.0, self.error])
+            out.append(GoalOption(state.with_object(action, X), option.probability, X, pending=option.goal_pose))
+        return out
+
+    def refine_goal(self, parent_state, action, template, option):
+        self.refine_calls += 1
+        X = option.pending
+        return GoalOption(parent_state.with_object(action, X), option.probability, X)
+
+
+def test_lazy_goals_are_sharpened_when_first_selected_and_always_before_their_check():
+    """A goal left ``pending`` by the problem is refined once, when the search first selects it (or retrieval
+    recommends it), never before: most sampled goals are never refined. Every lazy check and every realised
+    step sees the sharpened state, and the plan is the one the same world with final goals gives."""
+    seen = []
+
+    def oracle(action, template, P):
+        seen.append(P[action][2])
+        return None
+
+    def check_heights(step):
+        seen.append(step.goal_pose.translation()[2])
+        return None
+
+    lazy = stack_world()
+    lazy = LazyPointWorld(**{f.name: getattr(lazy, f.name) for f in dataclasses.fields(PointWorld)
+                             if f.init and f.name not in ("check_calls", "realize_calls", "_keep")})
+    lazy.goal_oracle, lazy.step_oracle = oracle, check_heights
+    search = TreeSearch(lazy, rng=np.random.default_rng(0), config=SearchConfig(max_depth=3, repeat_actions=True))
+    search.run(200)
+    plan = search.retrieve()
+    created = sum(1 for n in search.tree.nodes(NodeKind.ACTION) if n.parent is not None)
+    assert 0 < lazy.refine_calls == search.stats.refined_goals < created / 2
+    assert all(n.pending is None for n in search.tree.nodes(NodeKind.ACTION) if n.checked)
+    # sharpened goals stand on the floor (z 0) or on A (z 0.1); never one 4 cm too high
+    assert seen and all(min(abs(z), abs(z - 0.1)) < 1e-9 for z in seen), sorted(set(np.round(seen, 4)))
+    eager = stack_world()
+    same = TreeSearch(eager, rng=np.random.default_rng(0), config=SearchConfig(max_depth=3, repeat_actions=True))
+    same.run(200)
+    assert plan.objective == pytest.approx(same.retrieve().objective, abs=1e-12)

@@ -78,6 +78,10 @@ def _line(r: TrialResult) -> str:
 # ------------------------------------------------------------------------------------ summary
 
 
+STAGES = ("select", "expand", "refine", "check", "realize", "retrieve")  # ``Outcome.profile``
+QUERY_KINDS = ("collision", "distance", "ik_closed_form", "ik_newton", "ik_drake")
+
+
 def _percentile(values: Sequence[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
 
@@ -102,6 +106,10 @@ def summarize(rows: Sequence[TrialResult]) -> dict[str, Any]:
         "mean_plan_time_s": float(np.mean(times)) if times else None,
         "max_plan_time_s": max(times) if times else None,
         "relation_success_rate": rates,
+        "median_stage_s": {k: _percentile([r.queries[f"{k}_s"] for r in ran if f"{k}_s" in r.queries], 50)
+                           for k in STAGES if any(f"{k}_s" in r.queries for r in ran)},
+        "median_query_s": {k: _percentile([r.queries[f"{k}_s"] for r in ran if f"{k}_s" in r.queries], 50)
+                           for k in QUERY_KINDS if any(f"{k}_s" in r.queries for r in ran)},
     }
 
 
@@ -119,6 +127,9 @@ def summary_text(scenario: str, summary: Mapping[str, Any]) -> str:
     lines += [f"  {o:<8} {share(o)}" for o in OUTCOMES]
     lines.append(f"  planning time: median {secs(summary['median_plan_time_s'])}, "
                  f"p90 {secs(summary['p90_plan_time_s'])}, max {secs(summary['max_plan_time_s'])}")
+    stages = summary.get("median_stage_s", {})
+    if stages:
+        lines.append("  median per stage: " + ", ".join(f"{k} {secs(v)}" for k, v in stages.items()))
     for k, v in summary["relation_success_rate"].items():
         lines.append(f"  {k}: holds in {v:.0%}")
     return "\n".join(lines)
@@ -182,6 +193,12 @@ def markdown(info: RunInfo, rows: Sequence[TrialResult]) -> str:
     out += [f"| {o} | {s[o]} | {s[o] / n:.0%} |" for o in OUTCOMES]
     out += ["", f"Planning time: median {_fmt(s['median_plan_time_s'], 2)} s, p90 {_fmt(s['p90_plan_time_s'], 2)} s, "
             f"max {_fmt(s['max_plan_time_s'], 2)} s.", ""]
+    if s.get("median_stage_s"):
+        out += ["Median seconds per stage of planning, and inside them per kind of query:", "",
+                "| " + " | ".join(s["median_stage_s"]) + " | " + " | ".join(s["median_query_s"]) + " |",
+                "|" + "---:|" * (len(s["median_stage_s"]) + len(s["median_query_s"])),
+                "| " + " | ".join(_fmt(v, 2) for v in s["median_stage_s"].values()) + " | "
+                + " | ".join(_fmt(v, 2) for v in s["median_query_s"].values()) + " |", ""]
     if s["relation_success_rate"]:
         out += ["| relation | holds |", "|---|---:|"]
         out += [f"| `{k}` | {v:.0%} |" for k, v in s["relation_success_rate"].items()]

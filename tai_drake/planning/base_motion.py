@@ -240,7 +240,8 @@ class BaseChecker:
             w.set_state(state, robot_base=False)
             w.set_robot_positions(q)
 
-    def _place(self, pose: BasePose) -> None:
+    def place(self, pose: BasePose) -> None:
+        """The robot (and what it carries) at ``pose`` in the world, as the checks see it."""
         w = self.world
         self.q[w.base_indices] = (pose.x, pose.y, pose.yaw)
         w.set_robot_positions(self.q)
@@ -249,12 +250,12 @@ class BaseChecker:
 
     def carried_clearance(self, pose: BasePose) -> float:
         """The carried object's distance to the scene at ``pose``, capped at the configured margin."""
-        self._place(pose)
+        self.place(pose)
         return self.world.object_clearance(self.carried.name, self.config.carried_clearance)[0]
 
     def collision(self, pose: BasePose) -> str:
         """Empty when free, else the deepest offending pair (uncached: for messages)."""
-        self._place(pose)
+        self.place(pose)
         self.checks += 1
         bad = self._offending(pose)
         if not bad:
@@ -264,8 +265,9 @@ class BaseChecker:
 
     def _offending(self, pose: BasePose) -> list:
         name = self.carried.name if self.carried is not None else None
-        bad = [c for c in self.world.contacts(object_tolerance=self.config.object_tolerance)
-               if ROBOT in (c.kind_a, c.kind_b) or (name is not None and name in (c.a, c.b))]
+        bad = self.world.robot_contacts(ignore_depth=0.0)
+        if name is not None:
+            bad += self.world.object_contacts([name], tolerance=self.config.object_tolerance)
         margin = self.config.carried_clearance
         if not bad and name is not None and margin > 0.0:
             d, what = self.world.object_clearance(name, margin)
@@ -283,7 +285,7 @@ class BaseChecker:
         key = (round(pose.x * 1e4), round(pose.y * 1e4), round(float(wrap_angle(pose.yaw)) * 1e4))
         hit = self._memo.get(key)
         if hit is None:
-            self._place(pose)
+            self.place(pose)
             self.checks += 1
             hit = not self._offending(pose)
             self._memo[key] = hit
@@ -356,7 +358,7 @@ def base_footprint(world: PlanningWorld) -> Footprint:
     q = world.robot_positions()
     X_WB = planar(*q[world.base_indices])
     best = None
-    for gid in world._robot_geoms:
+    for gid in world.robot_geometries():
         shape = inspector.GetShape(gid)
         if world.geometry_owner(gid) != "pr2/base_link" or not isinstance(shape, Box):
             continue
@@ -382,8 +384,8 @@ def blocked_cells(world: PlanningWorld, lattice: Lattice, footprint: Footprint, 
     dist = np.full(X.shape, np.inf)
     z_lo, z_hi = footprint.z_range
     skip = set(exclude)
-    for gid, kind in world._kind.items():
-        if kind == ROBOT or world.geometry_owner(gid) in skip:
+    for gid in world.non_robot_geometries():
+        if world.geometry_owner(gid) in skip:
             continue
         shape = inspector.GetShape(gid)
         X_WG = query.GetPoseInWorld(gid)

@@ -91,6 +91,49 @@ def refine_goal(state: State, obj: str, X_goal: RigidTransform, score: ScorePlac
     return pose(best_d), best
 
 
+def refine_goals(state: State, obj: str, X_goals: list[RigidTransform], score: ScorePlacements,
+                 rng: np.random.Generator, config: GoalRefinement = GoalRefinement()
+                 ) -> list[tuple[RigidTransform, float]]:
+    """``refine_goal`` for several goals of one object in one state, each round of all of them scored in one
+    Psi call. The same numbers as refining them one after the other: each goal draws its rounds' noise from
+    ``rng`` in turn, as ``refine_goal`` would."""
+    G = len(X_goals)
+    if G == 0:
+        return []
+    starts = np.stack([X.GetAsMatrix4() for X in X_goals])
+
+    def scores(D: np.ndarray) -> np.ndarray:  # D (G, K, 3) -> (G, K)
+        K = D.shape[1]
+        T = np.concatenate([_moved_many(X_goals[g], D[g]) for g in range(G)])
+        return np.asarray(score(state, obj, T), float).reshape(G, K)
+
+    best = scores(np.zeros((G, 1, 3)))[:, 0]
+    if config.rounds <= 0:
+        return [(X, float(b)) for X, b in zip(X_goals, best, strict=True)]
+    noise = np.stack([rng.standard_normal((config.rounds, config.samples, 3)) for _ in range(G)])
+    best_d = np.zeros((G, 3))
+    mean = np.zeros((G, 3))
+    sigma = np.tile([config.sigma_xy, config.sigma_xy, config.sigma_yaw], (G, 1))
+    floor = np.array([config.min_sigma_xy, config.min_sigma_xy, config.min_sigma_yaw])
+    for k in range(config.rounds):
+        D = mean[:, None] + sigma[:, None] * noise[:, k]
+        shift = np.linalg.norm(D[..., :2], axis=-1)
+        D[..., :2] *= np.minimum(1.0, config.max_shift / np.maximum(shift, 1e-12))[..., None]
+        D[..., 2] = np.clip(D[..., 2], -config.max_turn, config.max_turn)
+        s = scores(D)
+        for g in range(G):
+            top = np.argsort(-s[g])[:config.elite]
+            if s[g, top[0]] > best[g]:
+                best[g], best_d[g] = float(s[g, top[0]]), D[g, top[0]].copy()
+            mean[g] = D[g, top].mean(axis=0)
+            sigma[g] = np.maximum(D[g, top].std(axis=0), floor)
+    out = []
+    for g in range(G):
+        M = _moved_many(RigidTransform(starts[g]), best_d[g][None])[0]
+        out.append((RigidTransform(RotationMatrix(M[:3, :3]), M[:3, 3]), float(best[g])))
+    return out
+
+
 def arc_poses(X_start: np.ndarray, pivot: np.ndarray, axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """``(M, 4, 4)`` poses of an object turned from ``X_start`` by ``angles`` about the axis through ``pivot``
     (both in the object's frame), as ``Articulation.pose_at`` one at a time."""
@@ -99,6 +142,31 @@ def arc_poses(X_start: np.ndarray, pivot: np.ndarray, axis: np.ndarray, angles: 
     T[:, :3, :3] = R
     T[:, :3, 3] = pivot - R @ np.asarray(pivot, float)
     return np.asarray(X_start, float)[None] @ T
+
+
+def refine_on_arcs(state: State, obj: str, X_start: np.ndarray, pivot: np.ndarray, axis: np.ndarray,
+                   angles: list[float], score: ScorePlacements, max_turn: float = 0.2, steps: int = 41
+                   ) -> list[tuple[RigidTransform, float]]:
+    """``refine_on_arc`` for several sampled angles of one door, each grid of all of them in one Psi call
+    (the same numbers as one after the other)."""
+    if not angles:
+        return []
+    G = len(angles)
+    grids = np.stack([np.append(a + np.linspace(-max_turn, max_turn, steps), a) for a in angles])
+    s = np.asarray(score(state, obj, arc_poses(X_start, pivot, axis, grids.ravel())), float).reshape(G, -1)
+    step = 2.0 * max_turn / (steps - 1)
+    bests = [grids[g, int(np.argmax(s[g]))] if s[g].max() > s[g, -1] else angles[g] for g in range(G)]
+    fines = np.stack([b + np.linspace(-step, step, steps) for b in bests])
+    s2 = np.asarray(score(state, obj, arc_poses(X_start, pivot, axis, fines.ravel())), float).reshape(G, -1)
+    out = []
+    for g in range(G):
+        if s2[g].max() > s[g].max():
+            a, psi = fines[g, int(np.argmax(s2[g]))], float(s2[g].max())
+        else:
+            a, psi = bests[g], float(s[g].max())
+        M = arc_poses(X_start, pivot, axis, np.array([a]))[0]
+        out.append((RigidTransform(RotationMatrix(M[:3, :3]), M[:3, 3]), psi))
+    return out
 
 
 def refine_on_arc(state: State, obj: str, X_start: np.ndarray, pivot: np.ndarray, axis: np.ndarray,

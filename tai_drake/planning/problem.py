@@ -26,12 +26,15 @@ class GoalOption:
     """One clustered goal of an action under a template: the resulting state and its goal probability.
 
     ``goal_pose`` is the world pose of the moved object in ``state`` (the cluster's mean pose); it is kept
-    separately so a plan step can say where the object goes without diffing states.
+    separately so a plan step can say where the object goes without diffing states. ``pending``: not None
+    when the problem left the goal to be sharpened once the search first selects it
+    (``TaskProblem.refine_goal``, given the option back); the problem's own data, opaque to the search.
     """
 
     state: State
     probability: float
     goal_pose: RigidTransform
+    pending: Any = None
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,12 @@ class TaskProblem(Protocol):
         Probabilities need not be normalised (the search normalises them per goal-selection node); all
         randomness must come from ``rng`` so the search is reproducible.
         """
+        ...
+
+    def refine_goal(self, parent_state: State, action: str, template: str, option: GoalOption) -> GoalOption:
+        """The final form of an option ``sample_goals`` returned with ``pending`` set, asked for when the
+        search first selects it (most sampled goals never are): its state, pose and probability, ``pending``
+        None. A problem whose options are final as sampled returns ``option`` unchanged."""
         ...
 
     def score(self, state: State) -> float:

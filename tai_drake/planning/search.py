@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from tai_drake.planning.plan import Plan, PlanStep
-from tai_drake.planning.problem import FeasibilityVerdict, StepRealization, TaskProblem
+from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization, TaskProblem
 
 if TYPE_CHECKING:
     from tai_drake.state import State
@@ -117,6 +117,7 @@ class Node:
     solved: bool = False
     pruned: str | None = None
     prune_stage: str | None = None
+    pending: Any = None  # the problem's goal, to be refined when first selected (``TaskProblem.refine_goal``)
 
     @property
     def previous(self) -> Node | None:
@@ -254,10 +255,11 @@ class SearchStats:
     retrievals: int = 0
     regrows: int = 0
     depth_limited: int = 0
+    refined_goals: int = 0
     stop_reason: str = ""
     root_value: float = NEG_INF
     time_s: dict[str, float] = field(
-        default_factory=lambda: {"select": 0.0, "expand": 0.0, "check": 0.0, "retrieve": 0.0}
+        default_factory=lambda: {"select": 0.0, "expand": 0.0, "refine": 0.0, "check": 0.0, "retrieve": 0.0}
     )
 
     def as_dict(self) -> dict:
@@ -272,6 +274,7 @@ class SearchStats:
             "retrievals": self.retrievals,
             "regrows": self.regrows,
             "depth_limited": self.depth_limited,
+            "refined_goals": self.refined_goals,
             "stop_reason": self.stop_reason,
             "root_value": self.root_value,
             "time_s": dict(self.time_s),
@@ -338,10 +341,11 @@ class TreeSearch:
         leaf = self._select()
         t1 = time.perf_counter()
         self.stats.time_s["select"] += t1 - t0
-        check_before = self.stats.time_s["check"]
+        check_before, refine_before = self.stats.time_s["check"], self.stats.time_s["refine"]
         self._expand(leaf)
         self._backup(leaf)
-        self.stats.time_s["expand"] += time.perf_counter() - t1 - (self.stats.time_s["check"] - check_before)
+        self.stats.time_s["expand"] += (time.perf_counter() - t1 - (self.stats.time_s["check"] - check_before)
+                                        - (self.stats.time_s["refine"] - refine_before))
         self.stats.iterations += 1
         return leaf
 
@@ -369,6 +373,7 @@ class TreeSearch:
         return min(int(np.searchsorted(np.cumsum(weights), u, side="right")), len(weights) - 1)
 
     def _expand(self, leaf: Node) -> None:
+        self._refine(leaf)
         if not leaf.checked and not self._check(leaf):
             return
         if leaf.depth >= self.config.max_depth:
@@ -403,12 +408,27 @@ class TreeSearch:
             probs = probs / probs.sum()
         else:  # no usable probabilities: treat the options as equally likely
             probs = np.full(len(options), 1.0 / max(len(options), 1))
-        for option, prob in zip(options, probs, strict=True):
-            psi = self._score(option.state)
+        for option, prob, psi in zip(options, probs, self._scores([o.state for o in options]), strict=True):
             self._add(g_node, NodeKind.ACTION, option.state, action=action, template=template,
                       probability=float(prob), goal_pose=option.goal_pose, psi=psi, value=psi,
-                      depth=g_node.depth + 1)
+                      depth=g_node.depth + 1, pending=option.pending)
         return len(options)
+
+    def _refine(self, node: Node) -> bool:
+        """A goal the problem left to be sharpened when first selected gets its final state now (its value
+        then is the new state's Psi, backed up). Returns whether anything changed."""
+        if node.pending is None:
+            return False
+        t0 = time.perf_counter()
+        goal = node.parent
+        opt = self.problem.refine_goal(goal.state, node.action, node.template,
+                                       GoalOption(node.state, node.probability, node.goal_pose, node.pending))
+        node.state, node.goal_pose, node.pending = opt.state, opt.goal_pose, None
+        node.psi = node.value = self._score(opt.state)
+        self.stats.refined_goals += 1
+        self.stats.time_s["refine"] += time.perf_counter() - t0
+        self._backup(goal)
+        return True
 
     def resample_exhausted(self) -> int:
         """Fresh goal samples for every goal node whose options were all pruned, below live nodes only.
@@ -488,10 +508,15 @@ class TreeSearch:
             node = node.parent
 
     def _score(self, state: State) -> float:
-        psi = float(self.problem.score(state))
-        if math.isnan(psi):
+        return self._scores([state])[0]
+
+    def _scores(self, states: list[State]) -> list[float]:
+        """Psi of several states, in one call when the problem scores many at once (``score_many``)."""
+        many = getattr(self.problem, "score_many", None)
+        out = [float(v) for v in many(states)] if many is not None else [float(self.problem.score(s)) for s in states]
+        if any(math.isnan(v) for v in out):
             raise ValueError("problem.score returned NaN")
-        return psi
+        return out
 
     def _sync_stats(self) -> None:
         self.stats.nodes_by_kind = self.tree.counts()
@@ -523,13 +548,15 @@ class TreeSearch:
         empty plan) can never fail.
         """
         t0 = time.perf_counter()
-        check_before = self.stats.time_s["check"]
+        check_before, refine_before = self.stats.time_s["check"], self.stats.time_s["refine"]
         best_prefix: tuple[float, tuple[Node, ...], list[PlanStep]] | None = None
         budget, hard = self.config.retrieve_budget, self.config.retrieve_budget_max
         try:
             while True:
-                self.stats.retrievals += 1
                 path = self.recommend()
+                if any([self._refine(n) for n in path if n.pending is not None]):
+                    continue  # sharpened goals have new values: recommend again
+                self.stats.retrievals += 1
                 steps, failed = self._realize_path(path)
                 if failed is None:
                     chosen = (path, steps)
@@ -549,7 +576,8 @@ class TreeSearch:
                         chosen = (best_prefix[1], best_prefix[2]) if improving else ((), [])
                         break
         finally:
-            elapsed = time.perf_counter() - t0 - (self.stats.time_s["check"] - check_before)
+            elapsed = (time.perf_counter() - t0 - (self.stats.time_s["check"] - check_before)
+                       - (self.stats.time_s["refine"] - refine_before))
             self.stats.time_s["retrieve"] += elapsed
             self._sync_stats()
         return self._make_plan(*chosen)  # after the bookkeeping: the plan's stats include this retrieval

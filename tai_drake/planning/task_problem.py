@@ -25,8 +25,9 @@ from scipy.spatial.transform import Rotation, Slerp
 from tai_drake.learning.learned import LearnedTask
 from tai_drake.learning.motion import phase_frames
 from tai_drake.learning.templates import NOOP
-from tai_drake.planning.base_motion import BASE_LINK, BaseMotionConfig, plan_base_path
-from tai_drake.planning.goal_refinement import GoalRefinement, refine_goal, refine_on_arc
+from tai_drake.planning.base_motion import BASE_LINK, BaseMotionConfig
+from tai_drake.planning.base_path_cache import BasePathCache
+from tai_drake.planning.goal_refinement import GoalRefinement, refine_goals, refine_on_arcs
 from tai_drake.planning.joint_rrt import RrtConfig, densify, rrt_connect
 from tai_drake.planning.motion_plan import RobotContext, StepMotion
 from tai_drake.planning.plan import PlanStep
@@ -121,6 +122,10 @@ class ProblemConfig:
     rrt_base_range: float = 0.4
     rrt_yaw_range: float = 0.6
     rrt_back_off: float = 0.25
+    ik: str = "closed_form"  # the IK solver behind every query (``Kinematics``: "closed_form" or "drake")
+    parked_drive_expansions: int = 3000  # A* budget of a drive with the idle arm parked (then tucked: 20000)
+    # sampled goals are sharpened (Psi climbed, settled) when the search first selects one, not all at once
+    lazy_goals: bool = True
 
 
 @dataclass
@@ -151,19 +156,19 @@ class DrakeTaskProblem:
         self.world = world
         self.config = config or ProblemConfig()
         self.side = side or world.arm
-        self.kin = Kinematics(world, self.side)
+        self.kin = Kinematics(world, self.side, solver=self.config.ik)
         self._start = start
         self.q_start = world.robot_q(start.base, start.torso) if q_start is None else np.asarray(q_start, float)
         self.counts = ProblemCounts()
         self._threshold = self.config.complete_fraction * learned.task.reference_score()
         self._excluded: set[str] = set()
         self._retracts: dict[bytes, tuple[np.ndarray, str]] = {}
+        self.paths = BasePathCache()  # base paths of the lazy checks and realisations, reused across states
         self._grasp_checks: dict[tuple[str, bytes], tuple[np.ndarray | None, str]] = {}
         # unreachable places by (action, the other objects' poses): the object's pose matrices (n, 4, 4)
         self._place_failures: dict[tuple[str, bytes], list[np.ndarray]] = {}
         q_tucked = pr2.named_positions(world.plant, "tucked", side_active=self.side)
-        off = world._robot_offset
-        self._q_tucked = q_tucked[off:off + len(self.q_start)].copy()
+        self._q_tucked = q_tucked[world.robot_position_slice].copy()
         self._q_tucked[world.torso_index] = self.q_start[world.torso_index]
         self._v_max = self.config.speed_fraction * _position_speed_limits(world)
         # the torso stays where it starts (the PR2's lifts at 1.3 cm/s): placing checks hold it there
@@ -205,26 +210,48 @@ class DrakeTaskProblem:
 
     def sample_goals(self, state: State, action: str, template: str, rng: np.random.Generator
                      ) -> Sequence[GoalOption]:
-        task = self.learned.task
-        goals = task.sample_goals(state, action, template, self.config.goal_samples, rng=rng)
-        skill = self.learned.skills.get(action)
-        arc = None if skill is None else skill.motion.articulation
-        O_now = state.pose(action).GetAsMatrix4()
+        """The template's clustered goals. With ``lazy_goals`` they come as sampled and each is sharpened
+        (``refine_goal``) only once the search selects it, from a seed of its own drawn here; else all are
+        sharpened now."""
+        goals = self.learned.task.sample_goals(state, action, template, self.config.goal_samples, rng=rng)
+        if self.config.lazy_goals:
+            return [GoalOption(state.with_object(action, g.pose), g.probability, g.pose,
+                               pending=int(rng.integers(2**63))) for g in goals]
         out: list[GoalOption] = []
-        for g in goals:
-            if arc is not None:  # a door's goal is an angle on its arc
-                X, _ = refine_on_arc(state, action, O_now, arc.pivot, arc.axis,
-                                     arc.angle_of(O_now, g.pose.GetAsMatrix4()), task.score_placements,
-                                     self.config.arc_turn)
-            else:
-                X, _ = refine_goal(state, action, g.pose, task.score_placements, rng, self.config.refinement)
-            X = self.settle(state, action, X)
+        for g, X in zip(goals, self._sharpened(state, action, [g.pose for g in goals], rng), strict=True):
             twin = next((i for i, o in enumerate(out) if _same_place(o.goal_pose, X)), None)
             if twin is None:
                 out.append(GoalOption(state.with_object(action, X), g.probability, X))
             else:  # two clusters climbed to one placement: one goal with both probabilities
                 out[twin] = replace(out[twin], probability=out[twin].probability + g.probability)
         return out
+
+    def refine_goal(self, parent_state: State, action: str, template: str, option: GoalOption) -> GoalOption:
+        """A lazily sampled goal sharpened: Psi climbed near the sampled pose, then settled (``settle``)."""
+        if option.pending is None:
+            return option
+        (X,) = self._sharpened(parent_state, action, [option.goal_pose], np.random.default_rng(option.pending))
+        return GoalOption(parent_state.with_object(action, X), option.probability, X)
+
+    def _sharpened(self, state: State, action: str, poses: list[RigidTransform], rng: np.random.Generator
+                   ) -> list[RigidTransform]:
+        """Sampled goal poses after climbing Psi (``goal_refinement``; a door along its arc) and settling."""
+        task = self.learned.task
+        skill = self.learned.skills.get(action)
+        arc = None if skill is None else skill.motion.articulation
+        O_now = state.pose(action).GetAsMatrix4()
+        scorer = task.placement_scorer(state, action)
+
+        def score(_state: State, _obj: str, X: np.ndarray) -> np.ndarray:
+            return scorer(X)
+
+        if arc is not None:  # a door's goal is an angle on its arc
+            refined = refine_on_arcs(state, action, O_now, arc.pivot, arc.axis,
+                                     [arc.angle_of(O_now, X.GetAsMatrix4()) for X in poses], score,
+                                     self.config.arc_turn)
+        else:
+            refined = refine_goals(state, action, poses, score, rng, self.config.refinement)
+        return [self.settle(state, action, X) for X, _ in refined]
 
     def settle(self, state: State, action: str, X_goal: RigidTransform) -> RigidTransform:
         """Put a sampled goal where a robot would actually leave the object.
@@ -267,6 +294,10 @@ class DrakeTaskProblem:
 
     def score(self, state: State) -> float:
         return float(self.learned.task.score(state))
+
+    def score_many(self, states: Sequence[State]) -> np.ndarray:
+        """Psi of several states in one vectorised call."""
+        return self.learned.task.score_many(states)
 
     # ----------------------------------------------------------------------------- lazy check
 
@@ -345,7 +376,7 @@ class DrakeTaskProblem:
                 return None, "grasp base not drivable (no free base before the grasp)"
             start_base = self._start.base
             if np.hypot(pre.x - start_base.x, pre.y - start_base.y) > 0.05:
-                path = plan_base_path(w, parent, start_base, pre, self._q_tucked)
+                path = self.paths.plan(w, parent, start_base, pre, self._q_tucked)
                 if not path.feasible:
                     return None, f"grasp base not drivable ({path.reason})"
         return res.q[w.base_indices].copy(), ""
@@ -473,12 +504,18 @@ class DrakeTaskProblem:
         goal_base = BasePose.from_array(approach)
         if (np.hypot(approach[0] - start_base.x, approach[1] - start_base.y) > 0.02
                 or abs(wrap_angle(approach[2] - start_base.yaw)) > np.deg2rad(2)):
-            bp = plan_base_path(w, before, start_base, goal_base, q_ready)
+            idle = w.arm_indices[self._idle_side]
+            tucked_already = np.allclose(q_ready[idle], pr2.TUCKED_ARM[self._idle_side])
+            # with the tucked arm to fall back on, a drive with the parked arm is given a smaller search: one
+            # that needs more (a doorway the parked arm does not pass) is driven tucked instead
+            parked = BaseMotionConfig() if tucked_already else replace(BaseMotionConfig(),
+                                                                        max_expansions=cfg.parked_drive_expansions)
+            bp = self.paths.plan(w, before, start_base, goal_base, q_ready, config=parked)
             q_drive, why = q_ready, ""
             if not bp.feasible:
                 q_drive, tuck, why = self._tucked_idle(q_ready, before)
                 if q_drive is not q_ready:
-                    bp = plan_base_path(w, before, start_base, goal_base, q_drive)
+                    bp = self.paths.plan(w, before, start_base, goal_base, q_drive)
             if not bp.feasible:
                 return False, f"drive: {bp.reason}" + (f" (idle arm not tucked: {why})" if why else
                                                        " (idle arm tucked too)"), None
@@ -518,7 +555,8 @@ class DrakeTaskProblem:
             if stand is not None and name == "reach":  # in from the pre-grasp base while the arm reaches
                 bases = _ease_bases(BasePose.from_array(q_here[w.base_indices]), stand, len(X))
             elif stand is not None and stand_place is not None:
-                bases = [stand] * len(X)
+                # the release stands where the carry ended (at the stand, unless a fall-back carry moved it)
+                bases = [stand if name == "manipulate" else here] * len(X)
             else:  # the learned base motion, re-anchored to where the base actually is, kept off furniture
                 w.set_state(before if name == "reach" else after, robot_base=False)
                 bases = self._clear_bases(_reanchored_bases(traj.base, here), q_here)
@@ -729,7 +767,7 @@ class DrakeTaskProblem:
                 c, s_ = np.cos(place.yaw), np.sin(place.yaw)
                 for pre_back in cfg.pre_grasp_backoffs:
                     pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
-                    bp = plan_base_path(w, before, here_out, pre, q_mid, carried=carried, config=cfg.carry_drive)
+                    bp = self.paths.plan(w, before, here_out, pre, q_mid, carried=carried, config=cfg.carry_drive)
                     if not bp.feasible:
                         why = f"drive: {bp.reason}"
                         continue
@@ -807,17 +845,16 @@ class DrakeTaskProblem:
 
     def _place_stands(self, after: State, X_place: RigidTransform, carried: Carried, here: BasePose
                       ) -> Iterator[BasePose]:
-        """Bases from which IK reaches the place holding the object (torso held), to drive to: the one
-        ``_stand_base`` finds first, then up to ``place_ring_tries`` found from seeds facing the place from
-        ``place_ring_headings`` headings around it, nearest to ``here`` first (computed only if asked for).
+        """Bases from which IK reaches the place holding the object (torso held), to drive to, nearest to
+        ``here`` first: the one ``_stand_base`` finds, and those found from seeds facing the place from
+        ``place_ring_headings`` headings around it (``place_ring_tries`` of these at most).
 
-        The base IK finds first may lie where no drive with the object gets to: in Task 2 a side-grasped box
-        to be set down turned toward the table's far end was reached first from beyond that end, past the
-        0.8 m gap between table and cabinet, though it is reached from the table's near end as well."""
+        The base IK finds first may lie where a drive with the object gets to only the long way round, or not
+        at all: in Task 2 a side-grasped box to be set down turned toward the table's far end was reached first
+        from beyond that end, past the 0.8 m gap between table and cabinet, though it is reached from the
+        table's near end as well."""
         w, cfg = self.world, self.config
         first = self._stand_base(after, X_place, carried, hold_torso=True, facing_from=here.as_array())
-        if first is not None:
-            yield first
         p = X_place.translation()
         found: list[BasePose] = []
         w.set_state(after, robot_base=False)
@@ -835,7 +872,8 @@ class DrakeTaskProblem:
                    for o in found + ([first] if first is not None else [])):
                 found.append(b)
         found.sort(key=lambda b: np.hypot(b.x - here.x, b.y - here.y))
-        yield from found[:cfg.place_ring_tries]
+        stands = ([first] if first is not None else []) + found[:cfg.place_ring_tries]
+        yield from sorted(stands, key=lambda b: np.hypot(b.x - here.x, b.y - here.y))
 
     def _stow(self, X_from: RigidTransform, base: BasePose, torso: float, q0: np.ndarray, carried: Carried
               ) -> tuple[list[RigidTransform], TrackResult] | str:
@@ -1565,7 +1603,7 @@ def _position_speed_limits(world: PlanningWorld) -> np.ndarray:
         joint = plant.get_joint(j)
         for k in range(joint.num_positions()):
             limit = joint.velocity_upper_limits()[k] if joint.num_velocities() > k else np.inf
-            i = joint.position_start() + k - world._robot_offset
+            i = joint.position_start() + k - world.robot_position_slice.start
             if 0 <= i < len(v_max) and np.isfinite(limit) and limit > 0:
                 v_max[i] = limit
     return v_max
