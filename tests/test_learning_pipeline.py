@@ -76,3 +76,77 @@ def test_code_fingerprint_ignores_docstrings_and_comments_but_not_code(tmp_path)
     assert fp("def f(x):\n    return x + 1\n\n\nclass A:\n    n: int = 3\n") != base
     only_doc = fp('def g():\n    """Only a docstring."""\n')
     assert only_doc != fp("def g():\n    return None\n")
+
+
+def test_the_model_key_follows_everything_learning_reads(tmp_path, scenarios):
+    """The learner's code is found from its import graph (the IK solvers and the world are in it), and the key
+    changes with the scenario's world: furniture moved, a model file's bytes, an object renamed."""
+    import shutil
+
+    import yaml
+
+    from tai_drake.learning.pipeline import _import_closure
+    from tai_drake.scenario import load_scenario
+
+    files = {p.as_posix().split("tai_drake/", 1)[1] for p in _import_closure(("tai_drake.learning.pipeline",))}
+    assert {"world/kinematics.py", "world/arm_ik.py", "world/closed_form_ik.py", "world/drake_ik.py",
+            "world/shapes.py", "poses.py", "state.py", "learning/adaptation.py"} <= files
+    assert "planning/search.py" not in files and "run.py" not in files
+
+    s = scenarios["task1_box_lid"]
+    raw = yaml.safe_load(open(s.source))
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    for f in s.demonstration_files("task"):
+        shutil.copy(f, demos / f.name)
+    raw["demonstrations"] = {"task": [str(demos / "*.json")]}
+
+    def key(edit=lambda r: None, name="t.yaml"):
+        r = yaml.safe_load(yaml.safe_dump(raw))
+        edit(r)
+        p = tmp_path / name
+        p.write_text(yaml.safe_dump(r))
+        return learning_inputs(load_scenario(p)).digest()
+
+    base = key()
+    assert key() == base
+    assert key(lambda r: r["initial_state"]["objects"]["table"].update(xyz=[0.9, 0.0, 0.0])) != base
+    lid = next(o for o in raw["objects"] if o["name"] == "lid")
+    from tai_drake.scenario import resolve_model_url
+    shutil.copy(resolve_model_url(lid["model"], s.directory), tmp_path / "lid.sdf")
+
+    def local_lid(r):
+        next(o for o in r["objects"] if o["name"] == "lid")["model"] = "lid.sdf"
+
+    same_bytes = key(local_lid)
+    assert same_bytes == key(local_lid)
+    (tmp_path / "lid.sdf").write_text((tmp_path / "lid.sdf").read_text().replace("<mass>", "<mass> "))
+    assert key(local_lid) != same_bytes
+
+
+def test_demonstrations_naming_an_object_the_scenario_lacks_are_refused(tmp_path, scenarios, worlds):
+    """The scenario calls the lid ``cover``; its demonstrations still say ``lid``: one message naming the
+    demonstration file and its ``objects`` field, before anything is learned."""
+    import yaml
+
+    from tai_drake.learning.pipeline import learn_task
+    from tai_drake.scenario import ScenarioError, load_scenario
+
+    s = scenarios["task1_box_lid"]
+    raw = yaml.safe_load(open(s.source))
+    for o in raw["objects"]:
+        if o["name"] == "lid":
+            o["name"] = "cover"
+    raw["initial_state"]["objects"]["cover"] = raw["initial_state"]["objects"].pop("lid")
+    raw["sampling"]["objects"]["cover"] = raw["sampling"]["objects"].pop("lid")
+    raw["success"] = [r for r in raw["success"] if r["object"] != "lid"]
+    raw["teacher"]["actions"] = [a for a in raw["teacher"]["actions"] if a["object"] != "lid"]
+    raw["teacher"]["orders"] = [["small_box"]]
+    raw["demonstrations"] = {"task": [str(p) for p in s.demonstration_files("task")]}
+    p = tmp_path / "renamed.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    renamed = load_scenario(p)
+    with pytest.raises(ScenarioError) as e:
+        learn_task(renamed, worlds["task1_box_lid"], rng=np.random.default_rng(0))
+    assert e.value.field == "objects" and e.value.file.endswith(".json")
+    assert "lid not among the objects of scenario" in e.value.problem

@@ -10,15 +10,19 @@ is relearned exactly when a demonstration changes.
 from __future__ import annotations
 
 import ast
+import dataclasses
 import functools
 import hashlib
-import os
+import importlib.util
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.multibody.parsing import ModelDirectives
 
 from tai_drake.demos.format import DemonstrationError, load_demonstration
 from tai_drake.demos.segmentation import segment_demonstration
@@ -28,33 +32,40 @@ from tai_drake.learning.grasps import grasp_candidates
 from tai_drake.learning.learned import ActionSkill, LearnedTask, base_in_object
 from tai_drake.learning.motion import ActionMotionModel
 from tai_drake.learning.task_model import TaskModel
-from tai_drake.scenario import Scenario, ScenarioError
+from tai_drake.model_paths import cache_dir
+from tai_drake.scenario import Scenario, ScenarioError, resolve_model_url
 from tai_drake.world.planning_world import PlanningWorld
 
-LEARNER_VERSION = "tai_drake.learner/2"  # 2: the code is fingerprinted without docstrings
+# 2: the code is fingerprinted without docstrings; 3: every module the learner imports, and the scenario's world
+LEARNER_VERSION = "tai_drake.learner/3"
 
 Progress = Callable[[str], None]
 
 
-def _learning_modules():
-    from tai_drake.demos import segmentation
-    from tai_drake.learning import (
-        adaptation,
-        articulation,
-        grasps,
-        intention,
-        motion,
-        task_model,
-        templates,
-        trajectory,
-    )
-    from tai_drake.world import kinematics, planning_world, pr2
-
-    return (segmentation, adaptation, articulation, grasps, intention, motion, task_model, templates, trajectory,
-            kinematics, planning_world, pr2)
-
-
-_LEARNING_CODE = _learning_modules()
+def _import_closure(roots: tuple[str, ...]) -> tuple[Path, ...]:
+    """The files of every ``tai_drake`` module the ``roots`` import, directly or not, anywhere in their code
+    (function-level imports too): what the learner's result can depend on, found from the import graph."""
+    seen: dict[str, Path] = {}
+    todo = list(roots)
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            continue
+        seen[name] = Path(spec.origin)
+        for node in ast.walk(ast.parse(seen[name].read_text())):
+            if isinstance(node, ast.Import):
+                todo += [a.name for a in node.names if a.name.startswith("tai_drake")]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("tai_drake"):
+                todo.append(node.module)
+                for a in node.names:  # ``from tai_drake.world import pr2``: a module of a package
+                    sub = f"{node.module}.{a.name}"
+                    if importlib.util.find_spec(node.module).submodule_search_locations is not None and \
+                            importlib.util.find_spec(sub) is not None:
+                        todo.append(sub)
+    return tuple(seen[n] for n in sorted(seen))
 
 
 def _code_fingerprint(path: Path) -> bytes:
@@ -73,7 +84,7 @@ def _code_fingerprint(path: Path) -> bytes:
 @functools.cache
 def _learner_fingerprints() -> tuple[bytes, ...]:
     """Once per process: parsing the learner's modules takes ~0.3 s, and its code cannot change meanwhile."""
-    return tuple(_code_fingerprint(Path(module.__file__)) for module in _LEARNING_CODE)
+    return tuple(_code_fingerprint(path) for path in _import_closure(("tai_drake.learning.pipeline",)))
 
 
 @dataclass(frozen=True)
@@ -82,6 +93,7 @@ class LearningInputs:
     task_files: tuple[Path, ...]
     action_files: tuple[Path, ...]
     symmetric: tuple[str, ...] = ()  # objects symmetric about their z axis (the scenario says so)
+    world: str = ""  # what the scenario says of the world the robot learns in (``world_key``)
 
     def digest(self) -> str:
         h = hashlib.sha256(LEARNER_VERSION.encode())
@@ -94,6 +106,7 @@ class LearningInputs:
                 h.update(f.read_bytes())
         if self.symmetric:
             h.update(b"|symmetric|" + ",".join(self.symmetric).encode())
+        h.update(b"|world|" + self.world.encode())
         return h.hexdigest()[:16]
 
 
@@ -107,21 +120,42 @@ def learning_inputs(scenario: Scenario) -> LearningInputs:
     if not actions:
         raise ScenarioError(scenario.source, "demonstrations.actions",
                             f"no demonstration files match {scenario.demonstrations.actions}")
-    return LearningInputs(task, actions, tuple(sorted(o.name for o in scenario.objects if o.symmetry == "z")))
+    return LearningInputs(task, actions, tuple(sorted(o.name for o in scenario.objects if o.symmetry == "z")),
+                          world_key(scenario))
 
 
-def cache_dir() -> Path:
-    """Where learned models are cached: ``$TAI_DRAKE_CACHE``, else ``~/.cache/tai_drake``."""
-    return Path(os.environ.get("TAI_DRAKE_CACHE", Path.home() / ".cache" / "tai_drake"))
+def world_key(scenario: Scenario) -> str:
+    """The scenario's world as the learner meets it, as text: the model directives, the task objects (names,
+    model files, fixed, hinge, symmetry) with the bytes of every model file they load, the initial state (it
+    completes action demonstrations recorded without some objects) and the arm that learns. Moving furniture
+    or renaming an object makes another model."""
+    files = [d.add_model.file for d in scenario.directives if d.add_model is not None]
+    files += [o.model for o in scenario.objects]
+    models = {}
+    for url in files:
+        try:
+            path = resolve_model_url(url, scenario.directory)
+            models[url] = hashlib.sha256(path.read_bytes()).hexdigest()
+        except (OSError, FileNotFoundError):
+            models[url] = "missing"  # the world's own loading reports it, naming the field
+    doc = {"directives": yaml_dump_typed(ModelDirectives(directives=scenario.directives)),
+           "objects": [dataclasses.asdict(o) for o in scenario.objects],
+           "initial_state": dataclasses.asdict(scenario.initial_state),
+           "arm": scenario.planner.arm, "models": models}
+    return json.dumps(doc, sort_keys=True, default=str)
 
 
-def _segment_files(files, progress: Progress | None):
+def _segment_files(files, progress: Progress | None, scenario: Scenario):
     out = []
     for f in files:
         try:
             demo, _report = load_demonstration(f)
         except DemonstrationError as e:
             raise ScenarioError(f, "", str(e)) from None
+        unknown = [n for n in demo.object_names if n not in scenario.object_names]
+        if unknown:
+            raise ScenarioError(f, "objects", f"{', '.join(unknown)} not among the objects of scenario "
+                                f"{scenario.name!r} ({', '.join(scenario.object_names)})")
         out.append(segment_demonstration(demo))
         if progress:
             progress(f"segmented {f.name}: {len(out[-1].actions)} actions")
@@ -133,9 +167,9 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
     """Learn Psi, templates and the action skills from the scenario's demonstrations."""
     t0 = time.perf_counter()
     inputs = learning_inputs(scenario)
-    task_demos = _segment_files(inputs.task_files, progress)
+    task_demos = _segment_files(inputs.task_files, progress, scenario)
     action_demos = task_demos if inputs.action_files == inputs.task_files else _segment_files(
-        inputs.action_files, progress)
+        inputs.action_files, progress, scenario)
     examples = [a for d in action_demos for a in d.actions]
     task = TaskModel(symmetric=inputs.symmetric).fit([d.final_state for d in task_demos], examples,
                            initial_states=[d.initial_state for d in task_demos], rng=rng)
@@ -205,3 +239,45 @@ def learn_or_load(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Ge
         path.parent.mkdir(parents=True, exist_ok=True)
         learned.save(path)
     return learned, False
+
+
+def ship(paths: list[str], log: Callable[[str], None] = print) -> list[Path]:
+    """Relearn each scenario from scratch and write its model among the shipped ones
+    (``scenarios/models/<name>-<digest>.json``), replacing that scenario's stale ones."""
+    from tai_drake.scenario import load_scenario
+
+    written = []
+    for p in paths:
+        scenario = load_scenario(p)
+        t = time.perf_counter()
+        learned = learn_task(scenario, PlanningWorld(scenario), rng=np.random.default_rng(0))
+        out = shipped_models_dir(scenario) / f"{scenario.name}-{learning_inputs(scenario).digest()}.json"
+        learned.save(out)
+        for stale in shipped_models_dir(scenario).glob(f"{scenario.name}-*.json"):
+            if stale != out:
+                stale.unlink()
+        shares = {k: [round(x, 3) for x in v["shares"]] for k, v in learned.report["adaptation"].items()}
+        log(f"{scenario.name}: learned in {time.perf_counter() - t:.1f} s -> {out} (shares {shares})")
+        written.append(out)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m tai_drake.learning.pipeline SCENARIO.yaml ...``: regenerate the shipped models."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m tai_drake.learning.pipeline",
+                                 description="Relearn scenarios from their demonstrations and ship the models "
+                                             "(scenarios/models/).")
+    ap.add_argument("scenarios", nargs="+", help="scenario YAML files")
+    args = ap.parse_args(argv)
+    try:
+        ship(args.scenarios)
+    except ScenarioError as e:
+        print(f"error: {e}", flush=True)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

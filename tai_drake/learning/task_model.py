@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -115,29 +115,49 @@ class TaskModel:
         return self.library.sample_goals(self.canonical(state), action, template, n_samples, rng=rng)
 
     def score(self, state: State) -> float:
-        return self.intention.score(self.canonical(state))
+        return float(self.score_many([state])[0])
 
     def score_many(self, states: Sequence[State]) -> np.ndarray:
-        return self.intention.score_many([self.canonical(s) for s in states])
+        """Psi of many states in one call; the symmetric objects' spin is removed on the stacked matrices."""
+        names = self.intention.names_
+        T = stack_states(states, names)
+        for name in self.symmetric:
+            if name in names:
+                k = names.index(name)
+                T[:, k] = without_spin(T[:, k])
+        return self.intention.score_matrices(T)
 
     def score_placements(self, state: State, obj: str, X_WO: np.ndarray) -> np.ndarray:
         """Psi of ``state`` with ``obj`` at each of the poses ``(M, 4, 4)``, in one vectorised call (a goal
         search scores hundreds of candidate placements of one object at a time)."""
+        return self.placement_scorer(state, obj)(X_WO)
+
+    def placement_scorer(self, state: State, obj: str) -> Callable[[np.ndarray], np.ndarray]:
+        """``score_placements`` for one state and object as a function of the poses: what does not depend on
+        them (the other objects' canonical poses, the relations ``obj`` has no part in) is computed once,
+        for a search that scores round after round of placements in the same state."""
         iw = self.intention
         names = iw.names_
-        X = np.asarray(X_WO, float)
         if obj not in names:  # an object the demonstrations' final states did not record: Psi ignores it
-            return np.full(len(X), self.score(state))
-        if obj in self.symmetric:
-            X = without_spin(X)
+            psi = self.score(state)
+            return lambda X_WO: np.full(len(np.asarray(X_WO)), psi)
         T0 = self.canonical(state).matrices(names)
         w = np.array([iw.weights_[r] for r in iw.relations_])
         mine = np.array([i for i, r in enumerate(iw.relations_) if obj in r], int)
         # only the relations of ``obj`` change: the others' part of Psi is scored once
         rest = iw.score_matrices(T0[None])[0] - iw.eta_ * float(iw.relation_scores_matrices(T0[None], mine)[0] @ w[mine])
-        T = np.repeat(T0[None], len(X), axis=0)
-        T[:, names.index(obj)] = X
-        return rest + iw.eta_ * (iw.relation_scores_matrices(T, mine) @ w[mine])
+        k = names.index(obj)
+        symmetric = obj in self.symmetric
+
+        def score(X_WO: np.ndarray) -> np.ndarray:
+            X = np.asarray(X_WO, float)
+            if symmetric:
+                X = without_spin(X)
+            T = np.repeat(T0[None], len(X), axis=0)
+            T[:, k] = X
+            return rest + iw.eta_ * (iw.relation_scores_matrices(T, mine) @ w[mine])
+
+        return score
 
     def _object_sums(self, state: State) -> dict[str, float]:
         p = self.intention.relation_scores(state)
