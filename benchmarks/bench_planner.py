@@ -1,56 +1,78 @@
-"""Planning time per task from its initial state at the scenario's default budget.
+"""Planning time per stage with Drake's IK program and with the closed form, side by side, in one process.
 
-    python benchmarks/bench_planner.py [--tasks task1_box_lid task2_cabinet_cereal task3_door_cabinet]
+    python benchmarks/bench_planner.py [--tasks task1_box_lid ...] [--trials 3] [--seed 2] [--eager-goals]
 
-Prints the search, plan-retrieval and feasibility times, the IK and collision query counts, and the share
-of planning time spent inside Drake queries (SceneGraph queries and IK solves).
+For each task, the start states of evaluation trials 0..N-1 (``python -m tai_drake.evaluate ... --seed S``)
+are planned with ``planner.ik: drake`` and ``planner.ik: closed_form``, alternately (so that a change in the
+machine's load hits both alike), with the shipped (or cached) learned model. Prints per trial the outcome
+and the planning time, then per stage and per kind of query the median seconds of each solver and their
+ratio. ``--eager-goals`` sharpens every sampled goal when it is sampled (the search before lazy goals).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
-import time
 
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
 
 import numpy as np  # noqa: E402
 
-from tai_drake.improvise import improvise  # noqa: E402
+from tai_drake.evaluation.sampling import draw_trial_start, planning_seed  # noqa: E402
+from tai_drake.improvise import improvise, make_problem  # noqa: E402
 from tai_drake.learning.pipeline import learn_or_load  # noqa: E402
 from tai_drake.scenario import load_scenario  # noqa: E402
 from tai_drake.world.planning_world import PlanningWorld  # noqa: E402
 
+SOLVERS = ("drake", "closed_form")
+
+
+def plan_trial(scenario, world, learned, seed: int, index: int, ik: str, eager: bool) -> dict:
+    s = dataclasses.replace(scenario, planner=dataclasses.replace(scenario.planner, ik=ik))
+    start = draw_trial_start(s, world, seed, index)
+    problem = make_problem(s, learned, world, start)
+    if eager:
+        problem.config = dataclasses.replace(problem.config, lazy_goals=False)
+    world.counts.__init__()
+    out = improvise(s, world, learned, start, seed=planning_seed(seed, index), problem=problem)
+    ok = bool(out.plan.complete and all(out.success_relations.values()))
+    return {"ok": ok, "plan_s": out.timings["plan_s"], **out.profile(world)}
+
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tasks", nargs="*", default=["task1_box_lid", "task2_cabinet_cereal", "task3_door_cabinet"])
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=2)
+    ap.add_argument("--eager-goals", action="store_true")
     args = ap.parse_args()
     for task in args.tasks:
         scenario = load_scenario(f"scenarios/{task}.yaml")
         world = PlanningWorld(scenario)
-        t = time.perf_counter()
-        learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(0))
-        t_learn = time.perf_counter() - t
-        world.counts.__init__()
-        out = improvise(scenario, world, learned, scenario.initial(), seed=args.seed)
-        plan = out.plan
-        st = plan.stats
-        c = world.counts
-        pc = out.problem.counts
-        total = out.timings["plan_s"]
-        print(f"{task}: {len(plan.steps)} steps {[s.action for s in plan.steps]} complete={plan.complete} "
-              f"Psi {plan.psi_start:.3f}->{plan.psi_final:.3f}")
-        print(f"  learning {t_learn:.1f} s ({'cache' if cached else 'fresh'}); planning {total:.1f} s: "
-              f"search {sum(v for k, v in st['time_s'].items() if k != 'retrieve'):.1f} s, "
-              f"retrieval+realisation {st['time_s'].get('retrieve', 0.0):.1f} s; "
-              f"lazy checks {pc.time_check_s:.1f} s, step realisation {pc.time_realize_s:.1f} s")
-        print(f"  iterations {st['iterations']}, nodes {st['nodes_by_kind']}, check_goal {pc.check_goal}, "
-              f"realize_step {pc.realize}, retrievals {st['retrievals']}")
-        print(f"  queries: {c.collision} collision, {c.distance} distance, {c.ik} IK; inside Drake: "
-              f"SceneGraph {c.query_s:.1f} s, IK {c.ik_s:.1f} s ({100 * min(1.0, (c.query_s + c.ik_s) / total):.0f}% "
-              f"of planning, overlapping)")
+        learned, _ = learn_or_load(scenario, world, rng=np.random.default_rng(0))
+        runs: dict[str, list[dict]] = {ik: [] for ik in SOLVERS}
+        for i in range(args.trials):
+            line = []
+            for ik in (SOLVERS if i % 2 == 0 else SOLVERS[::-1]):
+                r = plan_trial(scenario, world, learned, args.seed, i, ik, args.eager_goals)
+                runs[ik].append(r)
+                line.append(f"{ik} {'ok' if r['ok'] else 'NOT ok'} {r['plan_s']:.1f} s")
+            print(f"{task} trial {i}: " + ", ".join(sorted(line)), flush=True)
+        print(f"{task}: median seconds over {args.trials} trials (drake / closed form = ratio)")
+        for group in ("stages", "queries"):
+            for name in runs["drake"][0][group]:
+                d = float(np.median([r[group][name]["s"] for r in runs["drake"]]))
+                c = float(np.median([r[group][name]["s"] for r in runs["closed_form"]]))
+                n_d = int(np.median([r[group][name]["n"] for r in runs["drake"]]))
+                n_c = int(np.median([r[group][name]["n"] for r in runs["closed_form"]]))
+                ratio = f"{d / c:6.1f}x" if c > 1e-3 else "     -"
+                print(f"  {group[:-1]:6s} {name:15s} {d:8.2f} s ({n_d:6d}) / {c:8.2f} s ({n_c:6d})  {ratio}")
+        d = float(np.median([r["plan_s"] for r in runs["drake"]]))
+        c = float(np.median([r["plan_s"] for r in runs["closed_form"]]))
+        ok_d, ok_c = (sum(r["ok"] for r in runs[ik]) for ik in SOLVERS)
+        print(f"  planning {d:.2f} s / {c:.2f} s = {d / c:.1f}x; planned successes {ok_d} / {ok_c} of {args.trials}",
+              flush=True)
 
 
 if __name__ == "__main__":
