@@ -22,15 +22,16 @@ from tai_drake.world.planning_world import PlanningWorld
 from tai_drake.world.reachability import InverseReachability, load_or_build
 
 # The order candidates are tried in: the cost Drake's program minimises from the seed (``drake_ik``: per rad^2
-# of arm joint 1, per m^2 / rad^2 of base offset 0.5), and, with the base free, candidates standing near the seed
-# (within ``LOCAL_BASE`` m and ``LOCAL_YAW`` rad, the torso within ``LOCAL_LIFT`` m) before all others: a local
+# of arm joint 1, per m^2 / rad^2 of base offset 0.5, the torso free of cost), and, with the base free,
+# candidates standing near the seed (within ``LOCAL_BASE`` m and ``LOCAL_YAW`` rad) before all others: a local
 # program finds a solution near its seed when there is one, and the planner relies on bases near the ones it
 # proposes (in front of the object, facing it) rather than on the cheapest anywhere round it.
 ARM_WEIGHTS = np.ones(7)
 BASE_WEIGHT = 0.5
-LOCAL_BASE, LOCAL_YAW, LOCAL_LIFT = 0.35, 0.7, 0.05
+LOCAL_BASE, LOCAL_YAW = 0.5, 0.8
 FAR_PENALTY = 100.0
-PAN_SAMPLES = 48  # shoulder-pan values of a fixed-base solve (~0.06 rad apart)
+PAN_SAMPLES = 48  # shoulder-pan values of a fixed-base solve (~0.06 rad apart) ...
+LOCAL_PANS = np.linspace(-0.3, 0.3, 61)  # ... and these offsets (rad) from the seed's pan (0 among them)
 
 
 @dataclass
@@ -116,8 +117,7 @@ class ClosedFormIK:
         d_base[:, 2] = wrap_angle(d_base[:, 2])
         cost = np.sum(arm_weights * (arm - seed[self.arm]) ** 2, axis=1) + base_weight * np.sum(d_base ** 2, axis=1)
         if local_first:
-            far = ((np.hypot(d_base[:, 0], d_base[:, 1]) > LOCAL_BASE) | (np.abs(d_base[:, 2]) > LOCAL_YAW)
-                   | (np.abs(lifts[k] - seed[w.torso_index]) > LOCAL_LIFT))
+            far = (np.hypot(d_base[:, 0], d_base[:, 1]) > LOCAL_BASE) | (np.abs(d_base[:, 2]) > LOCAL_YAW)
             cost = cost + FAR_PENALTY * far
         order = np.argsort(cost, kind="stable")
         w.counts.ik_closed_form += 1
@@ -127,9 +127,10 @@ class ClosedFormIK:
     def fixed_base(self, X_WG: RigidTransform, base: np.ndarray, lifts: np.ndarray, seed: np.ndarray
                    ) -> Candidates:
         """Solutions with the base at ``base`` (3,), for each lift of ``lifts``, over the whole pan range and
-        the seed's own pan."""
-        pans = np.append(self.chain.pan_grid(PAN_SAMPLES), np.clip(seed[self.arm[0]], self.chain.lower[0],
-                                                                    self.chain.upper[0]))
+        finely round the seed's own pan (``LOCAL_PANS``): the cheapest is then the nearest solution to the
+        seed to a few mrad, as a local program would find it from there."""
+        lo, hi = self.chain.lower[0], self.chain.upper[0]
+        pans = np.concatenate([self.chain.pan_grid(PAN_SAMPLES), np.clip(seed[self.arm[0]] + LOCAL_PANS, lo, hi)])
         lifts = np.asarray(lifts, float)
         return self.candidates(X_WG, np.repeat(np.asarray(base, float)[None], len(lifts), axis=0), lifts, pans, seed)
 

@@ -108,8 +108,11 @@ class Kinematics:
               angle_tol: float = ANGLE_TOL, restarts: int = 2, rng: np.random.Generator | None = None
               ) -> IkResult:
         """Tool frame at ``X_WG``. ``base`` given: base fixed there (else free); ``torso`` given: fixed.
-        ``min_distance``, ``restarts`` and ``rng`` steer Drake's program only (the closed form checks every
-        candidate and draws nothing)."""
+
+        Closed form: with the base fixed, the collision-free solution nearest the seed (preferring one whose body
+        keeps ``min_distance``); with the base free, the candidates of the inverse-reachability table
+        (``reachable``). ``restarts`` and ``rng`` steer Drake's multi-seed solve only (the closed form draws
+        nothing)."""
         if self.closed_form is None:
             return self.drake.solve(X_WG, base, torso, q_seed, collision_free, min_distance, carried,
                                     position_tol, angle_tol, restarts, rng)
@@ -122,10 +125,11 @@ class Kinematics:
         lifts = self._lifts(seed[w.torso_index] if torso is None else torso, free=torso is None)
         if torso is not None:
             seed[w.torso_index] = torso
-        if base is not None:
-            cands = self.closed_form.fixed_base(X_WG, seed[w.base_indices], lifts, seed)
-        else:
+        if base is None:
             cands = self.closed_form.free_base(X_WG, lifts, seed)
+            return self._first_acceptable(cands, X_WG, seed, collision_free, carried, position_tol, angle_tol,
+                                          min_distance)
+        cands = self.closed_form.fixed_base(X_WG, seed[w.base_indices], lifts, seed)
         return self._first_acceptable(cands, X_WG, seed, collision_free, carried, position_tol, angle_tol,
                                       min_distance)
 
@@ -133,7 +137,8 @@ class Kinematics:
                   rng: np.random.Generator | None = None, q_seed: np.ndarray | None = None,
                   yaw_offsets: Sequence[float] = (0.0, 0.5, -0.5),
                   back_offs: Sequence[float] = (0.0, 0.2), torso: float | None = None,
-                  facing_from: np.ndarray | None = None) -> IkResult:
+                  facing_from: np.ndarray | None = None, clearance: float = 0.005,
+                  clearance_checks: int = CLEARANCE_CHECKS) -> IkResult:
         """Is there a collision-free base pose and arm configuration with the tool at ``X_WG``?
 
         The answer nearest (in the IK cost) the base that puts the nominal tool pose on the target, facing it
@@ -150,7 +155,8 @@ class Kinematics:
             seed[w.torso_index] = torso
         lifts = self._lifts(seed[w.torso_index], free=torso is None)
         cands = self.closed_form.free_base(X_WG, lifts, seed)
-        return self._first_acceptable(cands, X_WG, seed, True, carried, POSITION_TOL, ANGLE_TOL, 0.005)
+        return self._first_acceptable(cands, X_WG, seed, True, carried, POSITION_TOL, ANGLE_TOL, clearance,
+                                      clearance_checks)
 
     def _lifts(self, torso: float, *, free: bool) -> np.ndarray:
         """The torso lifts a closed-form query tries: the given one, and when the torso is free the usual
@@ -161,12 +167,13 @@ class Kinematics:
         return np.array([torso] + others)
 
     def _first_acceptable(self, cands: Candidates, X_WG: RigidTransform, seed: np.ndarray, collision_free: bool,
-                          carried: Carried | None, position_tol: float, angle_tol: float, clearance: float
-                          ) -> IkResult:
+                          carried: Carried | None, position_tol: float, angle_tol: float, clearance: float,
+                          clearance_checks: int = CLEARANCE_CHECKS) -> IkResult:
         """The cheapest candidate that reaches the pose on the plant, within the limits and (if asked)
-        collision free; at most ``MAX_CHECKS`` collision queries. Of the collision-free ones, the first that
-        keeps ``clearance`` from everything but the robot itself among the next ``CLEARANCE_CHECKS`` (a base
-        0.1 mm from a table is free, but the next motion's interpolated steps graze it), else the first.
+        collision free; at most ``MAX_CHECKS`` collision queries. Of the collision-free ones, the first whose
+        body and upper arm keep ``clearance`` from everything (``_clearance``) among the next
+        ``clearance_checks`` (a base 0.1 mm from a table is free, but the next motion's interpolated steps
+        graze it), else the first.
 
         A candidate whose colliding link sits deep in something condemns the candidates that hold that link
         (its end points) within half the depth of where it was: they are not checked. Alike candidates are
@@ -183,13 +190,13 @@ class Kinematics:
                 if dp <= position_tol and da <= angle_tol and self.in_limits(q):
                     return IkResult(True, q, "", dp, da)
             return IkResult(False, seed, "unreachable (the plant disagrees with the closed form)")
-        points = self.closed_form.keypoints(Q)
+        points = None  # the candidates' keypoints, computed at the first deep collision (most queries have none)
         pruned = np.zeros(len(Q), bool)
         first_reason, checks, free = "", 0, None
         for i, q in enumerate(Q):
             if pruned[i]:
                 continue
-            if checks >= MAX_CHECKS or (free is not None and checks >= free[0] + CLEARANCE_CHECKS):
+            if checks >= MAX_CHECKS or (free is not None and checks >= free[0] + clearance_checks):
                 break
             dp, da = self.pose_error(q, X_WG)
             if dp > position_tol or da > angle_tol or not self.in_limits(q):
@@ -203,6 +210,8 @@ class Kinematics:
                 continue
             first_reason = first_reason or f"collision {hit.a} - {hit.b} ({hit.depth * 1000:.1f} mm)"
             if hit.depth > 0.005:
+                if points is None:
+                    points = self.closed_form.keypoints(Q)
                 group = self.closed_form.keypoint_group(hit, carried)
                 moved = np.linalg.norm(points[:, group] - points[i, group], axis=-1).max(axis=1)
                 pruned |= moved < 0.5 * hit.depth
@@ -211,14 +220,11 @@ class Kinematics:
         return IkResult(False, seed, first_reason or "unreachable")
 
     def _clearance(self, q: np.ndarray, carried: Carried | None, cap: float) -> float:
-        """The robot's distance to everything but itself at ``q`` (what it carries held), capped at ``cap``."""
+        """The distance of the robot's body and upper arm (not the hand, which works where the task is) to
+        everything but the robot at ``q``, capped at ``cap``."""
         w = self.world
         w.set_robot_positions(q)
-        if carried is None:
-            return w.robot_clearance(cap)
-        w.set_object_pose(carried.name, self.tool.CalcPoseInWorld(w.plant_context) @ carried.X_GO)
-        with w.carrying(carried.name, self.side):
-            return w.robot_clearance(cap)
+        return w.body_clearance_of_arm(self.side, cap)
 
     def solve_in_base_box(self, X_WG: RigidTransform, q_seed: np.ndarray, torso: float, base_lo: np.ndarray,
                           base_hi: np.ndarray, base_ref: np.ndarray, carried: Carried | None, *,
@@ -398,5 +404,11 @@ def _representatives(cands: Candidates, arm: np.ndarray, base: np.ndarray) -> np
     Q = cands.q
     key = np.concatenate([np.round(Q[:, arm] / _ARM_CELL), np.round(Q[:, base[:2]] / _BASE_CELL),
                           np.round(wrap_angle(Q[:, base[2:]]) / _YAW_CELL)], axis=1).astype(np.int64)
-    _, first = np.unique(key, axis=0, return_index=True)
+    # one integer per cell (a random-odd-multiplier hash: 1-D unique is ~10x faster than rows)
+    mix = np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9, 0xD6E8FEB86659FD93,
+                    0xFF51AFD7ED558CCD, 0xC4CEB9FE1A85EC53, 0x2545F4914F6CDD1D, 0x9FB21C651E98DF25,
+                    0xA0761D6478BD642F, 0xE7037ED1A0B428DB], dtype=np.uint64)[:key.shape[1]]
+    with np.errstate(over="ignore"):
+        h = (key.astype(np.uint64) * mix).sum(axis=1)
+    _, first = np.unique(h, return_index=True)
     return Q[np.sort(first)]

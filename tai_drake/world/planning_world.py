@@ -372,6 +372,20 @@ class PlanningWorld:
         filtered), capped at ``max_distance``."""
         return min([d.distance for d in self._distances("robot_env", max_distance)] + [max_distance])
 
+    def body_clearance_of_arm(self, side: str, max_distance: float) -> float:
+        """Smallest signed distance between the robot without the hand of ``side`` (its forearm, wrist and
+        gripper, which go where the task is) and anything not the robot, capped at ``max_distance``: the room
+        the base, the torso and the upper arm have where the hand works."""
+        key = f"body_{side}"
+        if key not in self._pair_contexts:
+            hand = GeometrySet([g for g in self._robot_geoms if self._owner[g].startswith(
+                (f"pr2/{side}_forearm", f"pr2/{side}_wrist", f"pr2/{side}_gripper"))])
+            decl = (CollisionFilterDeclaration().ExcludeWithin(GeometrySet(self._robot_geoms))
+                    .ExcludeWithin(GeometrySet(self.non_robot_geometries()))
+                    .ExcludeBetween(hand, GeometrySet(self.non_robot_geometries())))
+            self._pair_contexts[key] = self._new_context(decl)
+        return min([d.distance for d in self._distances(key, max_distance)] + [max_distance])
+
     def object_clearance(self, name: str, max_distance: float) -> tuple[float, str]:
         """Smallest signed distance from object ``name`` to anything but the robot, capped at ``max_distance``,
         and what it is closest to ("" beyond the cap): a carried box must keep clear of the furniture by
