@@ -71,6 +71,15 @@ def to_rigid_transform(T: np.ndarray) -> RigidTransform:
     return RigidTransform(RotationMatrix(R), T[:3, 3].copy())
 
 
+def to_rigid_transforms(T: np.ndarray) -> list[RigidTransform]:
+    """``to_rigid_transform`` of a stack ``(N, 4, 4)``, the rotations re-orthonormalised in one call."""
+    T = np.asarray(T, float).reshape(-1, 4, 4)
+    if not len(T):
+        return []
+    R = Rotation.from_matrix(T[:, :3, :3]).as_matrix()
+    return [RigidTransform(RotationMatrix(Ri), Ti[:3, 3].copy()) for Ri, Ti in zip(R, T, strict=True)]
+
+
 def invert(T: np.ndarray) -> np.ndarray:
     """Inverse of a stack of rigid transforms without a general matrix inverse."""
     T = np.asarray(T, float)

@@ -153,9 +153,9 @@ def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenario
     off the slab and fold without touching it. Every waypoint from the release on touches nothing (the door
     at its goal), and the step ends in the carry configuration. Where folding straight back would swing the
     arm through the slab, the step slides the hand off past the free edge first (segment ``clear``: the base
-    stays, the hand moves at least 15 cm), and the step ends folded; where it lets go clear of the slab, folding
-    straight back from where it ends touches nothing. (The models learned at 586fe77 ended wrapped round the
-    edge at 73 deg; later ones let go clear of it.)"""
+    stays, the hand moves at least 15 cm), and the step ends folded; else the next step's retract (straight,
+    backed off or sampled) folds the arm from where it ends, touching nothing. (The models learned at 586fe77
+    ended wrapped round the edge at 73 deg; later ones let go elsewhere.)"""
     task = "task3_door_cabinet"
     s, w = scenarios[task], worlds[task]
     learned = learned_models(task)
@@ -178,11 +178,14 @@ def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenario
         assert b - a >= 5
         p0 = w.tool_pose(m.side, m.q[a - 1]).translation()
         assert max(np.linalg.norm(w.tool_pose(m.side, q).translation() - p0) for q in m.q[a:b]) > 0.15
-    else:  # let go clear of the slab: the next step's retract folds the arm straight back, touching nothing
+    else:  # the next step's retract (straight, backed off, or sampled) gets the arm folded, touching nothing
         q_fold = m.q[-1].copy()
         q_fold[arm] = w.q_nominal[arm]
-        for s_ in np.linspace(0.0, 1.0, 21):
-            assert problem.kin.collision_reason(m.q[-1] + s_ * (q_fold - m.q[-1])) == ""
+        retract, why = problem._retract(m.q[-1], q_fold)
+        assert why == "", why
+        np.testing.assert_allclose(retract[-1][arm], w.q_nominal[arm], atol=1e-9)
+        for qi in retract:
+            assert problem.kin.collision_reason(qi) == ""
 
 
 @settings(max_examples=60, deadline=None)

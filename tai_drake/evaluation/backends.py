@@ -55,8 +55,17 @@ class InlineBackend:
 _WORKER: tuple[WorkerContext, TrialFn] | None = None
 
 
+def _one_blas_thread() -> None:
+    """The workers are the parallelism: a worker's numpy keeps to one BLAS thread (two workers with two each
+    would contend for the two cores over small matrices)."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1, user_api="blas")
+
+
 def _init_worker(setup: WorkerSetup, trial_fn: TrialFn) -> None:
     global _WORKER
+    _one_blas_thread()
     _WORKER = (WorkerContext.build(setup), trial_fn)
 
 
@@ -99,6 +108,7 @@ class _TrialActor:
     """A Ray actor: one worker's context, kept between trials."""
 
     def __init__(self, setup: WorkerSetup, trial_fn: TrialFn):
+        _one_blas_thread()
         self.ctx = WorkerContext.build(setup)
         self.trial_fn = trial_fn
 

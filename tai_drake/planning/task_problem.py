@@ -32,7 +32,14 @@ from tai_drake.planning.joint_rrt import RrtConfig, densify, rrt_connect
 from tai_drake.planning.motion_plan import RobotContext, StepMotion
 from tai_drake.planning.plan import PlanStep
 from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization
-from tai_drake.poses import invert, rotation_angle, rotation_distance, to_rigid_transform, wrap_angle
+from tai_drake.poses import (
+    invert,
+    rotation_angle,
+    rotation_distance,
+    to_rigid_transform,
+    to_rigid_transforms,
+    wrap_angle,
+)
 from tai_drake.state import BasePose, State
 from tai_drake.world import pr2
 from tai_drake.world.kinematics import Carried, Kinematics, TrackResult
@@ -124,6 +131,10 @@ class ProblemConfig:
     rrt_back_off: float = 0.25
     ik: str = "closed_form"  # the IK solver behind every query (``Kinematics``: "closed_form" or "drake")
     parked_drive_expansions: int = 3000  # A* budget of a drive with the idle arm parked (then tucked: 20000)
+    # m the body and upper arm of a stand keep from everything, where one of the first so many collision-free
+    # candidates does: the learned hand motion from a stand must not sweep the upper arm into an open door
+    stand_clearance: float = 0.03
+    stand_clearance_checks: int = 24
     # sampled goals are sharpened (Psi climbed, settled) when the search first selects one, not all at once
     lazy_goals: bool = True
 
@@ -412,7 +423,8 @@ class DrakeTaskProblem:
         self.world.set_state(state, robot_base=False)
         res = self.kin.reachable(X_WG, carried=carried, rng=np.random.default_rng(0),
                                  back_offs=(0.0, 0.1, 0.2), torso=self._torso if hold_torso else None,
-                                 facing_from=facing_from)
+                                 facing_from=facing_from, clearance=self.config.stand_clearance,
+                                 clearance_checks=self.config.stand_clearance_checks)
         return res.base(self.world) if res.success else None
 
     def _shared_stand(self, before: State, after: State, G_grasp: np.ndarray, G_place: np.ndarray,
@@ -550,7 +562,7 @@ class DrakeTaskProblem:
         for name in ("reach", "manipulate", "release"):
             traj = phases[name]
             also = ""  # why the fall-backs failed too
-            X = [to_rigid_transform(T) for T in traj.gripper[1:]]
+            X = to_rigid_transforms(traj.gripper[1:])
             here = BasePose.from_array(q_here[w.base_indices])
             if stand is not None and name == "reach":  # in from the pre-grasp base while the arm reaches
                 bases = _ease_bases(BasePose.from_array(q_here[w.base_indices]), stand, len(X))
@@ -729,7 +741,7 @@ class DrakeTaskProblem:
             rest = model.generate(*args, dt=cfg.dt)
             if self._flipped(rest, model):
                 rest = model.generate(*args, dt=cfg.dt, orientation="slerp")
-            X_rest = [to_rigid_transform(T) for T in rest.gripper[1:]]
+            X_rest = to_rigid_transforms(rest.gripper[1:])
             porter = self._porter_bases(X_rest, here_out, after, O_goal @ skill.grasp, carried.name)
             for bases in (_reanchored_bases(rest.base, here_out), porter, [here_out] * len(X_rest)):
                 if bases is None:
@@ -1180,16 +1192,21 @@ class DrakeTaskProblem:
         round_ = np.array([-radial[1], radial[0]])
         round_ = round_ if round_ @ toward > 0 else -round_
         here = BasePose.from_array(q[w.base_indices])
-        torso = float(q[w.torso_index])
         heading = np.array([np.cos(here.yaw), np.sin(here.yaw)])
         for side in cfg.clear_round:
             path, qa = [], q.copy()
             for shift in (cfg.clear_out * radial, cfg.clear_out * radial + side * round_):
                 X_via = RigidTransform(X0.rotation(), p0 + np.append(shift, 0.0))
-                sol = kin.solve(X_via, base=here, torso=torso, q_seed=qa, restarts=1, rng=np.random.default_rng(0))
-                if not sol.success:
-                    break
-                q_via = sol.q.copy()
+                # the configuration nearest the one before (the hand slides, the arm keeps its shape): a global
+                # answer on another branch would swing the arm through the slab on the way there
+                q_via, dp, da = kin.converge(qa, X_via, iters=40)
+                if dp > 1e-3 or da > np.deg2rad(1.0) or not kin.in_limits(q_via) or kin.collision_reason(q_via):
+                    sol = kin.solve(X_via, base=here, torso=float(q[w.torso_index]), q_seed=qa, restarts=1,
+                                    rng=np.random.default_rng(0))
+                    if not sol.success:
+                        break
+                    q_via = sol.q
+                q_via = q_via.copy()
                 q_via[w.base_indices] = q[w.base_indices]
                 seg, why = self._joint_path(qa, q_via, _joint_steps(qa, q_via, 0.02, at_least=5),
                                             eased=True)
