@@ -45,6 +45,7 @@ until the pose has converged.  Generation is deterministic.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
@@ -88,15 +89,6 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
 
 
-def _exp1(v: np.ndarray) -> np.ndarray:
-    """Rodrigues for one vector (the integration loop; avoids scipy's per-call overhead)."""
-    th = float(np.sqrt(v @ v))
-    K = _hat(v)
-    if th < 1e-9:
-        return np.eye(3) + K
-    return np.eye(3) + (np.sin(th) / th) * K + ((1.0 - np.cos(th)) / th**2) * (K @ K)
-
-
 def _log1(R: np.ndarray) -> np.ndarray:
     """Rotation vector of one matrix; exact away from pi, falls back to scipy near it."""
     c = np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)
@@ -117,13 +109,18 @@ def continuous_log(R: np.ndarray) -> np.ndarray:
     sample makes the blended path continuous (it may then turn more than half a turn, as the regression did).
     """
     v = so3_log(R).reshape(-1, 3)
-    for i in range(1, len(v)):
-        n = np.linalg.norm(v[i])
-        if n < 1e-9:
-            continue
-        alt = v[i] * (1.0 - 2.0 * np.pi / n)
-        if np.linalg.norm(alt - v[i - 1]) < np.linalg.norm(v[i] - v[i - 1]):
-            v[i] = alt
+    n = np.linalg.norm(v, axis=1)
+    alt = v * (1.0 - 2.0 * np.pi / np.where(n < 1e-9, 1.0, n))[:, None]
+    rows, alts, small = v.tolist(), alt.tolist(), (n < 1e-9).tolist()
+    px, py, pz = rows[0]
+    for i in range(1, len(rows)):  # plain floats: the branch of each sample depends on the one before
+        x, y, z = rows[i]
+        if not small[i]:
+            ax, ay, az = alts[i]
+            if (ax - px) ** 2 + (ay - py) ** 2 + (az - pz) ** 2 < (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2:
+                x, y, z = ax, ay, az
+                v[i] = alt[i]
+        px, py, pz = x, y, z
     return v.reshape(np.shape(R)[:-2] + (3,))
 
 
@@ -720,38 +717,39 @@ class PhaseMotionModel:
         )
 
 
-def _cap(v: np.ndarray, vmax: float) -> np.ndarray:
-    n = float(np.sqrt(v @ v))
-    return v * (vmax / n) if n > vmax else v
-
-
 def _integrate(cfg: GenerationSettings, g0, b0, pos, rot, base, d_pos, dd_pos, w_ref, dw_ref, d_base, dd_base,
                n_sub: int, h: float) -> PhaseTrajectory:
-    """Semi-implicit Euler of the critically damped pursuit, then a bounded settle at the final attractor."""
-    kp, kv = cfg.kp, cfg.kv
-    x, R = g0[:3, 3].copy(), g0[:3, :3].copy()
-    xb, yaw = b0[:2].copy(), float(b0[2])
-    v, w, vb, wy = np.zeros(3), np.zeros(3), np.zeros(2), 0.0
-    times, grip, bases = [0.0], [g0.copy()], [b0.copy()]
-    n = len(pos)
+    """Semi-implicit Euler of the critically damped pursuit, then a bounded settle at the final attractor.
+
+    In plain Python floats: thousands of steps of 3-vectors, where numpy's per-call overhead was most of the
+    time of a plan's motion generation."""
+    kp, kv = float(cfg.kp), float(cfg.kv)
+    P, Rr, B = pos.tolist(), rot.tolist(), base.tolist()
+    dP, ddP, W, dW, dB, ddB = (np.asarray(a, float).tolist() for a in (d_pos, dd_pos, w_ref, dw_ref, d_base, dd_base))
+    x = [float(c) for c in g0[:3, 3]]
+    R = [[float(c) for c in row] for row in g0[:3, :3]]
+    xb, yaw = [float(b0[0]), float(b0[1])], float(b0[2])
+    v, w, vb, wy = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0], 0.0
+    g_speed, g_rate, b_speed, b_rate = (float(cfg.max_gripper_speed), float(cfg.max_gripper_rate),
+                                        float(cfg.max_base_speed), float(cfg.max_base_rate))
+    times, grip, bases = [0.0], [np.asarray(g0, float).copy()], [np.asarray(b0, float).reshape(3).copy()]
+    n = len(P)
     n_settle = int(np.ceil(cfg.settle_max / h))
-    zero3 = np.zeros(3)
+    zero = (0.0, 0.0, 0.0)
     for k in range(1, n + n_settle):
         i = min(k, n - 1)
         moving = k < n
-        # position: a = Kp (F - x) + Kv (dF - v) + ddF  ==  Kp (F* - x) - Kv v
-        a = kp * (pos[i] - x) + kv * ((d_pos[i] if moving else zero3) - v) + (dd_pos[i] if moving else zero3)
-        v = _cap(v + a * h, cfg.max_gripper_speed)
-        x = x + v * h
-        e = _log1(rot[i] @ R.T)
-        alpha = kp * e + kv * ((w_ref[i] if moving else zero3) - w) + (dw_ref[i] if moving else zero3)
-        w = _cap(w + alpha * h, cfg.max_gripper_rate)
-        R = _exp1(w * h) @ R
-        ab = kp * (base[i, :2] - xb) + kv * ((d_base[i, :2] if moving else 0.0) - vb) + (dd_base[i, :2] if moving else 0.0)
-        vb = _cap(vb + ab * h, cfg.max_base_speed)
-        xb = xb + vb * h
-        ay = kp * (base[i, 2] - yaw) + kv * ((d_base[i, 2] if moving else 0.0) - wy) + (dd_base[i, 2] if moving else 0.0)
-        wy = float(np.clip(wy + ay * h, -cfg.max_base_rate, cfg.max_base_rate))
+        dp, ddp = (dP[i], ddP[i]) if moving else (zero, zero)
+        v = _capf([v[j] + (kp * (P[i][j] - x[j]) + kv * (dp[j] - v[j]) + ddp[j]) * h for j in range(3)], g_speed)
+        x = [x[j] + v[j] * h for j in range(3)]
+        e = _log_rt(Rr[i], R)
+        wr, dwr = (W[i], dW[i]) if moving else (zero, zero)
+        w = _capf([w[j] + (kp * e[j] + kv * (wr[j] - w[j]) + dwr[j]) * h for j in range(3)], g_rate)
+        R = _exp_times([w[0] * h, w[1] * h, w[2] * h], R)
+        db, ddb = (dB[i], ddB[i]) if moving else (zero, zero)
+        vb = _capf([vb[j] + (kp * (B[i][j] - xb[j]) + kv * (db[j] - vb[j]) + ddb[j]) * h for j in range(2)], b_speed)
+        xb = [xb[0] + vb[0] * h, xb[1] + vb[1] * h]
+        wy = min(max(wy + (kp * (B[i][2] - yaw) + kv * (db[2] - wy) + ddb[2]) * h, -b_rate), b_rate)
         yaw = yaw + wy * h
         if k % n_sub:
             continue
@@ -760,9 +758,46 @@ def _integrate(cfg: GenerationSettings, g0, b0, pos, rot, base, d_pos, dd_pos, w
         times.append(k * h)
         grip.append(T)
         bases.append(np.array([xb[0], xb[1], yaw]))
-        if k >= n - 1 and _converged(cfg, x, R, xb, yaw, v, w, vb, wy, pos[-1], rot[-1], base[-1]):
+        if k >= n - 1 and _converged(cfg, np.array(x), np.array(R), np.array(xb), yaw, np.array(v), np.array(w),
+                                     np.array(vb), wy, pos[-1], rot[-1], base[-1]):
             break
     return PhaseTrajectory(np.asarray(times), np.asarray(grip), np.asarray(bases))
+
+
+def _capf(v: list[float], vmax: float) -> list[float]:
+    n = math.sqrt(sum(c * c for c in v))
+    return [c * (vmax / n) for c in v] if n > vmax else v
+
+
+def _log_rt(A, R) -> list[float]:
+    """Rotation vector of ``A R^T`` (lists of rows), as ``_log1`` does it."""
+    M = [[A[r][0] * R[c][0] + A[r][1] * R[c][1] + A[r][2] * R[c][2] for c in range(3)] for r in range(3)]
+    cth = min(max((M[0][0] + M[1][1] + M[2][2] - 1.0) * 0.5, -1.0), 1.0)
+    th = math.acos(cth)
+    wv = [M[2][1] - M[1][2], M[0][2] - M[2][0], M[1][0] - M[0][1]]
+    if th < 1e-7:
+        return [0.5 * c for c in wv]
+    if th > math.pi - 1e-3:
+        return Rotation.from_matrix(np.array(M)).as_rotvec().tolist()
+    f = th / (2.0 * math.sin(th))
+    return [f * c for c in wv]
+
+
+def _exp_times(u: list[float], R) -> list[list[float]]:
+    """``exp(u) R`` (Rodrigues) for a rotation vector and a rotation as lists of rows."""
+    ux, uy, uz = u
+    t2 = ux * ux + uy * uy + uz * uz
+    th = math.sqrt(t2)
+    if th < 1e-9:
+        a, b = 1.0, 0.0
+    else:
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / t2
+    # I + a K + b K^2, with K^2 = u u^T - |u|^2 I
+    E = ((1.0 + b * (ux * ux - t2), -a * uz + b * ux * uy, a * uy + b * ux * uz),
+         (a * uz + b * ux * uy, 1.0 + b * (uy * uy - t2), -a * ux + b * uy * uz),
+         (-a * uy + b * ux * uz, a * ux + b * uy * uz, 1.0 + b * (uz * uz - t2)))
+    r0, r1, r2 = R
+    return [[e[0] * r0[c] + e[1] * r1[c] + e[2] * r2[c] for c in range(3)] for e in E]
 
 
 def _converged(cfg, x, R, xb, yaw, v, w, vb, wy, p_t, R_t, b_t) -> bool:
