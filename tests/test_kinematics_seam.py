@@ -73,3 +73,38 @@ def test_the_closed_form_reaches_whatever_drakes_program_reaches(worlds, learned
             assert dp <= POSITION_TOL and da <= ANGLE_TOL and closed.in_limits(a.q)
             assert closed.collision_reason(a.q, carried) == ""
     assert agree["both"] >= 10 and agree["neither"] >= 1, agree  # both kinds occur among these places
+
+
+def test_a_path_solved_whole_is_exact_smooth_and_moves_least(worlds):
+    """``tracking="closed_form"``: a 40-waypoint line of a top-down tool, base fixed, is solved as a whole:
+    every waypoint on the plant's pose to 1e-9 m and 1e-7 rad (the angle of a near-identity rotation from its
+    trace carries ~2e-8 rad of rounding), no joint stepping more than 0.2 rad, and the summed squared
+    joint steps within 0.5% of waypoint-to-waypoint Gauss-Newton's from the same start (which may leave 1e-4
+    of pose error, so save a little motion; the closed-form path is exact and least motion among exact paths)."""
+    from pydrake.math import RotationMatrix
+
+    w = worlds[TASK]
+    w.set_state(w.scenario.initial())
+    top_down = RotationMatrix(RollPitchYaw(0.0, np.pi / 2, 0.0))
+    whole = Kinematics(w, tracking="closed_form")
+    newton = Kinematics(w, tracking="newton")
+    start = whole.solve(RigidTransform(top_down, [0.55, -0.35, 0.95]), base=BasePose(), torso=0.2,
+                        q_seed=w.q_nominal)
+    assert start.success
+    line = [RigidTransform(top_down, [0.55 + 0.1 * s, -0.35 + 0.2 * s, 0.95 - 0.1 * s]) for s in np.linspace(0, 1, 40)]
+    a = whole.track(line, [BasePose()] * len(line), 0.2, start.q)
+    b = newton.track(line, [BasePose()] * len(line), 0.2, start.q)
+    assert a.all_feasible and b.all_feasible, (a.reasons, b.reasons)
+    for q, X in zip(a.q, line, strict=True):
+        dp, da = whole.pose_error(q, X)
+        assert dp < 1e-9 and da < 1e-7
+    arm = w.arm_indices["r"]
+    steps_a = np.diff(np.vstack([start.q[None], a.q])[:, arm], axis=0)
+    steps_b = np.diff(np.vstack([start.q[None], b.q])[:, arm], axis=0)
+    assert np.abs(steps_a).max() < 0.2
+    assert np.sum(steps_a ** 2) <= np.sum(steps_b ** 2) * 1.005
+
+
+def test_whole_path_tracking_needs_the_closed_form():
+    with pytest.raises(ValueError, match="unknown tracking"):
+        Kinematics(None, "r", solver="drake", tracking="closed_form")  # refused before the world is read

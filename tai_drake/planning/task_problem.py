@@ -130,6 +130,8 @@ class ProblemConfig:
     rrt_yaw_range: float = 0.6
     rrt_back_off: float = 0.25
     ik: str = "closed_form"  # the IK solver behind every query (``Kinematics``: "closed_form" or "drake")
+    # tool paths tracked waypoint by waypoint ("newton") or solved whole in closed form ("closed_form")
+    tracking: str = "newton"
     parked_drive_expansions: int = 3000  # A* budget of a drive with the idle arm parked (then tucked: 20000)
     # m the body and upper arm of a stand keep from everything, where one of the first so many collision-free
     # candidates does: the learned hand motion from a stand must not sweep the upper arm into an open door
@@ -167,7 +169,8 @@ class DrakeTaskProblem:
         self.world = world
         self.config = config or ProblemConfig()
         self.side = side or world.arm
-        self.kin = Kinematics(world, self.side, solver=self.config.ik)
+        self.kin = Kinematics(world, self.side, solver=self.config.ik,
+                              tracking=self.config.tracking if self.config.ik == "closed_form" else "newton")
         self._start = start
         self.q_start = world.robot_q(start.base, start.torso) if q_start is None else np.asarray(q_start, float)
         self.counts = ProblemCounts()

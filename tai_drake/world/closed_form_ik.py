@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.math import RigidTransform
+from scipy.linalg import solveh_banded
 
 from tai_drake.poses import invert, wrap_angle
 from tai_drake.world import pr2
@@ -185,6 +186,119 @@ class ClosedFormIK:
         if link.startswith((f"{side}_wrist", f"{side}_gripper")):
             return [2, 3]
         return [4, 5]
+
+    def path(self, X_WG: list[RigidTransform], bases: np.ndarray, lift: float, q_start: np.ndarray, *,
+             pan_samples: int = 64, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
+        """Arm joints along a whole tool path (base poses (N, 3), one torso lift) from ``q_start``: the least
+        joint motion over the path, branch by branch consistent.
+
+        Every waypoint is solved over a grid of shoulder-pan values (and the start's pan) in one batch; dynamic
+        programming over (pan, upper-arm-roll branch) picks the sequence with the least summed squared joint
+        steps (the rolls' steps the short way round), so the branch changes only where it must. Then the pans
+        leave the grid: damped Gauss-Newton on the same sum over all the pans at once (its normal equations
+        are tridiagonal: a step couples only neighbours), each step accepted only if it lowers the sum with
+        every waypoint still solved. Returns (N, 7) joints, whole turns of the rolls taken to follow on from
+        ``q_start``, and which waypoints are solved: the prefix up to the first one without a solution."""
+        t0 = time.perf_counter()
+        N = len(X_WG)
+        T = np.stack([X.GetAsMatrix4() for X in X_WG])
+        X_TG = invert(self.torso_frames(np.asarray(bases, float).reshape(-1, 3), np.full(N, lift))) @ T
+        start = np.asarray(q_start, float)[self.arm]
+        lo, hi = self.chain.lower[0], self.chain.upper[0]
+        grid = np.sort(np.append(self.chain.pan_grid(pan_samples), np.clip(start[0], lo, hi)))
+        out = np.full((N, 7), np.nan)
+        ok = np.zeros(N, bool)
+        q, valid = self.chain.solve(X_TG, grid)  # (N, M, 2, 7)
+        has = valid.reshape(N, -1).any(axis=1)
+        reach = N if has.all() else int(np.argmin(has))  # the waypoints before the first without a solution
+        if reach == 0:
+            return self._booked(out, ok, t0)
+        best = self._least_motion(q[:reach].reshape(reach, -1, 7), valid[:reach].reshape(reach, -1), start)
+        pans = grid[best // 2]
+        qbest = q[:reach].reshape(reach, -1, 7)[np.arange(reach), best]
+        qbest = self._polish(X_TG[:reach], pans, best % 2, qbest, start, iterations)
+        prev = start
+        for i in range(reach):
+            prev = out[i] = nearest_turn(qbest[i], prev, self.continuous)
+        ok[:reach] = True
+        return self._booked(out, ok, t0)
+
+    def _polish(self, X_TG: np.ndarray, pans: np.ndarray, branch: np.ndarray, q: np.ndarray, start: np.ndarray,
+                iterations: int) -> np.ndarray:
+        """Levenberg-Marquardt over the waypoints' pans (branches held) on the summed squared joint steps."""
+        lo, hi = self.chain.lower[0], self.chain.upper[0]
+        R = len(pans)
+        rows = np.arange(R)
+        eps = 1e-6
+        damping = 1e-3
+
+        def steps(qq):
+            return self._wrapped(qq - np.vstack([start[None], qq[:-1]]))
+
+        r = steps(q)
+        cost = float(np.sum(r * r))
+        for _ in range(iterations):
+            sign = np.where(pans + eps > hi, -1.0, 1.0)
+            qs, vs = self.chain.solve(X_TG, np.stack([pans, pans + sign * eps], axis=1))
+            J = self._wrapped(qs[rows, 1, branch] - q) / (sign * eps)[:, None]  # (R, 7): d q_i / d pan_i
+            J = np.where(vs[rows, 1, branch][:, None], J, 0.0)
+            jj = np.sum(J * J, axis=1)
+            diag = np.append(2.0 * jj[:-1], jj[-1])  # steps i and i+1 both hold pan i (the last only its own)
+            off = -np.sum(J[:-1] * J[1:], axis=1)
+            g = np.sum(J * r, axis=1)
+            g[:-1] -= np.sum(J[:-1] * r[1:], axis=1)
+            improved = False
+            for _ in range(6):
+                band = np.zeros((2, R))
+                band[0, 1:] = off
+                band[1] = diag * (1.0 + damping) + 1e-12
+                delta = solveh_banded(band, -g)
+                trial = np.clip(pans + delta, lo, hi)
+                qt, vt = self.chain.solve(X_TG, trial[:, None])
+                qt, vt = qt[rows, 0, branch], vt[rows, 0, branch]
+                if vt.all():
+                    rt = steps(qt)
+                    ct = float(np.sum(rt * rt))
+                    if ct < cost:
+                        pans, q, r, cost, improved = trial, qt, rt, ct, True
+                        damping = max(damping * 0.3, 1e-9)
+                        break
+                damping *= 10.0
+            if not improved or np.max(np.abs(delta)) < 1e-9:
+                break
+        return q
+
+    def _wrapped(self, d: np.ndarray) -> np.ndarray:
+        """Joint differences with the continuous rolls' taken the short way round."""
+        d = np.array(d, float, copy=True)
+        d[..., self.continuous] = (d[..., self.continuous] + np.pi) % (2.0 * np.pi) - np.pi
+        return d
+
+    def _least_motion(self, q: np.ndarray, valid: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """Dynamic programming over waypoints' candidate configurations (q (R, S, 7), valid (R, S)): the index
+        per waypoint of the sequence from ``start`` with the least summed squared joint steps."""
+        R, S = valid.shape
+        cost = np.where(valid[0], self._sq_steps(start[None], q[0]), np.inf)
+        back = np.zeros((R, S), int)
+        for i in range(1, R):
+            total = cost[:, None] + self._sq_steps(q[i - 1][:, None], q[i][None])  # (S_prev, S)
+            back[i] = np.argmin(total, axis=0)
+            cost = np.where(valid[i], total[back[i], np.arange(S)], np.inf)
+        states = np.zeros(R, int)
+        states[-1] = int(np.argmin(cost))
+        for i in range(R - 1, 0, -1):
+            states[i - 1] = back[i, states[i]]
+        return states
+
+    def _sq_steps(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Summed squared joint differences (last axis the 7 joints), the continuous rolls' the short way round."""
+        d = self._wrapped(np.asarray(b) - np.asarray(a))
+        return np.nan_to_num(np.sum(d * d, axis=-1), nan=np.inf)
+
+    def _booked(self, out: np.ndarray, ok: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndarray]:
+        self.world.counts.ik_closed_form += 1
+        self.world.counts.ik_closed_form_s += time.perf_counter() - t0
+        return out, ok
 
     def nearest(self, X_WG: RigidTransform, base: np.ndarray, lift: float, q_prev: np.ndarray, *,
                 window: float = 0.25, samples: int = 11) -> np.ndarray | None:

@@ -31,6 +31,7 @@ from tai_drake.world.planning_world import Contact, PlanningWorld
 __all__ = ["ANGLE_TOL", "POSITION_TOL", "SOLVERS", "Carried", "IkResult", "Kinematics", "TrackResult"]
 
 SOLVERS = ("closed_form", "drake")
+TRACKERS = ("newton", "closed_form")  # waypoint to waypoint by Gauss-Newton, or the whole path in closed form
 MAX_CHECKS = 64  # collision checks of one closed-form query before it reports the best candidate's collision
 CLEARANCE_CHECKS = 8  # more candidates checked for one with the asked clearance after the first free one
 # candidates this alike (rad of any arm joint, m and rad of the base) count as one when choosing which to check
@@ -43,9 +44,14 @@ class Kinematics:
     max_joint_step = 0.25  # rad of arm joint between consecutive tracked waypoints before continuation
     continuation_steps = 8  # Cartesian substeps of a continuation
 
-    def __init__(self, world: PlanningWorld, side: str | None = None, *, solver: str = "closed_form"):
+    def __init__(self, world: PlanningWorld, side: str | None = None, *, solver: str = "closed_form",
+                 tracking: str = "newton"):
         if solver not in SOLVERS:
             raise ValueError(f"unknown IK solver {solver!r}; known: {', '.join(SOLVERS)}")
+        if tracking not in TRACKERS or (tracking == "closed_form" and solver != "closed_form"):
+            raise ValueError(f"unknown tracking {tracking!r} for solver {solver!r}; known: newton, and closed_form "
+                             "with the closed-form solver")
+        self.tracking = tracking
         self.world = world
         self.side = side or world.arm
         self.solver = solver
@@ -285,8 +291,12 @@ class Kinematics:
               ignore_collisions_with: Sequence[str] = (), stop_at_failure: bool = True) -> TrackResult:
         """Follow a dense tool trajectory with the base at the given poses, each waypoint from the last.
 
-        ``stop_at_failure``: a trajectory is judged by its first infeasible waypoint, so by default the
-        rest is not tracked (marked infeasible, "not reached") — failing candidates cost little.
+        ``tracking="closed_form"``: the whole path is solved at once, with the least joint motion over it
+        (``ClosedFormIK.path``); a waypoint whose solution the plant does not confirm, or that lies more than a
+        joint step from the configuration before it, is tracked by Gauss-Newton instead (as every waypoint is
+        with ``tracking="newton"``). ``stop_at_failure``: a trajectory is judged by its first infeasible
+        waypoint, so by default the rest is not tracked (marked infeasible, "not reached") — failing
+        candidates cost little.
         """
         w = self.world
         q = np.asarray(q_start, float).copy()
@@ -294,11 +304,17 @@ class Kinematics:
         ok = np.zeros(len(X_WG), bool)
         reasons: list[str] = []
         X_prev = self.world.tool_pose(self.side, q) if len(X_WG) else None
+        planned = None
+        if self.tracking == "closed_form" and len(X_WG) > 1:
+            planned = self.closed_form.path(list(X_WG), np.array([b.as_array() for b in bases]), torso, q)
         for i, (X, b) in enumerate(zip(X_WG, bases, strict=True)):
             q_prev = q.copy()
             q[w.base_indices] = b.as_array()
             q[w.torso_index] = torso
-            q, dp, da = self._next_waypoint(q, q_prev, X_prev, X, b, torso, position_tol, angle_tol, fallback)
+            step = self._planned(planned, i, q, q_prev, X)
+            if step is None:
+                step = self._next_waypoint(q, q_prev, X_prev, X, b, torso, position_tol, angle_tol, fallback)
+            q, dp, da = step
             X_prev = X
             reason = ""
             if dp > position_tol or da > angle_tol:
@@ -315,6 +331,21 @@ class Kinematics:
                 reasons.extend(["not reached"] * (len(X_WG) - i - 1))
                 break
         return TrackResult(out, ok, reasons)
+
+    def _planned(self, planned, i: int, q: np.ndarray, q_prev: np.ndarray, X: RigidTransform):
+        """Waypoint ``i`` of a path solved whole, when it has a solution within a joint step of the one before
+        and the plant confirms the pose; else None."""
+        if planned is None or not planned[1][i]:
+            return None
+        arm = planned[0][i]
+        if np.max(np.abs(arm - q_prev[self.arm_indices])) > self.max_joint_step:
+            return None
+        q = q.copy()
+        q[self.arm_indices] = arm
+        dp, da = self.pose_error(q, X)
+        if dp > POSITION_TOL or da > ANGLE_TOL:
+            return None
+        return q, dp, da
 
     def _next_waypoint(self, q, q_prev, X_prev, X, b, torso, position_tol, angle_tol, fallback):
         """One tracked waypoint: damped Gauss-Newton from the previous one (the least joint motion to first
