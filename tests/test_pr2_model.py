@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from tai_drake.model_paths import offline_parser  # noqa: E402
 from tai_drake.world import pr2  # noqa: E402
 
-# Forward kinematics at q = 0 from the reference (shared/reference/pr2_kinematics.md).
+# Forward kinematics at q = 0 of the public PR2 description (pr2_description URDF).
 REFERENCE_FK = {
     "r_gripper_tool_frame": (0.951, -0.188, 0.790675),
     "l_gripper_tool_frame": (0.951, 0.188, 0.790675),

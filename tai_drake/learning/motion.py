@@ -3,7 +3,7 @@
 Representation (why it looks like this)
 ---------------------------------------
 Each phase is a time-driven Gaussian mixture over a 10-D feature, expressed in the frame of a related
-object (the authors' action models, see ``shared/reference/method_notes.md``)::
+object (the paper's action models, Sec. IV-B)::
 
     [ s | p (3) | r (3) | bx, by | byaw ]     index 0 | 1:4 | 4:7 | 7:9 | 9
 
