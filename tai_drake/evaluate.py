@@ -35,6 +35,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
     p.add_argument("--ray-address", metavar="ADDR", default=None,
                    help="connect to this Ray cluster (e.g. auto, ray://head:10001); default: start a local Ray")
     p.add_argument("--resume", action="store_true", help="keep the finished trials in OUT/trials.jsonl, run the rest")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start over in an OUT that holds finished trials (without it, or --resume, they are kept "
+                   "and the run refused)")
     p.add_argument("--iterations", type=int, default=None, help="search iterations K per trial (default: planner.iterations)")
     p.add_argument("--time-budget", type=float, default=None, metavar="S",
                    help="search wall-clock budget per trial in s (default: planner.time_budget_s)")
@@ -60,16 +63,18 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
         return int(e.code or 0)
-    from tai_drake.evaluation import BackendError, ResumeError
+    from tai_drake.evaluation import BackendError, OutputDirError, ResumeError
 
     try:
         for name in ("trials", "workers", "iterations", "time_budget"):
             _positive(getattr(args, name), "--" + name.replace("_", "-"))
         if args.ray_address and args.backend != "ray":
             raise ScenarioError("<command line>", "--ray-address", "only with --backend ray")
+        if args.resume and args.overwrite:
+            raise ScenarioError("<command line>", "--overwrite", "not with --resume")
         scenario = load_scenario(args.scenario)
         return evaluate_cli(scenario, args)
-    except (ScenarioError, BackendError, ResumeError) as e:
+    except (ScenarioError, BackendError, OutputDirError, ResumeError) as e:
         return _fail(str(e))
     except KeyboardInterrupt:
         print("\ninterrupted; finished trials are in trials.jsonl (continue with --resume)", file=sys.stderr)
@@ -78,7 +83,15 @@ def main(argv: list[str] | None = None) -> int:
 
 def evaluate_cli(scenario, args) -> int:
     """Learn or load once, run the trials on the chosen backend and write the report; returns the exit code."""
-    from tai_drake.evaluation import MODEL_FILE, RunInfo, WorkerSetup, default_workers, evaluate, make_backend
+    from tai_drake.evaluation import (
+        MODEL_FILE,
+        RunInfo,
+        WorkerSetup,
+        check_output_dir,
+        default_workers,
+        evaluate,
+        make_backend,
+    )
     from tai_drake.evaluation.backends import import_ray
     from tai_drake.learning.learned import LearnedTask
     from tai_drake.learning.pipeline import learn_or_load
@@ -89,13 +102,20 @@ def evaluate_cli(scenario, args) -> int:
     rep = Reporter(args.quiet, verbose=False)
     seed = scenario.planner.seed if args.seed is None else args.seed
     out = Path(args.out or Path("out") / f"{scenario.name}-eval")
+    check_output_dir(out, resume=args.resume, overwrite=args.overwrite)  # before any work
     out.mkdir(parents=True, exist_ok=True)
     model_path = out / MODEL_FILE
 
+    resumed_model = False
     if args.resume and model_path.is_file():
-        rep.stage(f"resuming: the model of the interrupted run, {model_path}")
-        LearnedTask.load(model_path)  # readable, or fail here rather than in every worker
-    else:
+        try:
+            LearnedTask.load(model_path)  # readable, or relearn here rather than fail in every worker
+            resumed_model = True
+            rep.stage(f"resuming: the model of the interrupted run, {model_path}")
+        except (ValueError, KeyError, TypeError, OSError) as e:
+            rep.stage(f"resuming: {model_path} is unreadable ({type(e).__name__}); learning it again "
+                      "(the finished trials are kept)")
+    if not resumed_model:
         rep.stage(f"building the Drake world of {scenario.name} and learning (once, for all trials)")
         world = PlanningWorld(scenario)
         learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), cache=not args.no_cache)
@@ -114,7 +134,8 @@ def evaluate_cli(scenario, args) -> int:
               + (f" ({workers} workers)" if workers else "") + f", seed {seed}, "
               f"{info.iterations} iterations / {info.time_budget_s:g} s per search"
               + (", simulated" if args.simulate else ""))
-    result = evaluate(out, info, backend, resume=args.resume, progress=not args.quiet)
+    result = evaluate(out, info, backend, resume=args.resume, overwrite=args.overwrite,
+                      progress=not args.quiet)
     from tai_drake.evaluation import summary_text
 
     print(summary_text(scenario.name, result.summary))

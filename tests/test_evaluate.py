@@ -15,6 +15,7 @@ from conftest import scenario_path
 
 from tai_drake.evaluation import (
     InlineBackend,
+    OutputDirError,
     ProcessBackend,
     RayBackend,
     ResumeError,
@@ -209,6 +210,27 @@ def test_ray_backend_matches_inline(tmp_path, inline_run):
     assert table(res) == table(inline_run)
 
 
+def test_finished_trials_are_never_erased_by_a_fresh_run(tmp_path):
+    backend = InlineBackend(SETUP, stub_trial)
+    evaluate(tmp_path, info(), backend, indices=[0, 1], progress=False)
+    before = (tmp_path / TRIALS_FILE).read_bytes()
+    with pytest.raises(OutputDirError, match="2 finished trials .* --resume .* --overwrite"):
+        evaluate(tmp_path, info(), backend, progress=False)
+    assert (tmp_path / TRIALS_FILE).read_bytes() == before
+    fresh = evaluate(tmp_path, info(), backend, indices=[5], overwrite=True, progress=False)
+    assert [r.index for r in fresh.rows] == [5]  # started over, as asked
+
+
+def test_a_damaged_run_file_is_a_clear_resume_error(tmp_path):
+    backend = InlineBackend(SETUP, stub_trial)
+    evaluate(tmp_path, info(), backend, indices=[0], progress=False)
+    (tmp_path / "run.json").write_text('{"scenario": "task1_bo')
+    before = (tmp_path / TRIALS_FILE).read_bytes()
+    with pytest.raises(ResumeError, match="run.json: unreadable"):
+        evaluate(tmp_path, info(), backend, resume=True, progress=False)
+    assert (tmp_path / TRIALS_FILE).read_bytes() == before
+
+
 def test_trial_log_ignores_torn_lines(tmp_path):
     log = TrialLog(tmp_path / TRIALS_FILE)
     log.start()
@@ -232,6 +254,29 @@ def test_cli_bad_input_exits_2(tmp_path, capsys):
                 ["--time-budget", "nan"], ["--ray-address", "auto"]):
         assert main([str(scenario_path(TASK)), *bad, "--out", str(tmp_path)]) == 2, bad
         assert "error" in capsys.readouterr().err, bad
+
+
+def test_cli_refuses_output_it_cannot_use_before_any_work(tmp_path, capsys):
+    """Each refused in well under the time learning would take, one line naming the option, nothing changed."""
+    from tai_drake.evaluate import main
+
+    a_file = tmp_path / "a_file"
+    a_file.write_text("keep")
+    done = tmp_path / "done"
+    done.mkdir()
+    log = done / TRIALS_FILE
+    log.write_text(json.dumps(TrialResult(index=0, outcome="success", planning_seed=1).to_dict()) + "\n")
+    before = log.read_bytes()
+    cases = [(["--out", str(a_file)], "is a file"), (["--out", str(a_file / "sub")], "not writable"),
+             (["--out", str(done)], "1 finished trials"), (["--out", str(done), "--resume", "--overwrite"],
+                                                           "not with --resume")]
+    for args, message in cases:
+        t = time.perf_counter()
+        assert main([str(scenario_path(TASK)), *args, "--quiet"]) == 2, args
+        assert time.perf_counter() - t < 5.0, args
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, (args, err)
+    assert a_file.read_text() == "keep" and log.read_bytes() == before
 
 
 # ------------------------------------------------------------------------------------ the real thing

@@ -9,6 +9,7 @@ run, or a run on another backend, yields the same table.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -50,8 +51,8 @@ PLANS_DIR = "plans"  # OUT/plans/trial_NNN.json: each trial's plan, for ``run --
 
 __all__ = [
     "OUTCOMES", "BackendError", "EvaluationResult", "InlineBackend", "ProcessBackend", "RayBackend",
-    "ResumeError", "RunInfo", "TrialLog", "TrialResult", "TrialSpec", "WorkerContext", "WorkerSetup",
-    "classify", "default_workers", "draw_trial_start", "evaluate", "improvise_trial", "make_backend",
+    "OutputDirError", "ResumeError", "RunInfo", "TrialLog", "TrialResult", "TrialSpec", "WorkerContext", "WorkerSetup",
+    "check_output_dir", "classify", "default_workers", "draw_trial_start", "evaluate", "improvise_trial", "make_backend",
     "planning_seed", "run_trial", "summarize", "summary_text", "trial_rng", "trial_specs",
 ]
 
@@ -69,6 +70,30 @@ class EvaluationResult:
     ran: int  # trials run by this call (the rest came from the log)
 
 
+class OutputDirError(ValueError):
+    """An output directory that cannot take this run: not a directory, not writable, or holding finished
+    trials that a fresh run would erase."""
+
+
+def check_output_dir(out_dir: str | Path, *, resume: bool = False, overwrite: bool = False) -> None:
+    """Refuse, before any work, an ``out_dir`` the run could not write or whose finished trials it would
+    erase (a fresh run starts ``trials.jsonl`` empty): those need ``resume`` or ``overwrite``."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputDirError(f"--out {out}: is a file, not a directory")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputDirError(f"--out {out}: {probe} is not writable")
+    if resume or overwrite:
+        return
+    finished = len(TrialLog(out / TRIALS_FILE).read())
+    if finished:
+        raise OutputDirError(f"{finished} finished trials in {out}: pass --resume to continue or --overwrite "
+                             "to start over")
+
+
 def trial_specs(info: RunInfo, indices: Iterable[int] | None = None) -> list[TrialSpec]:
     """The specs of trials ``indices`` (default: all of ``info.trials``)."""
     idx = range(info.trials) if indices is None else indices
@@ -79,8 +104,12 @@ def _check_resumable(out_dir: Path, info: RunInfo) -> None:
     path = out_dir / RUN_FILE
     if not path.is_file():
         return
-    old = RunInfo(**{k: v for k, v in json.loads(path.read_text()).items()
-                     if k in RunInfo.__dataclass_fields__ and k != "extra"})
+    try:
+        old = RunInfo(**{k: v for k, v in json.loads(path.read_text()).items()
+                         if k in RunInfo.__dataclass_fields__ and k != "extra"})
+    except (ValueError, TypeError, AttributeError) as e:
+        raise ResumeError(f"{path}: unreadable ({e}); the settings of the finished trials cannot be checked: "
+                          "use another --out, or --overwrite to start over") from None
     if old.resume_key() != info.resume_key():
         diff = ", ".join(f"{k} {old.resume_key()[k]!r} -> {v!r}" for k, v in info.resume_key().items()
                          if old.resume_key()[k] != v)
@@ -88,15 +117,17 @@ def _check_resumable(out_dir: Path, info: RunInfo) -> None:
                           "or drop --resume")
 
 
-def evaluate(out_dir: str | Path, info: RunInfo, backend, *, resume: bool = False,
+def evaluate(out_dir: str | Path, info: RunInfo, backend, *, resume: bool = False, overwrite: bool = False,
              indices: Iterable[int] | None = None, progress: bool = True,
              on_result: Callable[[TrialResult], None] | None = None) -> EvaluationResult:
     """Run the trials not yet in ``out_dir/trials.jsonl`` (all of them unless ``resume``) and write the report.
 
+    Finished trials in ``out_dir`` are never erased unless ``overwrite`` (``check_output_dir``).
     ``indices`` restricts this call to some trials (the others stay missing until a resumed run).
     """
     from tai_drake.atomic_files import write_json_atomic
 
+    check_output_dir(out_dir, resume=resume, overwrite=overwrite)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     log = TrialLog(out / TRIALS_FILE)
