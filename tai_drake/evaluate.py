@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 from pathlib import Path
 
@@ -54,6 +55,10 @@ def _fail(msg: str) -> int:
 def _positive(value, name: str) -> None:
     if value is not None and (not math.isfinite(value) or value <= 0):
         raise ScenarioError("<command line>", name, f"must be positive, got {value}")
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt  # SIGTERM ends the run as Ctrl-C does: workers stopped, trials.jsonl whole
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -144,4 +149,5 @@ def evaluate_cli(scenario, args) -> int:
 
 
 if __name__ == "__main__":
+    signal.signal(signal.SIGTERM, _interrupt)
     sys.exit(main())

@@ -8,8 +8,12 @@ the seed alone: the process pool and Ray must write the same one.
 """
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 from conftest import ROOT, TASKS, scenario_path
@@ -55,3 +59,51 @@ def test_three_trial_evaluation_same_table_on_both_backends(task, tmp_path):
     b = _evaluate(task, tmp_path / "ray", "--backend", "ray")
     assert b.returncode == 0, b.stderr[-2000:]
     assert _table(tmp_path / "ray") == _table(tmp_path / "process")
+
+
+def _children(pid: int) -> set[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
+    return {int(x) for x in out.split()}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat")
+    return stat.exists() and stat.read_text().split()[2] != "Z"
+
+
+@pytest.mark.evaluation
+def test_sigterm_stops_the_workers_and_keeps_the_finished_trials(tmp_path):
+    """SIGTERM to a running evaluation: exit 130 as for Ctrl-C within 30 s, its two worker processes gone
+    (not left finishing their trials), every line of trials.jsonl a whole trial, at least the first one."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tai_drake.evaluate", str(scenario_path("task1_box_lid")), "--trials", "8",
+         "--seed", "2", "--iterations", "12", "--time-budget", "3600", "--workers", "2", "--out", str(out),
+         "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        log = out / "trials.jsonl"
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline and not (log.is_file() and log.read_text().count("\n") >= 1):
+            assert proc.poll() is None, proc.communicate()[1][-2000:]
+            time.sleep(0.5)
+        workers = _children(proc.pid)
+        assert len(workers) >= 2, workers  # the two spawned workers (and the resource tracker)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err[-2000:]
+    assert "interrupted" in err
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in workers), [p for p in workers if _alive(p)]
+    lines = log.read_text().splitlines()
+    rows = [TrialResult.from_dict(json.loads(x)) for x in lines]
+    assert len(rows) >= 1 and all(r.outcome in OUTCOMES for r in rows)
+    assert len(rows) < 8  # it really was stopped early

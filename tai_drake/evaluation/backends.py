@@ -100,7 +100,14 @@ class ProcessBackend:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
                     yield f.result()
-        finally:  # on an interrupt, drop what has not started; the finished trials are already logged
+        except BaseException:
+            # interrupted (Ctrl-C, SIGTERM, the consumer gone): the trials in flight are stopped too, not left
+            # running on their own; the finished ones are already logged. The executor has no public way to
+            # stop its workers before Python 3.14 (``terminate_workers``).
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
+            raise
+        finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
 
