@@ -91,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
             start = saved.steps[0].state_before
         else:
             start = load_initial_state(args.initial_state, scenario) if args.initial_state else scenario.initial()
+        _check_output_paths(args, scenario)
         return run(scenario, start, args, saved=saved)
     except ScenarioError as e:
         return _fail(str(e))
@@ -123,6 +124,18 @@ def load_saved_plan(path: str, scenario: Scenario):
         raise ScenarioError(path, "steps[].payload", "a step has no joint trajectory (a plan from the search "
                             "alone, before realisation, cannot be executed)")
     return plan
+
+
+def _check_output_paths(args, scenario: Scenario) -> None:
+    """--out, --json and --html checked before the search and simulation, not found unwritable after them."""
+    from tai_drake.output_paths import output_path_problem
+
+    out = Path(args.out or Path("out") / scenario.name)
+    for option, path, directory in (("--out", out, True), ("--json", args.json, False),
+                                    ("--html", args.html, False)):
+        problem = output_path_problem(path, directory=directory) if path else None
+        if problem:
+            raise ScenarioError("<command line>", option, f"{path}: {problem}")
 
 
 def _check_start(world, state: State, source: str) -> None:

@@ -107,6 +107,27 @@ def test_bad_inputs_exit_2_with_a_message(tmp_path):
     assert out.returncode == 2 and "drop --initial-state" in out.stderr
 
 
+def test_output_paths_are_checked_before_any_work(tmp_path, capsys):
+    """An --out that is a file, a --json that is a directory, an --html under a file: exit 2 in well under the
+    time a search takes (5 s), one line naming the option, nothing written."""
+    import time
+
+    from tai_drake.run import main
+
+    a_file = tmp_path / "a_file"
+    a_file.write_text("keep")
+    cases = [(["--out", str(a_file)], "--out", "is a file"),
+             (["--out", str(tmp_path / "o"), "--json", str(tmp_path)], "--json", "is a directory"),
+             (["--out", str(tmp_path / "o"), "--html", str(a_file / "replay.html")], "--html", "not writable")]
+    for args, option, message in cases:
+        t = time.perf_counter()
+        assert main([str(scenario_path("task1_box_lid")), *args, "--quiet"]) == 2, args
+        assert time.perf_counter() - t < 5.0, args
+        err = capsys.readouterr().err
+        assert option in err and message in err and len(err.strip().splitlines()) == 1, (args, err)
+    assert a_file.read_text() == "keep" and not (tmp_path / "o").exists()
+
+
 @pytest.mark.slow
 def test_initial_state_changes_the_plan(planned, tmp_path):
     a, a_dir = planned("task1_box_lid")

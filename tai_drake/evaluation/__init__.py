@@ -9,7 +9,6 @@ run, or a run on another backend, yields the same table.
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -78,14 +77,12 @@ class OutputDirError(ValueError):
 def check_output_dir(out_dir: str | Path, *, resume: bool = False, overwrite: bool = False) -> None:
     """Refuse, before any work, an ``out_dir`` the run could not write or whose finished trials it would
     erase (a fresh run starts ``trials.jsonl`` empty): those need ``resume`` or ``overwrite``."""
+    from tai_drake.output_paths import output_path_problem
+
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise OutputDirError(f"--out {out}: is a file, not a directory")
-    probe = out
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise OutputDirError(f"--out {out}: {probe} is not writable")
+    problem = output_path_problem(out, directory=True)
+    if problem:
+        raise OutputDirError(f"--out {out}: {problem}")
     if resume or overwrite:
         return
     finished = len(TrialLog(out / TRIALS_FILE).read())
