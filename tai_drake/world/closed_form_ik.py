@@ -121,8 +121,7 @@ class ClosedFormIK:
             far = (np.hypot(d_base[:, 0], d_base[:, 1]) > LOCAL_BASE) | (np.abs(d_base[:, 2]) > LOCAL_YAW)
             cost = cost + FAR_PENALTY * far
         order = np.argsort(cost, kind="stable")
-        w.counts.ik_closed_form += 1
-        w.counts.ik_closed_form_s += time.perf_counter() - t0
+        self._book(t0)
         return Candidates(Q[order], cost[order])
 
     def fixed_base(self, X_WG: RigidTransform, base: np.ndarray, lifts: np.ndarray, seed: np.ndarray
@@ -146,7 +145,7 @@ class ClosedFormIK:
         T = X_WG.GetAsMatrix4() if isinstance(X_WG, RigidTransform) else np.asarray(X_WG, float)
         # the table's proposals in the base joints' plane are the base joint values themselves
         props = self.table.propose(invert(self.X_WO) @ T, torso_z, lifts)
-        w.counts.ik_closed_form_s += time.perf_counter() - t0
+        self._book(t0, query=False)  # the table's time; the candidates' query counts itself
         if not len(props):
             return Candidates(np.zeros((0, len(seed))), np.zeros(0))
         bases = props.bases
@@ -271,7 +270,7 @@ class ClosedFormIK:
     def _wrapped(self, d: np.ndarray) -> np.ndarray:
         """Joint differences with the continuous rolls' taken the short way round."""
         d = np.array(d, float, copy=True)
-        d[..., self.continuous] = (d[..., self.continuous] + np.pi) % (2.0 * np.pi) - np.pi
+        d[..., self.continuous] = wrap_angle(d[..., self.continuous])
         return d
 
     def _least_motion(self, q: np.ndarray, valid: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -296,9 +295,13 @@ class ClosedFormIK:
         return np.nan_to_num(np.sum(d * d, axis=-1), nan=np.inf)
 
     def _booked(self, out: np.ndarray, ok: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndarray]:
-        self.world.counts.ik_closed_form += 1
-        self.world.counts.ik_closed_form_s += time.perf_counter() - t0
+        self._book(t0)
         return out, ok
+
+    def _book(self, t0: float, *, query: bool = True) -> None:
+        """The world's closed-form IK count (one per query) and time since ``t0``."""
+        self.world.counts.ik_closed_form += int(query)
+        self.world.counts.ik_closed_form_s += time.perf_counter() - t0
 
     def nearest(self, X_WG: RigidTransform, base: np.ndarray, lift: float, q_prev: np.ndarray, *,
                 window: float = 0.25, samples: int = 11) -> np.ndarray | None:
