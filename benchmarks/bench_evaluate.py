@@ -52,6 +52,8 @@ def main() -> int:
     wall = time.perf_counter() - t0
     if rc != 0:
         return rc
+    from tai_drake.evaluation.report import budget_text
+
     doc = json.loads((out / "results.json").read_text())
     s, run = doc["summary"], doc["run"]
     n = s["trials"]
@@ -61,7 +63,7 @@ def main() -> int:
 
     print()
     print(f"bench_evaluate: {run['scenario']}, {n} trials, {run['backend']} backend, {run['workers']} workers, "
-          f"{run['iterations']} iterations / {run['time_budget_s']:g} s, "
+          f"{budget_text(run['iterations'], run['time_budget_s'])}, "
           f"{'simulated' if run['simulate'] else 'planned'} final states")
     print("  outcomes: " + ", ".join(f"{o} {s[o]}" for o in ("success", "partial", "failure", "no_plan", "error")))
     print(f"  success rate {s['success_rate']:.0%}")

@@ -60,7 +60,8 @@ teacher:
   orders: [[lid, small_box]]
 planner:
   iterations: 150
-  time_budget_s: 60
+  retrieve_attempts: 15
+  retrieve_attempts_max: 40
   seed: 0
   action_cost: 0.02
   goal_samples: 30

@@ -64,7 +64,8 @@ teacher:
   separate_actions: true
 planner:
   iterations: 150
-  time_budget_s: 90
+  retrieve_attempts: 15
+  retrieve_attempts_max: 40
   seed: 0
   action_cost: 0.02
   goal_samples: 30

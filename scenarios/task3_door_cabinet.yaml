@@ -65,7 +65,8 @@ teacher:
   separate_actions: true
 planner:
   iterations: 200
-  time_budget_s: 150
+  retrieve_attempts: 15
+  retrieve_attempts_max: 40
   seed: 0
   action_cost: 0.02
   goal_samples: 30

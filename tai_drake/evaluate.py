@@ -41,7 +41,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
                    "and the run refused)")
     p.add_argument("--iterations", type=int, default=None, help="search iterations K per trial (default: planner.iterations)")
     p.add_argument("--time-budget", type=float, default=None, metavar="S",
-                   help="search wall-clock budget per trial in s (default: planner.time_budget_s)")
+                   help="wall-clock cap on each trial's whole planning in s (default: planner.time_budget_s, "
+                   "none); the iteration and retrieval budgets decide the plan, a cap makes it depend on the "
+                   "machine's speed")
     p.add_argument("--no-cache", action="store_true", help="relearn even if a cached model matches")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return p
@@ -98,6 +100,7 @@ def evaluate_cli(scenario, args) -> int:
         make_backend,
     )
     from tai_drake.evaluation.backends import import_ray
+    from tai_drake.evaluation.report import budget_text
     from tai_drake.learning.learned import LearnedTask
     from tai_drake.learning.pipeline import learn_or_load
     from tai_drake.world.planning_world import PlanningWorld
@@ -131,13 +134,14 @@ def evaluate_cli(scenario, args) -> int:
     workers = args.workers or (default_workers() if args.backend == "process" else None)
     info = RunInfo(scenario=scenario.name, scenario_file=str(Path(scenario.source).resolve()), seed=seed,
                    simulate=args.simulate, iterations=args.iterations or scenario.planner.iterations,
-                   time_budget_s=float(args.time_budget or scenario.planner.time_budget_s), trials=args.trials,
+                   time_budget_s=args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s,
+                   trials=args.trials,
                    backend=args.backend, workers=workers or 0, model=str(model_path.resolve()))
     setup = WorkerSetup(info.scenario_file, info.model)
     backend = make_backend(args.backend, setup, workers=workers, address=args.ray_address)
     rep.stage(f"{args.trials} trials on the {args.backend} backend"
               + (f" ({workers} workers)" if workers else "") + f", seed {seed}, "
-              f"{info.iterations} iterations / {info.time_budget_s:g} s per search"
+              f"{budget_text(info.iterations, info.time_budget_s)} per search"
               + (", simulated" if args.simulate else ""))
     result = evaluate(out, info, backend, resume=args.resume, overwrite=args.overwrite,
                       progress=not args.quiet)

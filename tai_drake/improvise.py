@@ -18,6 +18,7 @@ from tai_drake.learning.learned import LearnedTask
 from tai_drake.planning.plan import Plan
 from tai_drake.planning.search import SearchConfig, SearchResult, solve
 from tai_drake.planning.task_problem import DrakeTaskProblem, ProblemConfig
+from tai_drake.planning.time_cap import TimeCap
 from tai_drake.scenario import Scenario
 from tai_drake.state import State
 from tai_drake.success import check_success
@@ -34,6 +35,11 @@ class Outcome:
     success_relations: dict[str, bool] = field(default_factory=dict)
     psi_simulated: float | None = None
     timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def time_cap_cut(self) -> list[str]:
+        """The planning stages a wall-clock cap stopped (search, retrieval, regrow); [] when none did."""
+        return list(self.search.stats.time_cap_cut) if self.search is not None else []
 
     @property
     def final_state(self) -> State:
@@ -81,29 +87,31 @@ def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld,
                             side=p.arm)
 
 
-RETRIEVE_BUDGET_FACTOR = 5.0
-
-
 def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, start: State, *, seed: int,
               iterations: int | None = None, time_budget: float | None = None, simulate: bool = False,
               meshcat=None, progress: Callable[[int, float], None] | None = None,
               problem: DrakeTaskProblem | None = None) -> Outcome:
     """Search, retrieve the best feasible plan, execute it if asked, and measure the result.
 
-    The search and the plan retrieval each get the time budget; a retrieval that has not found a plan
-    completing the task by then may go on to ``RETRIEVE_BUDGET_FACTOR`` times it, and an incomplete plan
-    grows the tree again (``planner.regrow_rounds`` times; see ``SearchConfig``).
+    The budgets that decide the plan count iterations and retrieval attempts (``planner`` section), so a
+    seed gives the same plan on any machine. ``time_budget`` (default ``planner.time_budget_s``, none)
+    caps the whole planning in wall-clock seconds; when it cuts, the plan is the best found by then and
+    ``Outcome.time_cap_cut`` says which stages it stopped.
     """
     p = scenario.planner
     problem = problem or make_problem(scenario, learned, world, start)
-    budget = time_budget or p.time_budget_s
+    budget = time_budget if time_budget is not None else p.time_budget_s
+    cap = TimeCap(budget) if budget is not None else None
+    problem.limit_time(cap)
     t = time.perf_counter()
-    result = solve(problem, iterations=iterations or p.iterations, time_budget=budget,
-                   rng=np.random.default_rng(seed),
-                   config=SearchConfig(max_depth=p.max_depth, retrieve_budget=budget,
-                                       retrieve_budget_max=RETRIEVE_BUDGET_FACTOR * budget,
-                                       regrow_rounds=p.regrow_rounds),
-                   progress=progress)
+    try:
+        result = solve(problem, iterations=iterations or p.iterations, rng=np.random.default_rng(seed),
+                       config=SearchConfig(max_depth=p.max_depth, retrieve_attempts=p.retrieve_attempts,
+                                           retrieve_attempts_max=p.retrieve_attempts_max,
+                                           regrow_rounds=p.regrow_rounds),
+                       progress=progress, time_cap=cap)
+    finally:
+        problem.limit_time(None)
     out = Outcome(result.plan, result, problem, timings={"plan_s": time.perf_counter() - t})
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat)
 

@@ -43,7 +43,10 @@ def build_arg_parser() -> argparse.ArgumentParser:
     p.add_argument("--initial-state", metavar="FILE.yaml", help="start state overriding the scenario's initial_state")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's planner.seed)")
     p.add_argument("--iterations", type=int, default=None, help="search iterations K (default: planner.iterations)")
-    p.add_argument("--time-budget", type=float, default=None, metavar="S", help="search wall-clock budget in s")
+    p.add_argument("--time-budget", type=float, default=None, metavar="S",
+                   help="wall-clock cap on the whole planning (search and plan retrieval) in s; default: "
+                        "planner.time_budget_s, none. The iteration and retrieval budgets decide the plan; a cap "
+                        "makes it depend on the machine's speed, and the summary says when it cut")
     p.add_argument("--no-simulate", action="store_true", help="plan only; do not execute in the simulator")
     p.add_argument("--plan", metavar="PLAN.json",
                    help="execute this saved plan (run's OUT/plan.json, evaluate's OUT/plans/trial_NNN.json) "
@@ -184,20 +187,22 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     if args.meshcat:
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
     iterations = args.iterations or scenario.planner.iterations
-    budget = args.time_budget or scenario.planner.time_budget_s
+    budget = args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s
+    rounds = 1 + scenario.planner.regrow_rounds
     if saved is not None:
         rep.stage(f"the saved plan {args.plan}: {len(saved.steps)} steps"
                   + ("" if args.no_simulate else ", executing it in Drake's simulator"))
         outcome = execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat)
     else:
-        rep.stage(f"searching ({iterations} iterations, {budget:.0f} s budget)"
+        rep.stage(f"searching ({iterations} iterations, up to {scenario.planner.retrieve_attempts_max} retrieval "
+                  "attempts" + ("" if budget is None else f", capped at {budget:g} s") + ")"
                   + ("" if args.no_simulate else ", then executing in Drake's simulator"))
         last = [0.0]
 
         def progress(it: int, best: float) -> None:
             if time.perf_counter() - last[0] > 2.0:
                 last[0] = time.perf_counter()
-                rep.stage(f"  iteration {it}/{iterations}, best value {best:.3f}")
+                rep.stage(f"  iteration {it} (of up to {iterations * rounds}), best value {best:.3f}")
 
         outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations,
                             time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,
@@ -250,6 +255,8 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
                               for k, e in execution.object_errors.items()},
             "knocked_over": list(execution.knocked_over), "wall_time_s": execution.wall_time},
         "search": plan.stats,
+        "time_cap": None if budget is None or saved is not None else {
+            "seconds": budget, "cut": outcome.time_cap_cut},
         "queries": outcome.queries(world),
         "profile": outcome.profile(world),
         "timings": timings,
@@ -278,6 +285,10 @@ def summary_text(doc: dict) -> str:
         xyz = ", ".join(f"{v:+.2f}" for v in s["goal_pose"]["xyz"])
         lines.append(f"  {i}. move {s['object']} relative to {s['reference']} -> ({xyz})")
     sim = doc["psi_final_simulated"]
+    cap = doc.get("time_cap")
+    if cap and cap["cut"]:
+        lines.append(f"  the {cap['seconds']:g} s time cap cut the {' and '.join(cap['cut'])}: "
+                     "the plan is the best found by then")
     lines.append(f"  Psi start {doc['psi_start']:.3f}, planned final {doc['psi_final_planned']:.3f}"
                  + (f", simulated final {sim:.3f}" if sim is not None else ""))
     if doc["execution"] is not None:

@@ -164,7 +164,13 @@ class TeacherSpec:
 class PlannerSpec:
     """The search's budgets and knobs for this task (``SearchConfig``, ``ProblemConfig``)."""
     iterations: int = 300
-    time_budget_s: float = 120.0
+    # retrieval attempts (recommend + realise the best path): after ``retrieve_attempts`` a proven prefix
+    # that completes the task is taken; after ``retrieve_attempts_max`` the best proven prefix (SearchConfig)
+    retrieve_attempts: int = 15
+    retrieve_attempts_max: int = 40
+    # an explicit wall-clock cap on the whole planning in s (None: none). With a cap the plan depends on
+    # the machine's speed; without one it is a function of the seed alone.
+    time_budget_s: float | None = None
     seed: int = 0
     action_cost: float = 0.02
     goal_samples: int = 30
@@ -474,8 +480,16 @@ def validate_scenario(s: Scenario, raw: dict | None = None) -> None:
     p = s.planner
     if p.iterations < 1:
         raise ScenarioError(f, "planner.iterations", "must be at least 1")
-    if p.time_budget_s <= 0:
-        raise ScenarioError(f, "planner.time_budget_s", "must be positive")
+    if p.time_budget_s is not None and not (math.isfinite(p.time_budget_s) and p.time_budget_s > 0):
+        raise ScenarioError(f, "planner.time_budget_s", "must be positive (or null: no wall-clock cap)")
+    if p.retrieve_attempts < 1:
+        raise ScenarioError(f, "planner.retrieve_attempts", "must be at least 1")
+    if p.retrieve_attempts_max < p.retrieve_attempts:
+        raise ScenarioError(f, "planner.retrieve_attempts_max", "must be at least planner.retrieve_attempts")
+    if p.seed < 0:
+        raise ScenarioError(f, "planner.seed", f"must be at least 0, got {p.seed}")
+    if p.max_depth < 1:
+        raise ScenarioError(f, "planner.max_depth", "must be at least 1 (the number of actions a plan may take)")
     if p.arm not in ("r", "l"):
         raise ScenarioError(f, "planner.arm", "must be 'r' or 'l'")
     if p.regrow_rounds < 0:

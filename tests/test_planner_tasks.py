@@ -7,16 +7,14 @@ from tai_drake.improvise import improvise, make_problem
 from tai_drake.success import check_success
 
 
-def _plan(scenarios, worlds, learned_models, task, *, start=None, seed=0, iterations=None, problem_hook=None,
-          time_budget=None):
+def _plan(scenarios, worlds, learned_models, task, *, start=None, seed=0, iterations=None, problem_hook=None):
     s, w = scenarios[task], worlds[task]
     learned = learned_models(task)
     start = start or s.initial()
     problem = make_problem(s, learned, w, start)
     if problem_hook:
         problem_hook(problem)
-    return improvise(s, w, learned, start, seed=seed, iterations=iterations, problem=problem,
-                     time_budget=time_budget)
+    return improvise(s, w, learned, start, seed=seed, iterations=iterations, problem=problem)
 
 
 @pytest.fixture(scope="module")
@@ -91,10 +89,8 @@ def test_task2_door_step_keeps_the_door_on_its_hinge(scenarios, worlds, learned_
 @pytest.mark.slow
 def test_task2_opens_the_cabinet_before_taking_the_cereal(scenarios, worlds, learned_models):
     """From the scenario's initial state: the door first, then the cereal beside the bowl; a complete plan
-    whose planned final state meets every success relation (which the planner never sees). The search is
-    bounded by its iterations only (the scenario's 90 s wall-clock budgets would make the tree, and so the
-    plan, depend on the machine's load)."""
-    out = _plan(scenarios, worlds, learned_models, "task2_cabinet_cereal", time_budget=3600.0)
+    whose planned final state meets every success relation (which the planner never sees)."""
+    out = _plan(scenarios, worlds, learned_models, "task2_cabinet_cereal")
     actions = [s.action for s in out.plan.steps]
     assert "cabinet_door" in actions and "cereal" in actions, out.plan.stats.get("pruned_by_reason")
     assert actions.index("cabinet_door") < actions.index("cereal")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import itertools
+import json
 import math
 import time
 from collections import Counter
@@ -26,6 +27,7 @@ from pydrake.math import RigidTransform
 from tai_drake.planning.plan import Plan, PlanStep, plans_close
 from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization, TaskProblem
 from tai_drake.planning.search import NodeKind, SearchConfig, TreeSearch, solve
+from tai_drake.planning.time_cap import TimeCap
 from tai_drake.state import BasePose, State
 
 COST = 0.01
@@ -309,60 +311,56 @@ def test_realize_failure_prunes_the_first_choice_and_returns_the_alternative():
     assert result.plan.stats["retrievals"] == result.stats.retrievals
 
 
-@pytest.mark.parametrize("hard_budget,found", [(None, True), (60.0, True), (0.01, False)])
+@pytest.mark.parametrize("hard_budget,found", [(None, True), (60, True), (1, False)])
 def test_retrieval_past_its_budget_goes_on_until_something_improves(hard_budget, found):
-    """The retrieval budget (0.01 s) is spent by the first failed realisation (0.03 s each); with nothing
-    better than the start in hand, retrieval goes on to the feasible alternative unless the hard limit is
-    spent too (then: the empty plan)."""
+    """The retrieval budget (one attempt) is spent by the first failed realisation; with nothing better
+    than the start in hand, retrieval goes on to the feasible alternative unless the hard limit is spent
+    too (then: the empty plan)."""
 
     def oracle(step):
-        if step.template == "T1":
-            time.sleep(0.03)
-            return "arm collides with the T1 shelf"
-        return None
+        return "arm collides with the T1 shelf" if step.template == "T1" else None
 
     world = two_targets_world(step_oracle=oracle)
     result = solve(world, iterations=200, rng=np.random.default_rng(0),
-                   config=SearchConfig(max_depth=3, repeat_actions=True, retrieve_budget=0.01,
-                                       retrieve_budget_max=hard_budget))
+                   config=SearchConfig(max_depth=3, repeat_actions=True, retrieve_attempts=1,
+                                       retrieve_attempts_max=hard_budget))
     if found:  # (the feasible A-on-T2 may come as the proven prefix of a path failing later at T1)
         assert result.plan.actions == (("A", "T2"),) and result.plan.psi_final == pytest.approx(0.9)
         assert result.stats.retrievals >= 2  # it went on past the budget
     else:
         assert result.plan.steps == () and result.stats.retrievals == 1
-        assert result.stats.stop_reason.endswith("+retrieve_budget")
+        assert result.stats.stop_reason.endswith("+retrieve_attempts")
 
 
-@pytest.mark.parametrize("hard_budget", [None, 60.0, 0.01])
+@pytest.mark.parametrize("hard_budget", [None, 60, 1])
 def test_retrieval_past_its_budget_goes_on_while_its_best_prefix_is_partial(hard_budget):
     """Past its budget, retrieval stops early only with a prefix that completes the task (Algorithm 1
     retrieves until a feasible plan is found). Here the best path's second step (B on A) fails once, after
-    the budget (0.01 s) is spent, leaving the proven prefix "A on T1" (Psi 0.5, partial); a second B-on-A
-    goal 0.1 mm away realises. Only a spent hard limit returns the partial prefix."""
+    the budget (one attempt) is spent, leaving the proven prefix "A on T1" (Psi 0.5, partial); a second
+    B-on-A goal 0.1 mm away realises. Only a spent hard limit returns the partial prefix."""
     world = stack_world()
     world.offsets[("B", "A")] = [((0.0, 0.0, 0.1), 0.6), ((0.0, 0.0, 0.1001), 0.3), ((0.15, 0.0, 0.0), 0.1)]
 
     def oracle(step):
         if step.action == "B" and step.goal_pose.translation()[2] == pytest.approx(0.1, abs=1e-6):
-            time.sleep(0.03)
             return "carried B grazes T1"
         return None
 
     world.step_oracle = oracle
     result = solve(world, iterations=300, rng=np.random.default_rng(0),
-                   config=SearchConfig(max_depth=3, retrieve_budget=0.01, retrieve_budget_max=hard_budget))
+                   config=SearchConfig(max_depth=3, retrieve_attempts=1, retrieve_attempts_max=hard_budget))
     failed = [p for p in result.tree.pruned() if p.stage == "realize_step"]
     assert failed and all(p.node.action == "B" for p in failed)
-    if hard_budget == 0.01:
+    if hard_budget == 1:
         assert result.plan.actions == (("A", "T1"),) and not result.plan.complete
         assert result.plan.psi_final == pytest.approx(0.5, abs=0.01)
-        assert result.stats.stop_reason.endswith("+retrieve_budget")
+        assert result.stats.stop_reason.endswith("+retrieve_attempts")
     else:
         assert result.plan.actions == (("A", "T1"), ("B", "A")) and result.plan.complete
         assert result.plan.steps[-1].goal_pose.translation()[2] == pytest.approx(0.1001, abs=1e-9)
         assert result.plan.psi_final == pytest.approx(1.0, abs=1e-4)
         assert result.stats.retrievals == len(failed) + 1
-        assert not result.stats.stop_reason.endswith("+retrieve_budget")
+        assert not result.stats.stop_reason.endswith("+retrieve_attempts")
 
 
 def test_an_incomplete_plan_grows_the_tree_again_and_retrieves_again():
@@ -515,7 +513,7 @@ def test_json_round_trip(tmp_path: Path):
         Plan.load(bad)
 
 
-def test_stops_on_solved_root_time_budget_and_reports_progress():
+def test_stops_on_solved_root_time_cap_and_reports_progress():
     calls = []
     world = reach_world()
     res = solve(
@@ -530,9 +528,47 @@ def test_stops_on_solved_root_time_budget_and_reports_progress():
     assert [i for i, _ in calls] == list(range(1, len(calls) + 1))
     assert all(n.depth <= 1 for n in res.tree.nodes())
 
-    res = solve(world, iterations=10_000, time_budget=0.0, rng=np.random.default_rng(1))
-    assert res.stats.stop_reason == "time_budget" and res.stats.iterations == 0
-    assert res.plan.steps == ()
+    res = solve(world, iterations=10_000, time_cap=TimeCap(1e-9), rng=np.random.default_rng(1))
+    assert res.stats.stop_reason.startswith("time_cap") and res.stats.iterations == 0
+    assert res.plan.steps == () and res.stats.time_cap_cut[0] == "search"
+    assert res.plan.stats["time_cap_cut"] == res.stats.time_cap_cut
+
+
+def test_a_time_cap_in_retrieval_returns_the_best_prefix_proven_so_far():
+    """The stack world's second step fails its first realisation; a cap that runs out during it ends the
+    retrieval with the proven first step (a partial plan), not the complete plan a later attempt finds,
+    and the node the cut realisation was on is not pruned (the cap, not the step, ended it)."""
+    world = stack_world()
+    world.offsets[("B", "A")] = [((0.0, 0.0, 0.1), 0.6), ((0.0, 0.0, 0.1001), 0.3), ((0.15, 0.0, 0.0), 0.1)]
+    now = [0.0]
+    cap = TimeCap(10.0, clock=lambda: now[0])
+
+    def oracle(step):
+        if step.action == "B":
+            now[0] = 11.0  # the cap runs out while B is being realised
+            return "carried B grazes T1"
+        return None
+
+    world.step_oracle = oracle
+    result = solve(world, iterations=300, rng=np.random.default_rng(0), config=SearchConfig(max_depth=3),
+                   time_cap=cap)
+    assert result.plan.actions == (("A", "T1"),) and not result.plan.complete
+    assert result.stats.retrievals == 1 and "retrieval" in result.stats.time_cap_cut
+    assert not [p for p in result.tree.pruned() if p.stage == "realize_step"]
+
+
+def test_iteration_budgets_give_the_same_plan_whatever_the_speed():
+    """Without a cap the plan is a function of the seed: a world whose realisations are slow (5 ms each)
+    gives byte-for-byte the plan file of a fast one."""
+    def slow(step):
+        time.sleep(0.005)
+        return None
+
+    fast = solve(stack_world(), iterations=60, rng=np.random.default_rng(4), config=SearchConfig(max_depth=3))
+    world = stack_world()
+    world.step_oracle = slow
+    slowed = solve(world, iterations=60, rng=np.random.default_rng(4), config=SearchConfig(max_depth=3))
+    assert json.dumps(fast.plan.to_dict(), sort_keys=True) == json.dumps(slowed.plan.to_dict(), sort_keys=True)
 
 
 def test_temperature_schedule_goes_from_uniform_to_greedy():
@@ -556,8 +592,10 @@ def test_incremental_use_and_stats():
     assert st.nodes_by_kind["noop"] == sum(1 for n in search.tree.nodes(NodeKind.ACTION) if n.expanded)
     assert set(st.time_s) == {"select", "expand", "refine", "check", "retrieve"}
     assert st.time_s["refine"] == 0.0 and st.refined_goals == 0  # this world's goals come final
-    # the plan's stats are taken after the retrieval's own time is booked (they once missed it)
-    assert 0.0 < first.stats["time_s"]["retrieve"] < second.stats["time_s"]["retrieve"] == st.time_s["retrieve"]
+    # the plan's stats are taken after the retrieval is booked (they once missed it), and hold no timings:
+    # those vary from run to run, and a plan file must not
+    assert 1 == first.stats["retrievals"] < second.stats["retrievals"] == st.retrievals
+    assert "time_s" not in first.stats and st.time_s["retrieve"] > 0.0
     assert "root" in search.tree.format(max_depth=1)
     with pytest.raises(TypeError):
         TreeSearch(world, rng=np.random)  # the global RNG is refused

@@ -3,8 +3,8 @@
 These run the actual search from sampled start states (about 2-5 min for all three tasks on 2 cores), so the
 default test command leaves them out (``-m "not evaluation"`` in pyproject) to keep the suite under 10 min;
 ``.ci/run`` runs them in their own step: ``python -m pytest -q -n 0 -m evaluation``. The searches are
-bounded by iterations (the wall-clock budget set far out of reach), so the outcome table is a function of
-the seed alone: the process pool and Ray must write the same one.
+bounded by iterations and retrieval attempts (no wall-clock cap), so the outcome table is a function of
+the seed alone: the process pool and Ray, and one worker or two, must write the same one.
 """
 
 import json
@@ -28,7 +28,7 @@ ITERATIONS = {"task1_box_lid": "12", "task2_cabinet_cereal": "12", "task3_door_c
 def _evaluate(task: str, out, *extra: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "tai_drake.evaluate", str(scenario_path(task)), "--trials", "3", "--seed", "2",
-         "--iterations", ITERATIONS[task], "--time-budget", "3600", "--workers", "2", "--out", str(out),
+         "--iterations", ITERATIONS[task], "--workers", "2", "--out", str(out),
          "--quiet", *extra],
         capture_output=True, text=True, timeout=1800, cwd=ROOT)
 
@@ -36,6 +36,10 @@ def _evaluate(task: str, out, *extra: str) -> subprocess.CompletedProcess:
 def _table(out) -> list[dict]:
     rows = [TrialResult.from_dict(json.loads(x)) for x in (out / "trials.jsonl").read_text().splitlines()]
     return [r.table_row() for r in sorted(rows, key=lambda r: r.index)]
+
+
+def _plan_files(out) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted((out / "plans").glob("trial_*.json"))}
 
 
 @pytest.mark.evaluation
@@ -59,6 +63,13 @@ def test_three_trial_evaluation_same_table_on_both_backends(task, tmp_path):
     b = _evaluate(task, tmp_path / "ray", "--backend", "ray")
     assert b.returncode == 0, b.stderr[-2000:]
     assert _table(tmp_path / "ray") == _table(tmp_path / "process")
+    plans = _plan_files(tmp_path / "process")
+    assert plans and _plan_files(tmp_path / "ray") == plans  # the plans themselves, byte for byte
+    if task == "task1_box_lid":  # one worker runs the three trials in turn, in one world: the same rows
+        c = _evaluate(task, tmp_path / "one", "--workers", "1")
+        assert c.returncode == 0, c.stderr[-2000:]
+        assert _table(tmp_path / "one") == _table(tmp_path / "process")
+        assert _plan_files(tmp_path / "one") == plans
 
 
 def _children(pid: int) -> set[int]:
@@ -82,7 +93,7 @@ def test_sigterm_stops_the_workers_and_keeps_the_finished_trials(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "tai_drake.evaluate", str(scenario_path("task1_box_lid")), "--trials", "8",
-         "--seed", "2", "--iterations", "12", "--time-budget", "3600", "--workers", "2", "--out", str(out),
+         "--seed", "2", "--iterations", "12", "--workers", "2", "--out", str(out),
          "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
         log = out / "trials.jsonl"

@@ -53,7 +53,7 @@ T0 = time.perf_counter()
 OUT = Path(os.environ.get("TAI_DRAKE_TUTORIAL_OUT", "out/tutorials"))
 OUT.mkdir(parents=True, exist_ok=True)
 SCENARIOS = Path(tai_drake.__file__).resolve().parents[1] / "scenarios"
-ITERATIONS, TIME_BUDGET_S = 60, 20.0
+ITERATIONS = 60
 
 # %% [markdown]
 # ## The learned task (from the shared model cache)
@@ -90,7 +90,7 @@ print(f"  robot base {np.round(start.base.as_array(), 3)}; Psi(start) = {learned
 problem = make_problem(scenario, learned, world, start)
 search = TreeSearch(problem, rng=np.random.default_rng(1), config=SearchConfig(max_depth=scenario.planner.max_depth))
 t = time.perf_counter()
-stats = search.run(ITERATIONS, time_budget=TIME_BUDGET_S)
+stats = search.run(ITERATIONS)
 print(f"{stats.iterations} iterations in {time.perf_counter() - t:.1f} s (stopped by {stats.stop_reason}); "
       f"root value {search.tree.root.value:.3f}")
 tree = search.tree

@@ -51,7 +51,7 @@ T0 = time.perf_counter()
 OUT = Path(os.environ.get("TAI_DRAKE_TUTORIAL_OUT", "out/tutorials"))
 OUT.mkdir(parents=True, exist_ok=True)
 SCENARIOS = Path(tai_drake.__file__).resolve().parents[1] / "scenarios"
-ITERATIONS, TIME_BUDGET_S = 60, 20.0
+ITERATIONS = 60
 
 # %% [markdown]
 # ## The plan
@@ -67,7 +67,7 @@ if plan_file.is_file():
     plan = Plan.load(plan_file, payload_loader=StepMotion.from_dict)
     print(f"loaded {plan_file}: {len(plan.steps)} steps")
 else:
-    outcome = improvise(scenario, world, learned, start, seed=1, iterations=ITERATIONS, time_budget=TIME_BUDGET_S)
+    outcome = improvise(scenario, world, learned, start, seed=1, iterations=ITERATIONS)
     plan = outcome.plan
     print(f"planned here: {len(plan.steps)} steps ({outcome.timings['plan_s']:.1f} s)")
 if plan.steps:

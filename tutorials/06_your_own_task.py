@@ -103,7 +103,7 @@ SCENARIO_YAML = textwrap.dedent("""\
         - {xyz: [0.0, -0.22, 0.0], rpy: [0, 0, 0]}
         jitter_xyz: [0.02, 0.02, 0.0]
         jitter_yaw_deg: 10
-    planner: {iterations: 60, time_budget_s: 15, seed: 0, action_cost: 0.02, goal_samples: 20, arm: r, max_depth: 2}
+    planner: {iterations: 60, retrieve_attempts: 4, retrieve_attempts_max: 8, seed: 0, action_cost: 0.02, goal_samples: 20, arm: r, max_depth: 2}
     """)
 scenario_file = TASK_DIR / "small_box_beside.yaml"
 scenario_file.write_text(SCENARIO_YAML)
@@ -196,7 +196,7 @@ meshcat = Meshcat()
 meshcat.SetCameraPose([1.9, -1.9, 1.7], [0.55, 0.0, 0.75])
 for index in range(3):
     start = draw_trial_start(scenario, world, seed=0, index=index)
-    outcome = improvise(scenario, world, learned, start, seed=index, time_budget=10.0)
+    outcome = improvise(scenario, world, learned, start, seed=index)
     plan = outcome.plan
     print(f"start state {index}: plan of {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f} "
           f"({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'}), "

@@ -106,6 +106,7 @@ def summarize(rows: Sequence[TrialResult]) -> dict[str, Any]:
         "mean_plan_time_s": float(np.mean(times)) if times else None,
         "max_plan_time_s": max(times) if times else None,
         "relation_success_rate": rates,
+        "time_capped": sum(bool(r.time_cap_cut) for r in ran),  # trials whose search a --time-budget cut
         "median_stage_s": {k: _percentile([r.queries[f"{k}_s"] for r in ran if f"{k}_s" in r.queries], 50)
                            for k in STAGES if any(f"{k}_s" in r.queries for r in ran)},
         "median_query_s": {k: _percentile([r.queries[f"{k}_s"] for r in ran if f"{k}_s" in r.queries], 50)
@@ -127,6 +128,9 @@ def summary_text(scenario: str, summary: Mapping[str, Any]) -> str:
     lines += [f"  {o:<8} {share(o)}" for o in OUTCOMES]
     lines.append(f"  planning time: median {secs(summary['median_plan_time_s'])}, "
                  f"p90 {secs(summary['p90_plan_time_s'])}, max {secs(summary['max_plan_time_s'])}")
+    if summary.get("time_capped"):
+        lines.append(f"  the wall-clock cap cut the planning of {summary['time_capped']} trials (their plans "
+                     "are the best found by then)")
     stages = summary.get("median_stage_s", {})
     if stages:
         lines.append("  median per stage: " + ", ".join(f"{k} {secs(v)}" for k, v in stages.items()))
@@ -147,7 +151,7 @@ class RunInfo:
     seed: int
     simulate: bool
     iterations: int
-    time_budget_s: float
+    time_budget_s: float | None  # the explicit wall-clock cap per search (None: none)
     trials: int
     backend: str = "process"
     workers: int = 1
@@ -173,6 +177,11 @@ def results_document(info: RunInfo, rows: Sequence[TrialResult]) -> dict[str, An
             "summary": summarize(rows), "trials": [r.to_dict() for r in rows]}
 
 
+def budget_text(iterations: int, time_budget_s: float | None) -> str:
+    """"150 iterations" or "150 iterations, capped at 5 s" (the cap makes rows machine-dependent)."""
+    return f"{iterations} iterations" + ("" if time_budget_s is None else f", capped at {time_budget_s:g} s")
+
+
 def _fmt(v: float | None, digits: int = 3) -> str:
     return "-" if v is None else f"{v:.{digits}f}"
 
@@ -187,7 +196,7 @@ def markdown(info: RunInfo, rows: Sequence[TrialResult]) -> str:
     s = summarize(rows)
     out = [f"# Evaluation: {info.scenario}", "",
            f"{s['trials']} trials, seed {info.seed}, {'simulated' if info.simulate else 'planned'} final states, "
-           f"{info.iterations} iterations / {info.time_budget_s:g} s per search.", "",
+           f"{budget_text(info.iterations, info.time_budget_s)} per search.", "",
            "| outcome | trials | share |", "|---|---:|---:|"]
     n = max(1, s["trials"])
     out += [f"| {o} | {s[o]} | {s[o] / n:.0%} |" for o in OUTCOMES]

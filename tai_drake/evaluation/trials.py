@@ -1,8 +1,9 @@
 """One evaluation trial: draw the start state, improvise, classify the final state -- and the row it leaves.
 
 A trial is a pure function of ``(scenario, learned model, seed, index, budgets)``: workers can run trials in
-any order, on any machine, and the table comes out the same (up to timings, and up to the search's
-wall-clock budget cutting a search short on a loaded machine). Exceptions inside a trial become an
+any order, on any machine, and the table comes out the same up to timings (the budgets count iterations
+and retrieval attempts; only an explicit ``--time-budget`` cap makes a row depend on the machine, and the
+row then says which stages it cut). Exceptions inside a trial become an
 ``error`` row with the message, so one bad draw never ends a 50-trial run.
 """
 
@@ -50,7 +51,7 @@ class TrialSpec:
     seed: int
     simulate: bool = False
     iterations: int | None = None  # None: the scenario's planner.iterations
-    time_budget: float | None = None  # None: the scenario's planner.time_budget_s
+    time_budget: float | None = None  # wall-clock cap; None: the scenario's planner.time_budget_s (none)
 
     @property
     def planning_seed(self) -> int:
@@ -79,6 +80,7 @@ class TrialResult:
     simulate_time_s: float | None = None
     trial_time_s: float | None = None
     error: str | None = None
+    time_cap_cut: list[str] = field(default_factory=list)  # the planning stages a --time-budget cap stopped
     worker: str = ""
     plan_file: str | None = None  # the saved plan (steps with their joint trajectories), relative to OUT
     # the plan itself on its way from the worker to the driver, which saves it as ``plan_file``; never in a row
@@ -192,7 +194,8 @@ def improvise_trial(ctx: WorkerContext, spec: TrialSpec, start: State) -> TrialR
                                            "reason": ex.failure},
         queries=out.queries(ctx.world), start_state=_rounded_state(start),
         final_state=_rounded_state(out.final_state), plan_time_s=out.timings.get("plan_s"),
-        simulate_time_s=out.timings.get("simulate_s"), plan_doc=plan.to_dict() if plan.steps else None)
+        simulate_time_s=out.timings.get("simulate_s"), time_cap_cut=out.time_cap_cut,
+        plan_doc=plan.to_dict() if plan.steps else None)
 
 
 def _worker_name() -> str:

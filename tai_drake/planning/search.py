@@ -31,6 +31,7 @@ import numpy as np
 
 from tai_drake.planning.plan import Plan, PlanStep
 from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization, TaskProblem
+from tai_drake.planning.time_cap import TimeCap
 
 if TYPE_CHECKING:
     from tai_drake.state import State
@@ -71,16 +72,14 @@ class SearchConfig:
     # reaches the same state for one action cost (and the goal sampling offers such poses too). Without this
     # the search fills its depth with small re-adjustments of the most heavily weighted object.
     repeat_actions: bool = False
-    # Wall-clock limits of plan retrieval (realising steps is the dear part). Algorithm 1 retrieves until a
-    # feasible plan is found, so past ``retrieve_budget`` retrieval stops early only with a proven prefix
-    # that already completes the task; otherwise it goes on until a path realises whole or
-    # ``retrieve_budget_max`` is spent too, and then returns the best prefix proven feasible (a partial
-    # plan that stops where realisation stopped), or the empty plan if none improves on the start.
-    # Task 1's trial 4 (evaluation seed 2) found its complete plan in the 9th retrieval, 247 s in, after a
-    # 60 s budget had returned the empty plan; trials 9, 11, 45 and 46 (2026-12-17) returned the lid-only
-    # prefix after one or two failed small-box realisations, with other small-box goals still untried.
-    retrieve_budget: float | None = None
-    retrieve_budget_max: float | None = None
+    # Retrieval budgets in attempts (recommend + realise), so that they decide the same plan on any machine.
+    # Algorithm 1 retrieves until a feasible plan is found, so after ``retrieve_attempts`` retrieval stops
+    # early only with a proven prefix that already completes the task; otherwise it goes on until a path
+    # realises whole or ``retrieve_attempts_max`` attempts are spent too, and then returns the best prefix
+    # proven feasible (a partial plan that stops where realisation stopped), or the empty plan if none
+    # improves on the start. None: no limit.
+    retrieve_attempts: int | None = None
+    retrieve_attempts_max: int | None = None
     # Rounds of "grow the tree again, retrieve again" that ``solve`` runs while the retrieved plan does not
     # complete the task: realisation failures prune the valuable branches, and the tree may then hold
     # nothing better than a partial plan, though more iterations would find other goals (Task 1's trial 9,
@@ -258,12 +257,15 @@ class SearchStats:
     refined_goals: int = 0
     stop_reason: str = ""
     root_value: float = NEG_INF
+    time_cap_cut: list[str] = field(default_factory=list)  # stages a wall-clock cap stopped (TimeCap.cut)
     time_s: dict[str, float] = field(
         default_factory=lambda: {"select": 0.0, "expand": 0.0, "refine": 0.0, "check": 0.0, "retrieve": 0.0}
     )
 
-    def as_dict(self) -> dict:
-        return {
+    def as_dict(self, *, timings: bool = True) -> dict:
+        """The counters; ``timings=False`` leaves out the stage times, which vary from run to run (a plan's
+        stats must not: a seed gives the same plan file byte for byte)."""
+        out = {
             "iterations": self.iterations,
             "nodes_by_kind": dict(self.nodes_by_kind),
             "pruned_by_reason": dict(self.pruned_by_reason),
@@ -277,8 +279,11 @@ class SearchStats:
             "refined_goals": self.refined_goals,
             "stop_reason": self.stop_reason,
             "root_value": self.root_value,
-            "time_s": dict(self.time_s),
+            "time_cap_cut": list(self.time_cap_cut),
         }
+        if timings:
+            out["time_s"] = dict(self.time_s)
+        return out
 
 
 @dataclass(frozen=True)
@@ -312,10 +317,10 @@ class TreeSearch:
     # ------------------------------------------------------------------ anytime loop (lines 2-10)
 
     def run(
-        self, iterations: int, time_budget: float | None = None, progress: ProgressFn | None = None
+        self, iterations: int, time_cap: TimeCap | None = None, progress: ProgressFn | None = None
     ) -> SearchStats:
-        """Grow the tree for up to ``iterations`` more iterations, ``time_budget`` seconds, or until solved."""
-        t_end = None if time_budget is None else time.perf_counter() + time_budget
+        """Grow the tree for up to ``iterations`` more iterations, until solved, or until ``time_cap`` (if
+        given; started by the caller) runs out."""
         root = self.tree.root
         done = 0
         self.stats.stop_reason = "iterations"
@@ -323,8 +328,8 @@ class TreeSearch:
             if root.solved:
                 self.stats.stop_reason = "solved"
                 break
-            if t_end is not None and time.perf_counter() >= t_end:
-                self.stats.stop_reason = "time_budget"
+            if time_cap is not None and time_cap.stops("search"):
+                self.stats.stop_reason = "time_cap"
                 break
             self.iterate()
             done += 1
@@ -541,23 +546,25 @@ class TreeSearch:
             node = nxt
         return tuple(path)
 
-    def retrieve(self) -> Plan:
+    def retrieve(self, time_cap: TimeCap | None = None) -> Plan:
         """Best feasible plan: realize the recommended steps, prune the first failure, repeat.
 
         Terminates because every failed attempt sets one more node to -inf and the root's no-op (the
-        empty plan) can never fail.
+        empty plan) can never fail. A ``time_cap`` that runs out ends it with the best prefix proven so far.
         """
         t0 = time.perf_counter()
         check_before, refine_before = self.stats.time_s["check"], self.stats.time_s["refine"]
         best_prefix: tuple[float, tuple[Node, ...], list[PlanStep]] | None = None
-        budget, hard = self.config.retrieve_budget, self.config.retrieve_budget_max
+        budget, hard = self.config.retrieve_attempts, self.config.retrieve_attempts_max
+        attempts = 0
         try:
             while True:
                 path = self.recommend()
                 if any([self._refine(n) for n in path if n.pending is not None]):
                     continue  # sharpened goals have new values: recommend again
                 self.stats.retrievals += 1
-                steps, failed = self._realize_path(path)
+                attempts += 1
+                steps, failed = self._realize_path(path, time_cap)
                 if failed is None:
                     chosen = (path, steps)
                     break
@@ -567,13 +574,17 @@ class TreeSearch:
                     if best_prefix is None or value > best_prefix[0]:
                         best_prefix = (value, prefix, steps)
                 self._backup(failed)
-                spent = time.perf_counter() - t0
-                if budget is not None and spent > budget:
-                    improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
+                improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
+                fallback = (best_prefix[1], best_prefix[2]) if improving else ((), [])
+                if time_cap is not None and time_cap.stops("retrieval"):
+                    self.stats.stop_reason = f"{self.stats.stop_reason}+time_cap"
+                    chosen = fallback
+                    break
+                if budget is not None and attempts >= budget:
                     completing = improving and bool(self.problem.is_complete(best_prefix[1][-1].state))
-                    if completing or (hard is not None and spent > hard):
-                        self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_budget"
-                        chosen = (best_prefix[1], best_prefix[2]) if improving else ((), [])
+                    if completing or (hard is not None and attempts >= hard):
+                        self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_attempts"
+                        chosen = fallback
                         break
         finally:
             elapsed = (time.perf_counter() - t0 - (self.stats.time_s["check"] - check_before)
@@ -582,7 +593,8 @@ class TreeSearch:
             self._sync_stats()
         return self._make_plan(*chosen)  # after the bookkeeping: the plan's stats include this retrieval
 
-    def _realize_path(self, path: tuple[Node, ...]) -> tuple[list[PlanStep], Node | None]:
+    def _realize_path(self, path: tuple[Node, ...], time_cap: TimeCap | None = None
+                      ) -> tuple[list[PlanStep], Node | None]:
         # every lazy check of the path before any realisation: a path whose last goal fails its check then
         # costs no re-realisation of the steps before it (Task 3 from its initial state: 15 retrievals, each
         # realising both doors anew for other door goals, before a cereal goal failed its check)
@@ -599,11 +611,15 @@ class TreeSearch:
                 real = cached[1]
                 self.stats.realize_cache_hits += 1
             else:
+                if time_cap is not None and time_cap.stops("retrieval"):
+                    return steps, node  # not realised, not pruned: the caller stops retrieving
                 real = self.problem.realize_step(context, step)
                 self.stats.realize_step_calls += 1
                 if real.feasible:
                     self._realized[node.id] = (context, real)
             if not real.feasible:
+                if time_cap is not None and time_cap.expired():
+                    return steps, node  # the cap cut the realisation: no verdict on the node
                 self._prune(node, "realize_step", real.reason or "infeasible trajectory")
                 return steps, node
             steps.append(replace(step, payload=real.payload))
@@ -622,7 +638,7 @@ class TreeSearch:
             total_cost=self.cost * len(steps),
             feasible=True,
             complete=bool(self.problem.is_complete(path[-1].state if path else root.state)),
-            stats=self.stats.as_dict(),
+            stats=self.stats.as_dict(timings=False),
         )
 
 
@@ -648,26 +664,32 @@ def solve(
     problem: TaskProblem,
     *,
     iterations: int = 500,
-    time_budget: float | None = None,
     rng: np.random.Generator,
     config: SearchConfig | None = None,
     progress: ProgressFn | None = None,
+    time_cap: TimeCap | None = None,
 ) -> SearchResult:
-    """Run Algorithm 1: grow the tree (K iterations / time budget / solved root), then retrieve; while the
-    plan is incomplete, grow the same tree again and retrieve again (``config.regrow_rounds`` times), keeping
-    the best plan by objective."""
+    """Run Algorithm 1: grow the tree (K iterations or a solved root), then retrieve; while the plan is
+    incomplete, grow the same tree again and retrieve again (``config.regrow_rounds`` times), keeping the
+    best plan by objective. A ``time_cap`` (started here) bounds all of it and is recorded in the stats."""
+    if time_cap is not None:
+        time_cap.start()
     search = TreeSearch(problem, rng=rng, config=config)
-    search.run(iterations, time_budget=time_budget, progress=progress)
-    plan = search.retrieve()
+    search.run(iterations, time_cap=time_cap, progress=progress)
+    plan = search.retrieve(time_cap)
     for _ in range(search.config.regrow_rounds):
         if plan.complete or (search.tree.root.solved and not search.resample_exhausted()):
             break
+        if time_cap is not None and time_cap.stops("regrow"):
+            break
         search.stats.regrows += 1
         reason = search.stats.stop_reason
-        search.run(iterations, time_budget=time_budget, progress=progress)
+        search.run(iterations, time_cap=time_cap, progress=progress)
         search.stats.stop_reason = f"{reason}+regrow:{search.stats.stop_reason}"
-        again = search.retrieve()
+        again = search.retrieve(time_cap)
         if again.complete or again.objective > plan.objective + search.config.tie_tolerance:
             plan = again
-    plan = replace(plan, stats=search.stats.as_dict())
+    if time_cap is not None:
+        search.stats.time_cap_cut = list(time_cap.cut)
+    plan = replace(plan, stats=search.stats.as_dict(timings=False))
     return SearchResult(plan, search.tree, search.stats)

@@ -32,6 +32,7 @@ from tai_drake.planning.joint_rrt import RrtConfig, densify, rrt_connect
 from tai_drake.planning.motion_plan import RobotContext, StepMotion
 from tai_drake.planning.plan import PlanStep
 from tai_drake.planning.problem import FeasibilityVerdict, GoalOption, StepRealization
+from tai_drake.planning.time_cap import TimeCap
 from tai_drake.poses import (
     invert,
     rotation_angle,
@@ -42,7 +43,7 @@ from tai_drake.poses import (
 )
 from tai_drake.state import BasePose, State
 from tai_drake.world import pr2
-from tai_drake.world.kinematics import Carried, Kinematics, TrackResult
+from tai_drake.world.kinematics import Carried, Interrupted, Kinematics, TrackResult
 from tai_drake.world.planning_world import PlanningWorld
 
 
@@ -187,6 +188,12 @@ class DrakeTaskProblem:
         self._v_max = self.config.speed_fraction * _position_speed_limits(world)
         # the torso stays where it starts (the PR2's lifts at 1.3 cm/s): placing checks hold it there
         self._torso = float(self.q_start[world.torso_index])
+        self._time_cap: TimeCap | None = None
+
+    def limit_time(self, cap: TimeCap | None) -> None:
+        """Stop realising once ``cap`` runs out (None: no cap): between strategies, and at the next IK query
+        inside one; the search gives the same cap to its own loops."""
+        self._time_cap = cap
 
     # ----------------------------------------------------------------------------- description
 
@@ -400,9 +407,15 @@ class DrakeTaskProblem:
     def realize_step(self, context: RobotContext | None, step: PlanStep) -> StepRealization:
         t0 = time.perf_counter()
         self.counts.realize += 1
+        cap = self._time_cap
+        self.kin.set_interrupt(None if cap is None else cap.expired)
         try:
             ok, reason, motion = self._realize(context, step)
+        except Interrupted:
+            cap.stops("realisation")
+            return StepRealization(False, "the time cap ran out while realising")
         finally:
+            self.kin.set_interrupt(None)
             self.counts.time_realize_s += time.perf_counter() - t0
         if not ok:
             self.counts.note(self.counts.realize_failed, reason)
@@ -415,6 +428,9 @@ class DrakeTaskProblem:
         reasons = []
         self._retracts = {}  # the retract is the same for every strategy: planned once per step
         for strategy in self.config.strategies:
+            if self._time_cap is not None and self._time_cap.stops("realisation"):
+                reasons.append(f"{strategy}: not tried, the time cap ran out")
+                break
             ok, reason, motion = self._realize_with(context, step, strategy)
             if ok:
                 return ok, reason, motion

@@ -15,7 +15,7 @@ solution nearest the previous one; where none is exact it falls back to damped G
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -28,7 +28,7 @@ from tai_drake.world.drake_ik import DrakeIK, hand_heading, newton, points_down
 from tai_drake.world.ik_results import ANGLE_TOL, POSITION_TOL, Carried, IkResult, TrackResult
 from tai_drake.world.planning_world import Contact, PlanningWorld
 
-__all__ = ["ANGLE_TOL", "POSITION_TOL", "SOLVERS", "Carried", "IkResult", "Kinematics", "TrackResult"]
+__all__ = ["ANGLE_TOL", "POSITION_TOL", "SOLVERS", "Carried", "IkResult", "Interrupted", "Kinematics", "TrackResult"]
 
 SOLVERS = ("closed_form", "drake")
 TRACKERS = ("newton", "closed_form")  # waypoint to waypoint by Gauss-Newton, or the whole path in closed form
@@ -36,6 +36,10 @@ MAX_CHECKS = 64  # collision checks of one closed-form query before it reports t
 CLEARANCE_CHECKS = 8  # more candidates checked for one with the asked clearance after the first free one
 # candidates this alike (rad of any arm joint, m and rad of the base) count as one when choosing which to check
 _ARM_CELL, _BASE_CELL, _YAW_CELL = 0.1, 0.03, 0.1
+
+
+class Interrupted(Exception):
+    """Raised by a query started after the caller's ``interrupt`` said stop (a planning time cap)."""
 
 
 class Kinematics:
@@ -66,6 +70,16 @@ class Kinematics:
         self.newton_upper = np.where(np.isfinite(hi), hi, 2 * np.pi)
         self.drake = DrakeIK(self)
         self.closed_form = ClosedFormIK(world, self.side) if solver == "closed_form" else None
+        self._interrupt: Callable[[], bool] | None = None
+
+    def set_interrupt(self, interrupt: Callable[[], bool] | None) -> None:
+        """From now on ``solve``, ``reachable`` and ``track`` raise ``Interrupted`` at their start whenever
+        ``interrupt()`` is true (None: never), so a caller's deadline ends a long realisation promptly."""
+        self._interrupt = interrupt
+
+    def _check_interrupt(self) -> None:
+        if self._interrupt is not None and self._interrupt():
+            raise Interrupted("interrupted by the caller")
 
     # ------------------------------------------------------------------------------ checks
 
@@ -119,6 +133,7 @@ class Kinematics:
         keeps ``min_distance``); with the base free, the candidates of the inverse-reachability table
         (``reachable``). ``restarts`` and ``rng`` steer Drake's multi-seed solve only (the closed form draws
         nothing)."""
+        self._check_interrupt()
         if self.closed_form is None:
             return self.drake.solve(X_WG, base, torso, q_seed, collision_free, min_distance, carried,
                                     position_tol, angle_tol, restarts, rng)
@@ -152,6 +167,7 @@ class Kinematics:
         free). ``yaw_offsets`` and ``back_offs`` are the seeds of Drake's program (``drake_ik``), which needs
         several to find what the closed form enumerates.
         """
+        self._check_interrupt()
         if self.closed_form is None:
             return self.drake.reachable(X_WG, carried, rng, q_seed, yaw_offsets, back_offs, torso, facing_from)
         w = self.world
@@ -298,6 +314,7 @@ class Kinematics:
         waypoint, so by default the rest is not tracked (marked infeasible, "not reached") — failing
         candidates cost little.
         """
+        self._check_interrupt()
         w = self.world
         q = np.asarray(q_start, float).copy()
         out = np.zeros((len(X_WG), len(q)))
