@@ -9,7 +9,6 @@ results.png. Exit codes: 0 done, 2 bad input, 130 interrupted (continue with --r
 
 from __future__ import annotations
 
-import argparse
 import math
 import signal
 import sys
@@ -17,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from tai_drake.cli import ArgumentParser, build_world
 from tai_drake.run import Reporter
 from tai_drake.scenario import ScenarioError, load_scenario
 
 
-def build_arg_parser() -> argparse.ArgumentParser:
+def build_arg_parser() -> ArgumentParser:
     """The evaluation CLI's options (the README's CLI reference lists them)."""
-    p = argparse.ArgumentParser(prog="python -m tai_drake.evaluate", description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="python -m tai_drake.evaluate", description=__doc__.splitlines()[0])
     p.add_argument("scenario", help="scenario YAML file (see scenarios/)")
     p.add_argument("--trials", type=int, default=50, help="number of trials (default 50)")
     p.add_argument("--seed", type=int, default=None, help="evaluation seed (default: the scenario's planner.seed)")
@@ -70,18 +70,21 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
         return int(e.code or 0)
+    from tai_drake.demos.teacher import GenerationError
     from tai_drake.evaluation import BackendError, OutputDirError, ResumeError
 
     try:
         for name in ("trials", "workers", "iterations", "time_budget"):
             _positive(getattr(args, name), "--" + name.replace("_", "-"))
+        if args.seed is not None and args.seed < 0:  # numpy's generators take seeds >= 0 only
+            raise ScenarioError("<command line>", "--seed", f"must be at least 0, got {args.seed}")
         if args.ray_address and args.backend != "ray":
             raise ScenarioError("<command line>", "--ray-address", "only with --backend ray")
         if args.resume and args.overwrite:
             raise ScenarioError("<command line>", "--overwrite", "not with --resume")
         scenario = load_scenario(args.scenario)
         return evaluate_cli(scenario, args)
-    except (ScenarioError, BackendError, OutputDirError, ResumeError) as e:
+    except (ScenarioError, BackendError, OutputDirError, ResumeError, GenerationError) as e:
         return _fail(str(e))
     except KeyboardInterrupt:
         print("\ninterrupted; finished trials are in trials.jsonl (continue with --resume)", file=sys.stderr)
@@ -101,9 +104,9 @@ def evaluate_cli(scenario, args) -> int:
     )
     from tai_drake.evaluation.backends import import_ray
     from tai_drake.evaluation.report import budget_text
+    from tai_drake.evaluation.sampling import draw_trial_start
     from tai_drake.learning.learned import LearnedTask
     from tai_drake.learning.pipeline import learn_or_load
-    from tai_drake.world.planning_world import PlanningWorld
 
     if args.backend == "ray":
         import_ray()  # fail before learning, not after
@@ -111,6 +114,9 @@ def evaluate_cli(scenario, args) -> int:
     seed = scenario.planner.seed if args.seed is None else args.seed
     out = Path(args.out or Path("out") / f"{scenario.name}-eval")
     check_output_dir(out, resume=args.resume, overwrite=args.overwrite)  # before any work
+    rep.stage(f"building the Drake world of {scenario.name}; drawing the first trial's start state")
+    world = build_world(scenario)
+    draw_trial_start(scenario, world, seed, 0)  # sampling ranges that give no start fail here, not per trial
     out.mkdir(parents=True, exist_ok=True)
     model_path = out / MODEL_FILE
 
@@ -124,8 +130,7 @@ def evaluate_cli(scenario, args) -> int:
             rep.stage(f"resuming: {model_path} is unreadable ({type(e).__name__}); learning it again "
                       "(the finished trials are kept)")
     if not resumed_model:
-        rep.stage(f"building the Drake world of {scenario.name} and learning (once, for all trials)")
-        world = PlanningWorld(scenario)
+        rep.stage(f"learning the task and action models of {scenario.name} (once, for all trials)")
         learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), cache=not args.no_cache)
         learned.save(model_path)
         rep.stage(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}"

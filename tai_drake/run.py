@@ -8,7 +8,6 @@ Exit codes: 0 a plan was produced (complete or partial), 1 no plan, 2 bad input.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tai_drake.cli import ArgumentParser, build_world
 from tai_drake.scenario import Scenario, ScenarioError, load_initial_state, load_scenario
 from tai_drake.state import State
 
@@ -36,9 +36,9 @@ class Reporter:
             print(f"           {msg}", file=sys.stderr, flush=True)
 
 
-def build_arg_parser() -> argparse.ArgumentParser:
+def build_arg_parser() -> ArgumentParser:
     """The run CLI's options (the README's CLI reference lists them)."""
-    p = argparse.ArgumentParser(prog="python -m tai_drake.run", description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="python -m tai_drake.run", description=__doc__.splitlines()[0])
     p.add_argument("scenario", help="scenario YAML file (see scenarios/)")
     p.add_argument("--initial-state", metavar="FILE.yaml", help="start state overriding the scenario's initial_state")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's planner.seed)")
@@ -58,6 +58,9 @@ def build_arg_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default=None, help="output directory (default: out/<scenario name>)")
     p.add_argument("--json", metavar="PATH", help="machine-readable result (default: OUT/result.json)")
     p.add_argument("--no-cache", action="store_true", help="relearn even if a cached model matches")
+    p.add_argument("--check", action="store_true",
+                   help="only check the inputs (scenario, start state or --plan, demonstrations, output paths) "
+                        "and exit: 0 when all are valid, 2 naming the first that is not")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quiet", action="store_true", help="print only errors")
     g.add_argument("--verbose", action="store_true", help="print details of every stage")
@@ -74,6 +77,11 @@ def _positive(value, name: str) -> None:
         raise ScenarioError("<command line>", name, f"must be positive, got {value}")
 
 
+def _seed(value) -> None:
+    if value is not None and value < 0:  # numpy's generators take seeds >= 0 only
+        raise ScenarioError("<command line>", "--seed", f"must be at least 0, got {value}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m tai_drake.run``; returns the exit code (0 plan, 1 no plan, 2 bad input, 130 interrupted)."""
     parser = build_arg_parser()
@@ -84,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         _positive(args.iterations, "--iterations")
         _positive(args.time_budget, "--time-budget")
+        _seed(args.seed)
         scenario = load_scenario(args.scenario)
         saved = None
         if args.plan:
@@ -95,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             start = load_initial_state(args.initial_state, scenario) if args.initial_state else scenario.initial()
         _check_output_paths(args, scenario)
+        if args.check:
+            return check_inputs(scenario, start, args)
         return run(scenario, start, args, saved=saved)
     except ScenarioError as e:
         return _fail(str(e))
@@ -108,14 +119,20 @@ def load_saved_plan(path: str, scenario: Scenario):
     import json
 
     from tai_drake.planning.motion_plan import StepMotion
-    from tai_drake.planning.plan import Plan
+    from tai_drake.planning.plan import Plan, PlanFormatError
 
     try:
         plan = Plan.load(path, payload_loader=StepMotion.from_dict)
     except FileNotFoundError:
         raise ScenarioError(path, "--plan", "plan file not found") from None
-    except (OSError, ValueError, KeyError, TypeError, IndexError) as e:
-        what = "not JSON" if isinstance(e, json.JSONDecodeError) else f"{type(e).__name__}: {e}"
+    except PlanFormatError as e:
+        raise ScenarioError(path, e.field, e.problem) from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(path, "--plan", f"not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset "
+                            f"{e.start}): not a plan file") from None
+    except (OSError, ValueError, KeyError, TypeError, IndexError, RecursionError) as e:
+        what = f"not JSON: {e.msg}, line {e.lineno}" if isinstance(e, json.JSONDecodeError) else (
+            f"{type(e).__name__}: {e}")
         raise ScenarioError(path, "--plan", f"not a readable plan file ({what})") from None
     if not plan.steps:
         raise ScenarioError(path, "steps", "the plan has no steps to execute")
@@ -154,10 +171,22 @@ def _check_start(world, state: State, source: str) -> None:
         raise ScenarioError(source, "initial_state", "start state is not valid: " + "; ".join(bad))
 
 
+def check_inputs(scenario: Scenario, start: State, args) -> int:
+    """``--check``: everything ``run`` reads, validated as ``run`` would, without learning or planning."""
+    from tai_drake.learning.pipeline import check_demonstrations
+
+    world = build_world(scenario)
+    _check_start(world, start, args.plan or args.initial_state or scenario.source)
+    n = check_demonstrations(scenario)
+    if not args.quiet:
+        print(f"{scenario.source}: valid ({len(scenario.objects)} objects, {n} demonstrations, "
+              + (f"the plan {args.plan}" if args.plan else "the start state") + " checked)")
+    return 0
+
+
 def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     """Learn or load, plan (or take ``saved``), execute, write the results and replay; returns the exit code."""
     from tai_drake.learning.pipeline import learn_or_load
-    from tai_drake.world.planning_world import PlanningWorld
 
     rep = Reporter(args.quiet, args.verbose)
     seed = scenario.planner.seed if args.seed is None else args.seed
@@ -167,7 +196,7 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
 
     t = time.perf_counter()
     rep.stage(f"building the Drake world of {scenario.name}")
-    world = PlanningWorld(scenario)
+    world = build_world(scenario)
     _check_start(world, start, args.plan or args.initial_state or scenario.source)
     timings["world_s"] = time.perf_counter() - t
 

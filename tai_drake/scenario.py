@@ -12,6 +12,7 @@ before that, the raw YAML is walked against the same dataclasses so an error can
 import dataclasses as dc
 import glob
 import math
+import re
 import types
 import typing
 from pathlib import Path
@@ -237,7 +238,8 @@ class Scenario:
             self.demonstrations.actions or self.demonstrations.task)
         files: list[Path] = []
         for pattern in patterns:
-            hits = sorted(glob.glob(str(self.directory / pattern)))
+            # the directory is the scenario's own, not a pattern: "g[1]/" must not match "g1/"
+            hits = sorted(glob.glob(str(Path(glob.escape(str(self.directory))) / pattern)))
             files.extend(Path(h) for h in hits)
         return files
 
@@ -256,7 +258,26 @@ TORSO_RANGE = (0.0, 0.31)
 
 
 class _TolerantLoader(yaml.SafeLoader):
-    """Reads Drake's YAML tags (``!Rpy``, ``!AngleAxis``, ...) as plain mappings for field checking."""
+    """Reads Drake's YAML tags (``!Rpy``, ``!AngleAxis``, ...) as plain mappings for field checking, numbers
+    as YAML 1.2 (and Drake) read them (``1e300`` is a number, not a string), and refuses a key given twice
+    in one mapping (YAML would keep the last silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first on line {seen[key] + 1})", key_node.start_mark)
+            seen[key] = key_node.start_mark.line
+        return super().construct_mapping(node, deep=deep)
+
+
+# YAML 1.1 (PyYAML) wants a dot in a float ("1.0e300"); YAML 1.2 and Drake's parser do not
+_TolerantLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 def _tagged(loader, suffix, node):
@@ -298,6 +319,10 @@ def _check_raw(raw, tp, path: str, file: str) -> None:
     if tp is ModelDirective or tp is MultibodyPlantConfig:
         if not isinstance(raw, dict):
             raise ScenarioError(file, path, f"expected a mapping, got {raw!r}")
+        if tp is ModelDirective:
+            for key, value in raw.items():
+                if not isinstance(value, dict):
+                    raise ScenarioError(file, f"{path}.{key}", f"expected a mapping, got {value!r:.60}")
         return  # Drake's own loader checks the rest and its message is precise enough below
     if origin is list:
         if not isinstance(raw, list):
@@ -333,9 +358,14 @@ def _check_raw(raw, tp, path: str, file: str) -> None:
 
 def _read_yaml(path: Path, what: str):
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(path, "", f"{what} file not found") from None
+    except IsADirectoryError:
+        raise ScenarioError(path, "", f"is a directory, not a {what} file") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(path, "", f"not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset {e.start}); "
+                            f"save the {what} file as UTF-8") from None
     except OSError as e:
         raise ScenarioError(path, "", f"cannot read {what} file ({e.strerror})") from None
     try:
@@ -344,6 +374,8 @@ def _read_yaml(path: Path, what: str):
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else ""
         raise ScenarioError(path, where, f"not valid YAML ({getattr(e, 'problem', e)})") from None
+    except RecursionError:
+        raise ScenarioError(path, "", "not valid YAML (nested too deeply)") from None
     return text, raw
 
 
@@ -379,11 +411,27 @@ def load_scenario(path: str | Path) -> Scenario:
             raise ScenarioError(path, section, "required section is missing")
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
-    except (RuntimeError, ValueError, TypeError) as e:
-        raise ScenarioError(path, "", f"does not match the scenario schema ({e})") from None
+    except (RuntimeError, ValueError, TypeError, AssertionError, KeyError) as e:
+        raise ScenarioError(path, "", f"does not match the scenario schema ({type(e).__name__}: {e})") from None
     scenario.source = str(path)
     validate_scenario(scenario, raw)
     return scenario
+
+
+MAX_DISTANCE_M = 100.0  # positions farther from the world origin than this are typos, not scenes
+MAX_ANGLE_DEG = 360.0  # angles are written in degrees; one beyond a full turn is a typo (or radians x 57)
+
+
+def _check_position(values, field: str, file: str) -> None:
+    if any(abs(v) > MAX_DISTANCE_M for v in values):
+        raise ScenarioError(file, field, f"[{', '.join(f'{v:g}' for v in values)}]: positions are in m and must lie within "
+                            f"{MAX_DISTANCE_M:g} m of the origin")
+
+
+def _check_angles(values, field: str, file: str) -> None:
+    if any(abs(v) > MAX_ANGLE_DEG for v in values):
+        raise ScenarioError(file, field, f"[{', '.join(f'{v:g}' for v in values)}]: angles are in degrees and must lie within "
+                            f"[-{MAX_ANGLE_DEG:g}, {MAX_ANGLE_DEG:g}]")
 
 
 def _check_pose(spec: PoseSpec, field: str, file: str) -> None:
@@ -391,6 +439,8 @@ def _check_pose(spec: PoseSpec, field: str, file: str) -> None:
         raise ScenarioError(file, f"{field}.xyz", f"expected 3 numbers, got {len(spec.xyz)}")
     if len(spec.rpy) != 3:
         raise ScenarioError(file, f"{field}.rpy", f"expected 3 numbers (degrees), got {len(spec.rpy)}")
+    _check_position(spec.xyz, f"{field}.xyz", file)
+    _check_angles(spec.rpy, f"{field}.rpy", file)
 
 
 def _check_interval(values: list[float], field: str, file: str) -> None:
@@ -402,6 +452,8 @@ def validate_robot_state(robot: RobotStateSpec, field: str, file: str) -> None:
     """Check a robot spec (base triple, torso within its range), naming ``field`` of ``file`` on failure."""
     if len(robot.base) != 3:
         raise ScenarioError(file, f"{field}.base", "expected [x (m), y (m), yaw (deg)]")
+    _check_position(robot.base[:2], f"{field}.base", file)
+    _check_angles(robot.base[2:], f"{field}.base", file)
     if not TORSO_RANGE[0] <= robot.torso <= TORSO_RANGE[1]:
         raise ScenarioError(file, f"{field}.torso", f"must lie in {list(TORSO_RANGE)} m, got {robot.torso}")
 
@@ -418,9 +470,39 @@ def validate_initial_state(spec: InitialStateSpec, names: tuple[str, ...], field
         _check_pose(spec.objects[name], f"{field}.objects.{name}", file)
 
 
+DIRECTIVE_KINDS = ("add_model", "add_model_instance", "add_frame", "add_weld", "add_collision_filter_group",
+                   "add_directives")
+
+
+def validate_directives(s: Scenario) -> None:
+    """Each directive one complete instruction, its files found: Drake's parser takes an empty or half
+    directive without a word and fails later (or crashes), far from the line at fault."""
+    f = s.source
+    for i, d in enumerate(s.directives):
+        field = f"directives[{i}]"
+        kinds = [k for k in DIRECTIVE_KINDS if getattr(d, k) is not None]
+        if len(kinds) != 1:
+            raise ScenarioError(f, field, f"expected exactly one of {', '.join(DIRECTIVE_KINDS)}, got "
+                                f"{', '.join(kinds) or 'none'}")
+        kind, v = kinds[0], getattr(d, kinds[0])
+        needed = {"add_model": ("name", "file"), "add_model_instance": ("name",), "add_frame": ("name",),
+                  "add_weld": ("parent", "child"), "add_directives": ("file",)}.get(kind, ())
+        for name in needed:
+            if not getattr(v, name):
+                raise ScenarioError(f, f"{field}.{kind}.{name}", "missing")
+        if kind in ("add_model", "add_directives"):
+            try:
+                path = resolve_model_url(v.file, s.directory)
+            except FileNotFoundError as e:
+                raise ScenarioError(f, f"{field}.{kind}.file", f"cannot resolve {v.file!r}: {e}") from None
+            if not path.is_file():
+                raise ScenarioError(f, f"{field}.{kind}.file", f"model file not readable: {v.file!r} ({path})")
+
+
 def validate_scenario(s: Scenario, raw: dict | None = None) -> None:
     """Semantic checks the schema cannot express: names, references, files, ranges."""
     f = s.source
+    validate_directives(s)
     if not s.objects:
         raise ScenarioError(f, "objects", "at least one task object is required")
     names = s.object_names
@@ -453,8 +535,12 @@ def validate_scenario(s: Scenario, raw: dict | None = None) -> None:
             raise ScenarioError(f, f"{field}.follow", f"unknown object {rng.follow!r}")
         for key in ("x", "y", "yaw_deg"):
             _check_interval(getattr(rng, key), f"{field}.{key}", f)
+        _check_position(rng.x + rng.y, f"{field}", f)
+        _check_angles(rng.yaw_deg, f"{field}.yaw_deg", f)
     for key in ("x", "y", "yaw_deg"):
         _check_interval(getattr(s.sampling.robot, key), f"sampling.robot.{key}", f)
+    _check_position(s.sampling.robot.x + s.sampling.robot.y, "sampling.robot", f)
+    _check_angles(s.sampling.robot.yaw_deg, "sampling.robot.yaw_deg", f)
 
     for i, rel in enumerate(s.success):
         field = f"success[{i}]"
@@ -498,6 +584,29 @@ def validate_scenario(s: Scenario, raw: dict | None = None) -> None:
         raise ScenarioError(f, "planner.ik", f"must be 'closed_form' or 'drake', got {p.ik!r}")
     if p.goal_samples < 1:
         raise ScenarioError(f, "planner.goal_samples", "must be at least 1")
+    if not 0 <= p.action_cost <= 1:  # Psi lies in [0, 1]: a dearer action is never worth taking
+        raise ScenarioError(f, "planner.action_cost", f"must lie in [0, 1] (Psi's range), got {p.action_cost:g}")
+    validate_simulation(s.simulation, f)
+
+
+CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
+
+
+def validate_simulation(sim: SimulationSpec, f: str) -> None:
+    """The plant configuration checked when the scenario loads, not when a simulation first steps."""
+    cfg = sim.plant_config
+    if not (math.isfinite(cfg.time_step) and cfg.time_step > 0):
+        raise ScenarioError(f, "simulation.plant_config.time_step",
+                            f"must be a positive step in s (the simulation is discrete), got {cfg.time_step}")
+    if cfg.time_step > 0.05:
+        raise ScenarioError(f, "simulation.plant_config.time_step",
+                            f"{cfg.time_step} s is too coarse for contact (at most 0.05 s; the tasks use 0.002)")
+    if cfg.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
+        raise ScenarioError(f, "simulation.plant_config.discrete_contact_approximation",
+                            f"{cfg.discrete_contact_approximation!r}: expected one of "
+                            f"{', '.join(repr(a) for a in CONTACT_APPROXIMATIONS[1:])}")
+    if not (math.isfinite(sim.settle_time_s) and sim.settle_time_s >= 0):
+        raise ScenarioError(f, "simulation.settle_time_s", f"must be >= 0 s, got {sim.settle_time_s}")
 
 
 def load_initial_state(path: str | Path, scenario: Scenario) -> State:
@@ -515,7 +624,11 @@ def load_initial_state(path: str | Path, scenario: Scenario) -> State:
     if not isinstance(raw, dict):
         raise ScenarioError(path, prefix, "expected a mapping with 'robot' and/or 'objects'")
     _check_raw(raw, InitialStateSpec, prefix, str(path))
-    spec = yaml_load_typed(schema=InitialStateSpec, data=yaml.safe_dump(raw))
+    try:
+        spec = yaml_load_typed(schema=InitialStateSpec, data=yaml.safe_dump(raw))
+    except (RuntimeError, ValueError, TypeError, AssertionError, KeyError) as e:
+        raise ScenarioError(path, prefix, f"does not match the initial-state schema ({type(e).__name__}: {e})"
+                            ) from None
     merged = dc.replace(scenario.initial_state, objects=dict(scenario.initial_state.objects))
     if "robot" in raw:
         merged.robot = spec.robot

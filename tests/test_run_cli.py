@@ -92,7 +92,7 @@ def test_bad_inputs_exit_2_with_a_message(tmp_path):
     junk = tmp_path / "junk.json"
     junk.write_text("{not json")
     out = _run(scenario_path("task1_box_lid"), "--plan", junk)
-    assert out.returncode == 2 and "not a readable plan file (not JSON)" in out.stderr
+    assert out.returncode == 2 and "not a readable plan file (not JSON: " in out.stderr and ", line 1)" in out.stderr
     from pydrake.math import RigidTransform
 
     from tai_drake.planning.plan import Plan, PlanStep

@@ -5,18 +5,19 @@ Bad input gives one clear message on stderr and exit code 2 (no traceback).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
+from tai_drake.cli import ArgumentParser
 from tai_drake.demos.format import DemonstrationError, load_demonstration
 from tai_drake.demos.segmentation import SegmentationError, segment_demonstration
 from tai_drake.demos.teacher import GenerationError, generate_set
+from tai_drake.output_paths import output_path_problem
 from tai_drake.scenario import ScenarioError, load_scenario
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m tai_drake.demos", description=__doc__.splitlines()[0])
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(prog="python -m tai_drake.demos", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="simulated-teacher demonstrations of a scenario")
     g.add_argument("scenario", type=Path)
@@ -35,6 +36,11 @@ def _parser() -> argparse.ArgumentParser:
 
 def _run(args) -> int:
     if args.command == "generate":
+        if args.seed < 0:  # numpy's generators take seeds >= 0 only
+            raise GenerationError(f"--seed must be at least 0, got {args.seed}")
+        problem = output_path_problem(args.out, directory=True)
+        if problem:
+            raise GenerationError(f"--out {args.out}: {problem}")
         scenario = load_scenario(args.scenario)
         files = generate_set(scenario, args.out, count=args.count, seed=args.seed, kind=args.kind)
         print(f"wrote {len(files)} demonstrations to {args.out} (ground truth in {args.out / 'truth'})")
@@ -51,20 +57,42 @@ def _run(args) -> int:
     if args.command == "plot":
         from tai_drake.demos.viewing import plot_demonstration
 
+        out = _figure_path(args.out, args.file)
         demo, _ = load_demonstration(args.file)
         try:
             seg = segment_demonstration(demo)
         except SegmentationError as e:
             print(f"warning: {e}; plotting without phases", file=sys.stderr)
             seg = None
-        print(f"wrote {plot_demonstration(demo, seg, args.out)}")
+        print(f"wrote {plot_demonstration(demo, seg, out)}")
         return 0
     return 2
 
 
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def _figure_path(out: Path, demo_file: Path) -> Path:
+    """``--out`` of ``plot``: a directory takes ``<demo>.png``, a name without suffix gets ``.png`` (the
+    path printed is the one written)."""
+    if out.is_dir():
+        out = out / f"{demo_file.stem}.png"
+    elif not out.suffix:
+        out = out.with_suffix(".png")
+    elif out.suffix.lower() not in FIGURE_SUFFIXES:
+        raise GenerationError(f"--out {out}: a figure is written as {', '.join(FIGURE_SUFFIXES)}")
+    problem = output_path_problem(out, directory=False)
+    if problem:
+        raise GenerationError(f"--out {out}: {problem}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """The ``python -m tai_drake.demos`` CLI; returns the exit code (2 on bad input, with one message)."""
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
+        return int(e.code or 0)
     try:
         return _run(args)
     except (ScenarioError, DemonstrationError, GenerationError, SegmentationError) as e:

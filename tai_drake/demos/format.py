@@ -35,6 +35,7 @@ FORMAT = "tai_drake.demonstration/1"
 UNITS = "m, s, quaternion wxyz"
 #: A quaternion whose norm is further than this from 1 is corrupt data, not rounding.
 QUAT_NORM_TOLERANCE = 0.05
+MAX_POSITION_M = 100.0  # a tracked position farther from the origin is a unit or tracking error
 #: Longest run of untracked frames that is interpolated; longer gaps are too long to guess.
 MAX_DROPOUT_FRAMES = 5
 POSITION_DECIMALS = 5
@@ -196,6 +197,9 @@ def _parse_stream(rows, field: str, n: int, file: str) -> tuple[np.ndarray, list
             if v is None or isinstance(v, str) or not _finite_number(v):
                 what = "position" if k < 3 else "quaternion"
                 raise DemonstrationError(file, field, f"{what} value {v!r} is not a finite number (NaN/inf)", frame=i)
+        if any(abs(v) > MAX_POSITION_M for v in r[:3]):
+            raise DemonstrationError(file, field, f"position {r[:3]} lies over {MAX_POSITION_M:g} m from the "
+                                     "origin (positions are in m)", frame=i)
         norm = math.sqrt(sum(v * v for v in r[3:]))
         if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
             raise DemonstrationError(file, field, f"quaternion norm {norm:.4f} is far from 1", frame=i)
@@ -316,11 +320,20 @@ def demonstration_from_json(doc: Any, file: str = "<memory>") -> tuple[Demonstra
                     raise DemonstrationError(file, f"confidence.{key}", f"{v!r} is not a finite number", frame=i)
             confidence[key] = np.asarray(values, float)
     models = doc.get("models") or {}
-    if not isinstance(models, dict):
+    if not isinstance(models, dict) or not all(isinstance(v, str) for v in models.values()):
         raise DemonstrationError(file, "models", "expected a mapping object name -> model URL")
-    meta = dict(doc.get("meta") or {})
+    for key in ("task", "source"):
+        if not isinstance(doc.get(key, ""), str):
+            raise DemonstrationError(file, key, f"expected a string, got {doc[key]!r:.60}")
+    rate = doc.get("frame_rate", _frame_rate(times))
+    if not (_finite_number(rate) and rate > 0):
+        raise DemonstrationError(file, "frame_rate", f"expected a positive number (Hz), got {rate!r:.60}")
+    raw_meta = doc.get("meta") or {}
+    if not isinstance(raw_meta, dict):
+        raise DemonstrationError(file, "meta", f"expected a mapping of notes, got {raw_meta!r:.60}")
+    meta = dict(raw_meta)
     meta["source"] = doc.get("source", "")
-    meta["frame_rate"] = doc.get("frame_rate", _frame_rate(times))
+    meta["frame_rate"] = rate
     demo = Demonstration(str(doc.get("task", "")), tuple(names), dict(models), times, objects,
                          parsed[HAND], _yaw_only(parsed[TORSO]), confidence, meta)
     return demo, LoadReport(file, tuple(dropouts), normalised)
@@ -330,13 +343,20 @@ def load_demonstration(path: str | Path) -> tuple[Demonstration, LoadReport]:
     """Read, validate and repair one demonstration file; raises DemonstrationError naming file, frame, field."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise DemonstrationError(path, "", "demonstration file not found") from None
+    except IsADirectoryError:
+        raise DemonstrationError(path, "", "is a directory, not a demonstration file") from None
+    except UnicodeDecodeError as e:
+        raise DemonstrationError(path, "", f"not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset {e.start}): "
+                                 "JSON files are UTF-8") from None
     except OSError as e:
         raise DemonstrationError(path, "", f"cannot read the file ({e.strerror})") from None
     try:
         doc = json.loads(text, parse_constant=lambda c: float(c))
     except json.JSONDecodeError as e:
         raise DemonstrationError(path, f"line {e.lineno}", f"not valid JSON ({e.msg})") from None
+    except RecursionError:
+        raise DemonstrationError(path, "", "not valid JSON (nested too deeply)") from None
     return demonstration_from_json(doc, str(path))

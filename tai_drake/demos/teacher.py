@@ -205,8 +205,8 @@ def sample_start_state(scenario: Scenario, world, rng: np.random.Generator, max_
             continue
         if all(world.is_supported(n) for n in scenario.movable_objects if n not in hinged):
             return state
-    raise GenerationError(f"{scenario.source}: no collision-free, supported start state in {attempts} draws "
-                          "from the sampling ranges")
+    raise GenerationError(f"{scenario.source}: sampling.objects: no collision-free, supported start state in "
+                          f"{attempts} draws from the sampling ranges")
 
 
 def sample_goal(scenario: Scenario, world, state: State, action: TeacherActionSpec, rng: np.random.Generator,

@@ -52,8 +52,8 @@ def sample_trial_start(scenario: Scenario, world: PlanningWorld, rng: np.random.
         state = State(dict(objects.objects), BasePose(float(x), float(y), float(yaw)), init.torso)
         if _robot_free(world, state):
             return state
-    raise GenerationError(f"{scenario.source}: the robot collides in all {attempts} base poses drawn from "
-                          "sampling.robot")
+    raise GenerationError(f"{scenario.source}: sampling.robot: the robot collides in all {attempts} base poses "
+                          "drawn from these ranges")
 
 
 def draw_trial_start(scenario: Scenario, world: PlanningWorld, seed: int, index: int) -> State:

@@ -25,7 +25,7 @@ from pydrake.common.yaml import yaml_dump_typed
 from pydrake.multibody.parsing import ModelDirectives
 
 from tai_drake.demos.format import DemonstrationError, load_demonstration
-from tai_drake.demos.segmentation import segment_demonstration
+from tai_drake.demos.segmentation import SegmentationError, segment_demonstration
 from tai_drake.learning.adaptation import adapt_action
 from tai_drake.learning.articulation import Articulation
 from tai_drake.learning.grasps import grasp_candidates
@@ -151,15 +151,28 @@ def _segment_files(files, progress: Progress | None, scenario: Scenario):
         try:
             demo, _report = load_demonstration(f)
         except DemonstrationError as e:
-            raise ScenarioError(f, "", str(e)) from None
+            where = ": ".join(x for x in (f"frame {e.frame}" if e.frame is not None else "", e.field) if x)
+            raise ScenarioError(f, where, e.problem) from None
         unknown = [n for n in demo.object_names if n not in scenario.object_names]
         if unknown:
             raise ScenarioError(f, "objects", f"{', '.join(unknown)} not among the objects of scenario "
                                 f"{scenario.name!r} ({', '.join(scenario.object_names)})")
-        out.append(segment_demonstration(demo))
+        try:
+            out.append(segment_demonstration(demo))
+        except SegmentationError as e:
+            raise ScenarioError(f, "", f"cannot be segmented into actions ({e})") from None
         if progress:
             progress(f"segmented {f.name}: {len(out[-1].actions)} actions")
     return out
+
+
+def check_demonstrations(scenario: Scenario) -> int:
+    """Read, validate and segment every demonstration file the scenario names, as learning would, without
+    learning; returns how many there are. Raises ScenarioError naming the first bad file."""
+    inputs = learning_inputs(scenario)
+    files = dict.fromkeys(inputs.task_files + inputs.action_files)
+    _segment_files(list(files), None, scenario)
+    return len(files)
 
 
 def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Generator,

@@ -59,13 +59,26 @@ class StepMotion:
 
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> StepMotion:
-        return StepMotion(
-            d["object"], d["side"], np.asarray(d["times"], float), np.asarray(d["q"], float),
-            float(d["t_grasp"]), float(d["t_release"]), np.asarray(d["X_GO"], float),
+        """The inverse of ``to_dict``; trajectories that cannot be executed (NaN, times that do not increase,
+        rows of unequal length) raise ``ValueError`` naming the field."""
+        times, q = np.asarray(d["times"], float), np.asarray(d["q"], float)
+        if times.ndim != 1 or len(times) < 2 or q.ndim != 2 or len(q) != len(times):
+            raise ValueError(f"times ({times.shape}) and q ({q.shape}) must give one row of q per time")
+        for name, values in (("times", times), ("q", q)):
+            if not np.isfinite(values).all():
+                raise ValueError(f"{name} holds a value that is not finite (NaN/inf)")
+        if not (np.diff(times) > 0).all():
+            raise ValueError("times must increase")
+        motion = StepMotion(
+            d["object"], d["side"], times, q,
+            float(d["t_grasp"]), float(d["t_release"]), np.asarray(d["X_GO"], float).reshape(4, 4),
             {k: (int(v[0]), int(v[1])) for k, v in d["segments"].items()},
             np.asarray(d["gripper_path"], float).reshape(-1, 3), np.asarray(d["base_path"], float).reshape(-1, 3),
             dict(d.get("checks", {})),
         )
+        if not (times[0] <= motion.t_grasp <= motion.t_release <= times[-1]):
+            raise ValueError("t_grasp and t_release must lie in order within the step's times")
+        return motion
 
 
 def concatenate_motions(motions: list[StepMotion]) -> tuple[np.ndarray, np.ndarray, list[tuple[StepMotion, float]]]:

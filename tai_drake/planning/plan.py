@@ -9,6 +9,7 @@ Step payloads are opaque: a payload with ``to_dict()`` is stored as that dict an
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -90,18 +91,26 @@ class Plan:
 
     @staticmethod
     def from_dict(d: dict, payload_loader: Callable[[Any], Any] | None = None) -> Plan:
-        if d.get("format") != PLAN_FORMAT:
-            raise ValueError(f"not a plan file (format={d.get('format')!r})")
+        """The inverse of ``to_dict``; a malformed document raises ``PlanFormatError`` naming the field."""
+        if not isinstance(d, dict) or d.get("format") != PLAN_FORMAT:
+            got = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise PlanFormatError("format", f"not a plan file (format={got!r})")
         if d.get("version") != PLAN_VERSION:
-            raise ValueError(f"unsupported plan version {d.get('version')!r}")
+            raise PlanFormatError("version", f"unsupported plan version {d.get('version')!r}")
+        steps = d.get("steps")
+        if not isinstance(steps, list):
+            raise PlanFormatError("steps", "expected a list of steps")
+        stats = d.get("stats", {})
+        if not isinstance(stats, dict):
+            raise PlanFormatError("stats", "expected a mapping")
         return Plan(
-            steps=tuple(_step_from_json(s, payload_loader) for s in d["steps"]),
-            psi_start=float(d["psi_start"]),
-            psi_final=float(d["psi_final"]),
-            total_cost=float(d["total_cost"]),
-            feasible=bool(d["feasible"]),
-            complete=bool(d["complete"]),
-            stats=dict(d.get("stats", {})),
+            steps=tuple(_step_from_json(s, payload_loader, f"steps[{i}]") for i, s in enumerate(steps)),
+            psi_start=_number(d.get("psi_start"), "psi_start", finite=False),
+            psi_final=_number(d.get("psi_final"), "psi_final", finite=False),
+            total_cost=_number(d.get("total_cost"), "total_cost"),
+            feasible=_flag(d.get("feasible"), "feasible"),
+            complete=_flag(d.get("complete"), "complete"),
+            stats=dict(stats),
         )
 
     def save(self, path: str | os.PathLike) -> Path:
@@ -111,8 +120,50 @@ class Plan:
     @staticmethod
     def load(path: str | os.PathLike, payload_loader: Callable[[Any], Any] | None = None) -> Plan:
         """Read a saved plan; ``payload_loader`` maps each stored non-null payload back (default: keep it)."""
-        with open(path) as f:
+        with open(path, encoding="utf-8") as f:
             return Plan.from_dict(json.load(f), payload_loader)
+
+
+class PlanFormatError(ValueError):
+    """A plan document that cannot be a saved plan: ``field`` names where (``steps[1].goal_pose.wxyz``)."""
+
+    def __init__(self, field: str, problem: str):
+        super().__init__(f"{field}: {problem}")
+        self.field, self.problem = field, problem
+
+
+def _number(v: Any, field: str, *, finite: bool = True) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise PlanFormatError(field, f"expected a number, got {v!r:.60}")
+    if finite and not math.isfinite(v):
+        raise PlanFormatError(field, f"{v} is not a finite number")
+    if math.isnan(v):
+        raise PlanFormatError(field, "NaN is not a number a plan can hold")
+    return float(v)
+
+
+def _numbers(v: Any, n: int, field: str) -> list[float]:
+    if not isinstance(v, list) or len(v) != n:
+        raise PlanFormatError(field, f"expected {n} numbers, got {v!r:.60}")
+    return [_number(x, f"{field}[{i}]") for i, x in enumerate(v)]
+
+
+def _flag(v: Any, field: str) -> bool:
+    if not isinstance(v, bool):
+        raise PlanFormatError(field, f"expected true or false, got {v!r:.60}")
+    return v
+
+
+def _text(v: Any, field: str) -> str:
+    if not isinstance(v, str) or not v:
+        raise PlanFormatError(field, f"expected a name, got {v!r:.60}")
+    return v
+
+
+def _mapping(v: Any, field: str) -> dict:
+    if not isinstance(v, dict):
+        raise PlanFormatError(field, f"expected a mapping, got {v!r:.60}")
+    return v
 
 
 # ---------------------------------------------------------------------- encoding helpers
@@ -124,9 +175,18 @@ def pose_to_json(X: RigidTransform) -> dict:
     return {"xyz": [float(v) for v in p], "wxyz": [float(v) for v in q]}
 
 
-def pose_from_json(d: dict) -> RigidTransform:
-    """The inverse of ``pose_to_json``."""
-    return from_pq(d["xyz"], d["wxyz"])
+QUATERNION_NORM_TOL = 1e-6  # saved quaternions are unit to round-off; anything else is not a rotation
+
+
+def pose_from_json(d: dict, field: str = "pose") -> RigidTransform:
+    """The inverse of ``pose_to_json``; a malformed pose raises ``PlanFormatError`` naming ``field``."""
+    d = _mapping(d, field)
+    xyz = _numbers(d.get("xyz"), 3, f"{field}.xyz")
+    wxyz = _numbers(d.get("wxyz"), 4, f"{field}.wxyz")
+    norm = math.sqrt(sum(v * v for v in wxyz))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOL:
+        raise PlanFormatError(f"{field}.wxyz", f"quaternion of norm {norm:.6g}: a rotation's is 1")
+    return from_pq(xyz, wxyz)
 
 
 def state_to_json(s: State) -> dict:
@@ -138,11 +198,13 @@ def state_to_json(s: State) -> dict:
     }
 
 
-def state_from_json(d: dict) -> State:
-    """The inverse of ``state_to_json``."""
-    objects = {name: pose_from_json(p) for name, p in d["objects"].items()}
-    x, y, yaw = (float(v) for v in d["base"])
-    return State(objects, BasePose(x, y, yaw), float(d["torso"]))
+def state_from_json(d: dict, field: str = "state") -> State:
+    """The inverse of ``state_to_json``; a malformed state raises ``PlanFormatError`` naming ``field``."""
+    d = _mapping(d, field)
+    objects = {name: pose_from_json(p, f"{field}.objects.{name}")
+               for name, p in _mapping(d.get("objects"), f"{field}.objects").items()}
+    x, y, yaw = _numbers(d.get("base"), 3, f"{field}.base")
+    return State(objects, BasePose(x, y, yaw), _number(d.get("torso"), f"{field}.torso"))
 
 
 def _payload_to_json(payload: Any) -> Any:
@@ -165,16 +227,22 @@ def _step_to_json(s: PlanStep) -> dict:
     }
 
 
-def _step_from_json(d: dict, payload_loader: Callable[[Any], Any] | None) -> PlanStep:
+def _step_from_json(d: dict, payload_loader: Callable[[Any], Any] | None, field: str = "step") -> PlanStep:
+    d = _mapping(d, field)
     payload = d.get("payload")
     if payload is not None and payload_loader is not None:
-        payload = payload_loader(payload)
+        try:
+            payload = payload_loader(payload)
+        except PlanFormatError as e:
+            raise PlanFormatError(f"{field}.payload.{e.field}", e.problem) from None
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
+            raise PlanFormatError(f"{field}.payload", f"not a step trajectory ({type(e).__name__}: {e})") from None
     return PlanStep(
-        action=d["action"],
-        template=d["template"],
-        goal_pose=pose_from_json(d["goal_pose"]),
-        state_before=state_from_json(d["state_before"]),
-        state_after=state_from_json(d["state_after"]),
+        action=_text(d.get("action"), f"{field}.action"),
+        template=_text(d.get("template"), f"{field}.template"),
+        goal_pose=pose_from_json(d.get("goal_pose"), f"{field}.goal_pose"),
+        state_before=state_from_json(d.get("state_before"), f"{field}.state_before"),
+        state_after=state_from_json(d.get("state_after"), f"{field}.state_after"),
         payload=payload,
     )
 
