@@ -41,9 +41,9 @@ def build_arg_parser() -> ArgumentParser:
                    "and the run refused)")
     p.add_argument("--iterations", type=int, default=None, help="search iterations K per trial (default: planner.iterations)")
     p.add_argument("--time-budget", type=float, default=None, metavar="S",
-                   help="wall-clock cap on each trial's whole planning in s (default: planner.time_budget_s, "
-                   "none); the iteration and retrieval budgets decide the plan, a cap makes it depend on the "
-                   "machine's speed")
+                   help="wall-clock cap on each trial's whole planning in s, held within 10%% (0.2 s under 2 s "
+                   "caps; default: planner.time_budget_s, none); the iteration and retrieval budgets decide the "
+                   "plan, a cap makes it depend on the machine's speed")
     p.add_argument("--no-cache", action="store_true", help="relearn even if a cached model matches")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return p

@@ -44,9 +44,10 @@ def build_arg_parser() -> ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's planner.seed)")
     p.add_argument("--iterations", type=int, default=None, help="search iterations K (default: planner.iterations)")
     p.add_argument("--time-budget", type=float, default=None, metavar="S",
-                   help="wall-clock cap on the whole planning (search and plan retrieval) in s; default: "
-                        "planner.time_budget_s, none. The iteration and retrieval budgets decide the plan; a cap "
-                        "makes it depend on the machine's speed, and the summary says when it cut")
+                   help="wall-clock cap on the whole planning (search, retrieval, realisation) in s, held within "
+                        "10%% (0.2 s under 2 s caps); default: planner.time_budget_s, none. The iteration and "
+                        "retrieval budgets decide the plan; a cap makes it depend on the machine's speed, and the "
+                        "summary says when it cut")
     p.add_argument("--no-simulate", action="store_true", help="plan only; do not execute in the simulator")
     p.add_argument("--plan", metavar="PLAN.json",
                    help="execute this saved plan (run's OUT/plan.json, evaluate's OUT/plans/trial_NNN.json) "

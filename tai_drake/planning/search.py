@@ -323,15 +323,18 @@ class TreeSearch:
         given; started by the caller) runs out."""
         root = self.tree.root
         done = 0
+        longest = 0.0  # the longest iteration so far: one is not started unless it would end within the cap
         self.stats.stop_reason = "iterations"
         while done < iterations:
             if root.solved:
                 self.stats.stop_reason = "solved"
                 break
-            if time_cap is not None and time_cap.stops("search"):
+            if time_cap is not None and time_cap.stops("search", reserve=longest):
                 self.stats.stop_reason = "time_cap"
                 break
+            t = time.perf_counter()
             self.iterate()
+            longest = max(longest, time.perf_counter() - t)
             done += 1
             if progress is not None:
                 progress(self.stats.iterations, root.value)
@@ -559,6 +562,10 @@ class TreeSearch:
         attempts = 0
         try:
             while True:
+                if time_cap is not None and time_cap.stops("retrieval"):  # before any more checks or goals
+                    self.stats.stop_reason = f"{self.stats.stop_reason}+time_cap"
+                    chosen = self._fallback(best_prefix)
+                    break
                 path = self.recommend()
                 if any([self._refine(n) for n in path if n.pending is not None]):
                     continue  # sharpened goals have new values: recommend again
@@ -574,14 +581,9 @@ class TreeSearch:
                     if best_prefix is None or value > best_prefix[0]:
                         best_prefix = (value, prefix, steps)
                 self._backup(failed)
-                improving = best_prefix is not None and best_prefix[0] > self.tree.root.psi
-                fallback = (best_prefix[1], best_prefix[2]) if improving else ((), [])
-                if time_cap is not None and time_cap.stops("retrieval"):
-                    self.stats.stop_reason = f"{self.stats.stop_reason}+time_cap"
-                    chosen = fallback
-                    break
                 if budget is not None and attempts >= budget:
-                    completing = improving and bool(self.problem.is_complete(best_prefix[1][-1].state))
+                    fallback = self._fallback(best_prefix)
+                    completing = bool(fallback[0]) and bool(self.problem.is_complete(fallback[0][-1].state))
                     if completing or (hard is not None and attempts >= hard):
                         self.stats.stop_reason = f"{self.stats.stop_reason}+retrieve_attempts"
                         chosen = fallback
@@ -593,12 +595,21 @@ class TreeSearch:
             self._sync_stats()
         return self._make_plan(*chosen)  # after the bookkeeping: the plan's stats include this retrieval
 
+    def _fallback(self, best_prefix) -> tuple[tuple[Node, ...], list[PlanStep]]:
+        """The plan retrieval returns when it stops early: the best proven prefix if it improves on the
+        start, else the empty plan."""
+        if best_prefix is not None and best_prefix[0] > self.tree.root.psi:
+            return best_prefix[1], best_prefix[2]
+        return (), []
+
     def _realize_path(self, path: tuple[Node, ...], time_cap: TimeCap | None = None
                       ) -> tuple[list[PlanStep], Node | None]:
         # every lazy check of the path before any realisation: a path whose last goal fails its check then
         # costs no re-realisation of the steps before it (Task 3 from its initial state: 15 retrievals, each
         # realising both doors anew for other door goals, before a cereal goal failed its check)
         for node in path:
+            if time_cap is not None and time_cap.stops("retrieval"):
+                return [], node  # not checked, not pruned: the caller stops retrieving
             if not node.checked and not self._check(node):
                 return [], node
         steps: list[PlanStep] = []

@@ -16,8 +16,9 @@ from dataclasses import dataclass, field
 class TimeCap:
     """``seconds`` of wall clock from ``start()`` for the whole planning: search, retrieval and realisation.
 
-    Long stages poll ``expired()`` between their units of work (a search iteration, a retrieval attempt,
-    a realisation strategy), so planning ends within one such unit of the cap.
+    Long stages poll between their units of work (a search iteration, a retrieval attempt, an IK query
+    of a realisation), so planning ends within one such unit of the cap; the search, whose iterations can
+    take a tenth of a second or more, starts none that its longest so far would not finish in time.
     """
 
     seconds: float
@@ -36,9 +37,13 @@ class TimeCap:
     def expired(self) -> bool:
         return self._t_end is not None and self.clock() >= self._t_end
 
-    def stops(self, stage: str) -> bool:
-        """True (and ``stage`` recorded once) when the cap has run out as ``stage`` asks whether to go on."""
-        if not self.expired():
+    def remaining(self) -> float:
+        return float("inf") if self._t_end is None else self._t_end - self.clock()
+
+    def stops(self, stage: str, reserve: float = 0.0) -> bool:
+        """True (and ``stage`` recorded once) when less than ``reserve`` seconds are left as ``stage`` asks
+        whether to start another unit of work (``reserve``: how long such a unit may take)."""
+        if self.remaining() > reserve:
             return False
         if stage not in self.cut:
             self.cut.append(stage)

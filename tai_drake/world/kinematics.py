@@ -26,7 +26,7 @@ from tai_drake.state import BasePose
 from tai_drake.world.closed_form_ik import Candidates, ClosedFormIK
 from tai_drake.world.drake_ik import DrakeIK, hand_heading, newton, points_down
 from tai_drake.world.ik_results import ANGLE_TOL, POSITION_TOL, Carried, IkResult, TrackResult
-from tai_drake.world.planning_world import Contact, PlanningWorld
+from tai_drake.world.planning_world import Contact, Interrupted, PlanningWorld
 
 __all__ = ["ANGLE_TOL", "POSITION_TOL", "SOLVERS", "Carried", "IkResult", "Interrupted", "Kinematics", "TrackResult"]
 
@@ -36,10 +36,6 @@ MAX_CHECKS = 64  # collision checks of one closed-form query before it reports t
 CLEARANCE_CHECKS = 8  # more candidates checked for one with the asked clearance after the first free one
 # candidates this alike (rad of any arm joint, m and rad of the base) count as one when choosing which to check
 _ARM_CELL, _BASE_CELL, _YAW_CELL = 0.1, 0.03, 0.1
-
-
-class Interrupted(Exception):
-    """Raised by a query started after the caller's ``interrupt`` said stop (a planning time cap)."""
 
 
 class Kinematics:
@@ -70,16 +66,15 @@ class Kinematics:
         self.newton_upper = np.where(np.isfinite(hi), hi, 2 * np.pi)
         self.drake = DrakeIK(self)
         self.closed_form = ClosedFormIK(world, self.side) if solver == "closed_form" else None
-        self._interrupt: Callable[[], bool] | None = None
 
     def set_interrupt(self, interrupt: Callable[[], bool] | None) -> None:
-        """From now on ``solve``, ``reachable`` and ``track`` raise ``Interrupted`` at their start whenever
-        ``interrupt()`` is true (None: never), so a caller's deadline ends a long realisation promptly."""
-        self._interrupt = interrupt
+        """From now on ``solve``, ``reachable``, ``track`` and every geometry query of the world raise
+        ``Interrupted`` whenever ``interrupt()`` is true (None: never): a caller's deadline ends a long
+        realisation at its next query (``PlanningWorld.set_interrupt``)."""
+        self.world.set_interrupt(interrupt)
 
     def _check_interrupt(self) -> None:
-        if self._interrupt is not None and self._interrupt():
-            raise Interrupted("interrupted by the caller")
+        self.world.check_interrupt()
 
     # ------------------------------------------------------------------------------ checks
 

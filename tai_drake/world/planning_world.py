@@ -8,7 +8,7 @@ a query only writes positions into the context and asks SceneGraph, so thousands
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -85,10 +85,15 @@ class QueryCounts:
         return counts | times
 
 
+class Interrupted(Exception):
+    """Raised by a query asked after the caller's ``interrupt`` said stop (a planning time cap)."""
+
+
 class PlanningWorld:
     """A kinematic Drake world of a scenario: the PR2, the scenery and the task objects as free bodies."""
 
     def __init__(self, scenario: Scenario, *, arm: str | None = None):
+        self._interrupt: Callable[[], bool] | None = None
         self.scenario = scenario
         self.arm = arm or scenario.planner.arm
         builder = DiagramBuilder()
@@ -311,8 +316,18 @@ class PlanningWorld:
         for key in want - set(self._main_held):
             self._main_held[key] = manager.ApplyTransient(self._held_filter([key]))
 
+    def set_interrupt(self, interrupt: Callable[[], bool] | None) -> None:
+        """From now on every geometry query raises ``Interrupted`` when ``interrupt()`` is true (None: never),
+        so a caller's deadline ends a long computation at its next query."""
+        self._interrupt = interrupt
+
+    def check_interrupt(self) -> None:
+        if self._interrupt is not None and self._interrupt():
+            raise Interrupted("interrupted by the caller")
+
     def has_collisions(self) -> bool:
         """Any penetration at all (robot, objects, scenery)."""
+        self.check_interrupt()
         self.counts.collision += 1
         t = time.perf_counter()
         out = self._query().HasCollisions()
@@ -320,6 +335,7 @@ class PlanningWorld:
         return out
 
     def _penetrations(self, pairs: str) -> list:
+        self.check_interrupt()
         self.counts.collision += 1
         t = time.perf_counter()
         query = self._query(pairs)
@@ -357,6 +373,7 @@ class PlanningWorld:
         return [c for c in self._as_contacts(self._penetrations("objects"), tolerance) if {c.a, c.b} & wanted]
 
     def _distances(self, pairs: str, max_distance: float) -> list:
+        self.check_interrupt()
         self.counts.distance += 1
         t = time.perf_counter()
         out = self._query(pairs).ComputeSignedDistancePairwiseClosestPoints(max_distance)
@@ -446,6 +463,7 @@ class PlanningWorld:
         centre but falls over. A door hangs on its hinge."""
         if name in self.hinged:
             return True
+        self.check_interrupt()
         self.counts.distance += 1
         body = self.models.object_bodies[name]
         com = self.plant.EvalBodyPoseInWorld(self.plant_context, body) @ body.default_com()
