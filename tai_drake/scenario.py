@@ -295,6 +295,9 @@ def _type_name(tp) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
+_DIRECTIVE_NAMES = {"name", "file", "parent", "child", "model_namespace", "base_frame"}  # strings in directives
+
+
 def _check_raw(raw, tp, path: str, file: str) -> None:
     """Walk raw YAML data against a schema type; raise ScenarioError naming the first offending field."""
     origin = typing.get_origin(tp)
@@ -323,6 +326,9 @@ def _check_raw(raw, tp, path: str, file: str) -> None:
             for key, value in raw.items():
                 if not isinstance(value, dict):
                     raise ScenarioError(file, f"{path}.{key}", f"expected a mapping, got {value!r:.60}")
+                for name, v in value.items():
+                    if name in _DIRECTIVE_NAMES and not isinstance(v, str):
+                        raise ScenarioError(file, f"{path}.{key}.{name}", f"expected a string, got {v!r:.60}")
         return  # Drake's own loader checks the rest and its message is precise enough below
     if origin is list:
         if not isinstance(raw, list):

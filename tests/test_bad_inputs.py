@@ -253,3 +253,11 @@ def test_evaluate_refuses_sampling_ranges_that_give_no_start(task1_dir, capsys, 
     code = evaluate.main([str(bad), "--trials", "2", "--out", str(tmp_path / "e"), "--quiet"])
     _one_error(capsys, code, "sampling.yaml", "sampling.robot")
     assert not (tmp_path / "e").exists()
+
+
+def test_a_directive_field_of_the_wrong_type_is_named(task1_dir, capsys, tmp_path):
+    text = _scenario_text(task1_dir).replace("parent: world\n    child: floor::floor", "parent: [world]\n    child: floor::floor")
+    assert text != _scenario_text(task1_dir)
+    bad = _write(task1_dir / "directive_type.yaml", text)
+    code = run.main([str(bad), "--check", "--out", str(tmp_path / "out")])
+    _one_error(capsys, code, "directive_type.yaml", "directives[3].add_weld.parent", "expected a string")
