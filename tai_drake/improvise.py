@@ -90,8 +90,12 @@ def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld,
 def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, start: State, *, seed: int,
               iterations: int | None = None, time_budget: float | None = None, simulate: bool = False,
               meshcat=None, progress: Callable[[int, float], None] | None = None,
-              problem: DrakeTaskProblem | None = None) -> Outcome:
+              problem: DrakeTaskProblem | None = None, on_plan: Callable[[Plan], None] | None = None,
+              simulation_progress: Callable[[float, float], None] | None = None) -> Outcome:
     """Search, retrieve the best feasible plan, execute it if asked, and measure the result.
+
+    ``on_plan`` is called with the plan as soon as it is known, before the (much longer) simulation;
+    ``simulation_progress(t, t_end)`` with the simulated time as the execution goes.
 
     The budgets that decide the plan count iterations and retrieval attempts (``planner`` section), so a
     seed gives the same plan on any machine. ``time_budget`` (default ``planner.time_budget_s``, none)
@@ -113,11 +117,15 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     finally:
         problem.limit_time(None)
     out = Outcome(result.plan, result, problem, timings={"plan_s": time.perf_counter() - t})
-    return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat)
+    if on_plan is not None:
+        on_plan(out.plan)
+    return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
+                                progress=simulation_progress)
 
 
 def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, plan: Plan, *,
-                  simulate: bool = True, meshcat=None) -> Outcome:
+                  simulate: bool = True, meshcat=None,
+                  simulation_progress: Callable[[float, float], None] | None = None) -> Outcome:
     """A saved plan (``run``'s plan.json, an evaluation's plans/trial_NNN.json) executed again from the
     state its first step starts in, and measured as ``improvise`` measures a new one: a failing trial
     replays without searching again."""
@@ -126,11 +134,13 @@ def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask
     start = plan.steps[0].state_before
     problem = make_problem(scenario, learned, world, start)
     out = Outcome(plan, None, problem, timings={"plan_s": 0.0})
-    return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat)
+    return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
+                                progress=simulation_progress)
 
 
 def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld, start: State, *,
-                         simulate: bool, meshcat) -> Outcome:
+                         simulate: bool, meshcat, progress: Callable[[float, float], None] | None = None
+                         ) -> Outcome:
     if simulate and out.plan.steps:
         from tai_drake.execution.plan_conversion import execution_plan_from
         from tai_drake.visualization.replay import record_execution
@@ -138,11 +148,11 @@ def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld,
         t = time.perf_counter()
         exec_plan = execution_plan_from(out.plan, world)
         if meshcat is not None:
-            out.execution = record_execution(scenario, exec_plan, meshcat, overlays=False)
+            out.execution = record_execution(scenario, exec_plan, meshcat, overlays=False, progress=progress)
         else:
             from tai_drake.execution.simulate import execute
 
-            out.execution = execute(scenario, exec_plan, record=False)
+            out.execution = execute(scenario, exec_plan, record=False, progress=progress)
         out.timings["simulate_s"] = time.perf_counter() - t
         out.psi_simulated = out.problem.score(out.execution.final_state)
     out.success_relations = check_success(scenario, out.final_state, start, world=world)

@@ -219,14 +219,29 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     iterations = args.iterations or scenario.planner.iterations
     budget = args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s
     rounds = 1 + scenario.planner.regrow_rounds
+    simulated = [0.0]
+
+    def simulation_progress(t: float, t_end: float) -> None:
+        if time.perf_counter() - simulated[0] > 2.0:
+            simulated[0] = time.perf_counter()
+            rep.stage(f"  simulated {t:.1f} of {t_end:.1f} s")
+
+    def announce(plan) -> None:
+        rep.stage(f"plan: {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f}"
+                  f" ({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'})")
+        for i, s in enumerate(plan.steps, 1):
+            rep.stage(f"  {i}. move {s.action} relative to {s.template}")
+        if plan.steps and not args.no_simulate:
+            rep.stage("executing the plan in Drake's simulator")
+
     if saved is not None:
         rep.stage(f"the saved plan {args.plan}: {len(saved.steps)} steps"
                   + ("" if args.no_simulate else ", executing it in Drake's simulator"))
-        outcome = execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat)
+        outcome = execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat,
+                                simulation_progress=simulation_progress)
     else:
         rep.stage(f"searching ({iterations} iterations, up to {scenario.planner.retrieve_attempts_max} retrieval "
-                  "attempts" + ("" if budget is None else f", capped at {budget:g} s") + ")"
-                  + ("" if args.no_simulate else ", then executing in Drake's simulator"))
+                  "attempts" + ("" if budget is None else f", capped at {budget:g} s") + ")")
         last = [0.0]
 
         def progress(it: int, best: float) -> None:
@@ -236,12 +251,10 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
 
         outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations,
                             time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,
-                            progress=progress)
+                            progress=progress, on_plan=announce, simulation_progress=simulation_progress)
     plan, problem, execution = outcome.plan, outcome.problem, outcome.execution
     timings.update(outcome.timings)
     plan_path = plan.save(out / "plan.json")
-    rep.stage(f"plan: {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f}"
-              f" ({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'})")
     if execution is not None:
         rep.detail(execution.summary())
     else:

@@ -146,3 +146,24 @@ def test_initial_state_changes_the_plan(planned, tmp_path):
     assert small_a and small_b
     shift = np.subtract(small_b[-1]["goal_pose"]["xyz"], small_a[-1]["goal_pose"]["xyz"])
     assert np.allclose(shift[:2], [0.03, 0.04], atol=0.03)
+
+
+@pytest.mark.slow
+def test_the_plan_is_printed_before_the_simulation_which_shows_progress(tmp_path):
+    """The first command's stages as a user sees them on stderr: the plan and its steps as soon as the search
+    has it, then the simulation with a line at least every ~2 s of wall time, then the replay (about 40 s)."""
+    import re
+
+    out = _run(scenario_path("task1_box_lid"), "--iterations", "40", "--out", tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = [x for x in out.stderr.splitlines() if x.startswith("[")]
+    text = [x.split("]", 1)[1].strip() for x in lines]
+    stamps = [float(re.match(r"\[\s*([\d.]+) s\]", x).group(1)) for x in lines]
+    plan = next(i for i, x in enumerate(text) if x.startswith("plan: "))
+    assert text[plan + 1].startswith("1. move ")
+    sim = text.index("executing the plan in Drake's simulator")
+    progress = [i for i, x in enumerate(text) if x.startswith("simulated ")]
+    replay = next(i for i, x in enumerate(text) if x.startswith("replay written"))
+    assert plan < sim < progress[0] and progress[-1] < replay, text
+    gaps = np.diff([stamps[sim], *[stamps[i] for i in progress]])
+    assert len(progress) >= 3 and gaps.max() < 3.0, (gaps, text)  # 2 s throttle, +1 s for one check interval
