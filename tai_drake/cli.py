@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 
@@ -12,6 +13,28 @@ class ArgumentParser(argparse.ArgumentParser):
     def error(self, message: str):
         print(f"error: {message} (see {self.prog} --help)", file=sys.stderr)
         sys.exit(2)
+
+
+def fail(msg: str) -> int:
+    """Report bad input on one line; the exit code for it."""
+    print(f"error: {msg}", file=sys.stderr)
+    return 2
+
+
+def check_positive(value, option: str) -> None:
+    """A numeric option, if given, is finite and > 0 (else a ScenarioError naming it)."""
+    from tai_drake.scenario import ScenarioError
+
+    if value is not None and (not math.isfinite(value) or value <= 0):
+        raise ScenarioError("<command line>", option, f"must be positive, got {value}")
+
+
+def check_seed(value, option: str = "--seed") -> None:
+    """numpy's generators take seeds >= 0 only."""
+    from tai_drake.scenario import ScenarioError
+
+    if value is not None and value < 0:
+        raise ScenarioError("<command line>", option, f"must be at least 0, got {value}")
 
 
 def build_world(scenario):

@@ -9,14 +9,13 @@ results.png. Exit codes: 0 done, 2 bad input, 130 interrupted (continue with --r
 
 from __future__ import annotations
 
-import math
 import signal
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from tai_drake.cli import ArgumentParser, build_world
+from tai_drake.cli import ArgumentParser, build_world, check_positive, check_seed, fail
 from tai_drake.run import Reporter
 from tai_drake.scenario import ScenarioError, load_scenario
 
@@ -49,16 +48,6 @@ def build_arg_parser() -> ArgumentParser:
     return p
 
 
-def _fail(msg: str) -> int:
-    print(f"error: {msg}", file=sys.stderr)
-    return 2
-
-
-def _positive(value, name: str) -> None:
-    if value is not None and (not math.isfinite(value) or value <= 0):
-        raise ScenarioError("<command line>", name, f"must be positive, got {value}")
-
-
 def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt  # SIGTERM ends the run as Ctrl-C does: workers stopped, trials.jsonl whole
 
@@ -75,9 +64,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         for name in ("trials", "workers", "iterations", "time_budget"):
-            _positive(getattr(args, name), "--" + name.replace("_", "-"))
-        if args.seed is not None and args.seed < 0:  # numpy's generators take seeds >= 0 only
-            raise ScenarioError("<command line>", "--seed", f"must be at least 0, got {args.seed}")
+            check_positive(getattr(args, name), "--" + name.replace("_", "-"))
+        check_seed(args.seed)
         if args.ray_address and args.backend != "ray":
             raise ScenarioError("<command line>", "--ray-address", "only with --backend ray")
         if args.resume and args.overwrite:
@@ -85,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         scenario = load_scenario(args.scenario)
         return evaluate_cli(scenario, args)
     except (ScenarioError, BackendError, OutputDirError, ResumeError, GenerationError) as e:
-        return _fail(str(e))
+        return fail(str(e))
     except KeyboardInterrupt:
         print("\ninterrupted; finished trials are in trials.jsonl (continue with --resume)", file=sys.stderr)
         return 130

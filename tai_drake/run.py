@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tai_drake.cli import ArgumentParser, build_world
+from tai_drake.cli import ArgumentParser, build_world, check_positive, check_seed, fail
 from tai_drake.scenario import Scenario, ScenarioError, load_initial_state, load_scenario
 from tai_drake.state import State
 
@@ -26,10 +26,18 @@ class Reporter:
     def __init__(self, quiet: bool, verbose: bool):
         self.quiet, self.verbose = quiet, verbose
         self.t0 = time.perf_counter()
+        self._last_progress = -math.inf
 
     def stage(self, msg: str) -> None:
         if not self.quiet:
             print(f"[{time.perf_counter() - self.t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    def progress(self, msg: str, every: float = 2.0) -> None:
+        """A stage line at most every ``every`` seconds (the search and the simulation call this often)."""
+        now = time.perf_counter()
+        if now - self._last_progress > every:
+            self._last_progress = now
+            self.stage(msg)
 
     def detail(self, msg: str) -> None:
         if self.verbose and not self.quiet:
@@ -68,21 +76,6 @@ def build_arg_parser() -> ArgumentParser:
     return p
 
 
-def _fail(msg: str) -> int:
-    print(f"error: {msg}", file=sys.stderr)
-    return 2
-
-
-def _positive(value, name: str) -> None:
-    if value is not None and (not math.isfinite(value) or value <= 0):
-        raise ScenarioError("<command line>", name, f"must be positive, got {value}")
-
-
-def _seed(value) -> None:
-    if value is not None and value < 0:  # numpy's generators take seeds >= 0 only
-        raise ScenarioError("<command line>", "--seed", f"must be at least 0, got {value}")
-
-
 def main(argv: list[str] | None = None) -> int:
     """``python -m tai_drake.run``; returns the exit code (0 plan, 1 no plan, 2 bad input, 130 interrupted)."""
     parser = build_arg_parser()
@@ -91,9 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
         return int(e.code or 0)
     try:
-        _positive(args.iterations, "--iterations")
-        _positive(args.time_budget, "--time-budget")
-        _seed(args.seed)
+        check_positive(args.iterations, "--iterations")
+        check_positive(args.time_budget, "--time-budget")
+        check_seed(args.seed)
         scenario = load_scenario(args.scenario)
         saved = None
         if args.plan:
@@ -109,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
             return check_inputs(scenario, start, args)
         return run(scenario, start, args, saved=saved)
     except ScenarioError as e:
-        return _fail(str(e))
+        return fail(str(e))
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
@@ -219,12 +212,8 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     iterations = args.iterations or scenario.planner.iterations
     budget = args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s
     rounds = 1 + scenario.planner.regrow_rounds
-    simulated = [0.0]
-
     def simulation_progress(t: float, t_end: float) -> None:
-        if time.perf_counter() - simulated[0] > 2.0:
-            simulated[0] = time.perf_counter()
-            rep.stage(f"  simulated {t:.1f} of {t_end:.1f} s")
+        rep.progress(f"  simulated {t:.1f} of {t_end:.1f} s")
 
     def announce(plan) -> None:
         rep.stage(f"plan: {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f}"
@@ -242,12 +231,8 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     else:
         rep.stage(f"searching ({iterations} iterations, up to {scenario.planner.retrieve_attempts_max} retrieval "
                   "attempts" + ("" if budget is None else f", capped at {budget:g} s") + ")")
-        last = [0.0]
-
         def progress(it: int, best: float) -> None:
-            if time.perf_counter() - last[0] > 2.0:
-                last[0] = time.perf_counter()
-                rep.stage(f"  iteration {it} (of up to {iterations * rounds}), best value {best:.3f}")
+            rep.progress(f"  iteration {it} (of up to {iterations * rounds}), best value {best:.3f}")
 
         outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations,
                             time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,

@@ -46,3 +46,30 @@ def learned_models(scenarios, worlds):
         return cache[task]
 
     return get
+
+
+TASK1_DEMO = ROOT / "scenarios" / "demos" / "task1" / "task_000.json"
+
+
+def task1_with_one_demo(directory: Path) -> Path:
+    """Task 1's scenario copied into ``directory`` with its first demonstration only (fast to check)."""
+    import shutil
+
+    (directory / "demos" / "task1").mkdir(parents=True, exist_ok=True)
+    shutil.copy(TASK1_DEMO, directory / "demos" / "task1")
+    shutil.copy(scenario_path("task1_box_lid"), directory / "task1.yaml")
+    return directory / "task1.yaml"
+
+
+def one_step_plan(scenario):
+    """A one-step plan of Task 1 from its initial state with a two-waypoint joint trajectory: enough for a
+    plan file that loads and validates, not one worth executing."""
+    import numpy as np
+
+    from tai_drake.planning.motion_plan import StepMotion
+    from tai_drake.planning.plan import Plan, PlanStep
+
+    start = scenario.initial()
+    motion = StepMotion("lid", "r", np.array([0.0, 1.0]), np.zeros((2, 24)), 0.25, 0.75, np.eye(4),
+                        {"reach": (0, 1)}, np.zeros((2, 3)), np.zeros((2, 3)), {})
+    return Plan((PlanStep("lid", "table", start.pose("lid"), start, start, motion),), 0.0, 0.5, 0.02, True, False)

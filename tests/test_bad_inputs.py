@@ -9,27 +9,22 @@ import json
 import math
 import shutil
 
-import numpy as np
 import pytest
 import yaml
-from conftest import ROOT, scenario_path
+from conftest import TASK1_DEMO, one_step_plan, scenario_path, task1_with_one_demo
 
 from tai_drake import evaluate, run
 from tai_drake.demos.__main__ import main as demos_main
-from tai_drake.planning.motion_plan import StepMotion
-from tai_drake.planning.plan import Plan, PlanStep
 from tai_drake.scenario import load_scenario
 
-DEMO = ROOT / "scenarios" / "demos" / "task1" / "task_000.json"
+DEMO = TASK1_DEMO
 
 
 @pytest.fixture(scope="module")
 def task1_dir(tmp_path_factory):
     """Task 1's scenario with one demonstration, in a directory whose name holds glob characters."""
     d = tmp_path_factory.mktemp("bad") / "g[1]"
-    (d / "demos" / "task1").mkdir(parents=True)
-    shutil.copy(DEMO, d / "demos" / "task1")
-    shutil.copy(scenario_path("task1_box_lid"), d / "task1.yaml")
+    task1_with_one_demo(d)
     return d
 
 
@@ -42,26 +37,18 @@ def _write(path, text: str | bytes):
     return path
 
 
-def _one_error(capsys, code: int, *names: str) -> str:
-    """The exit code is 2 and stderr is one line naming each of ``names``; returns that line."""
+def _one_error(capsys, code: int) -> str:
+    """The exit code is 2 and stderr is one ``error:`` line without a traceback; returns that line."""
     err = capsys.readouterr().err.strip()
     assert code == 2, err
     lines = [x for x in err.splitlines() if x.strip() and "Meshcat listening" not in x]
     assert len(lines) == 1 and lines[0].startswith("error: "), err
     assert "Traceback" not in err
-    for n in names:
-        assert n in lines[0], (n, lines[0])
     return lines[0]
 
 
 def _plan_file(tmp_path, scenario, *, mutate=None):
-    """A one-step plan of Task 1 from its initial state, with a short joint trajectory (enough to load)."""
-    start = scenario.initial()
-    q = np.zeros((2, 24))
-    motion = StepMotion("lid", "r", np.array([0.0, 1.0]), q, 0.25, 0.75, np.eye(4), {"reach": (0, 1)},
-                        np.zeros((2, 3)), np.zeros((2, 3)), {})
-    step = PlanStep("lid", "table", start.pose("lid"), start, start, motion)
-    doc = Plan((step,), 0.0, 0.5, 0.02, True, False).to_dict()
+    doc = one_step_plan(scenario).to_dict()
     if mutate:
         mutate(doc)
     path = tmp_path / "plan.json"
@@ -85,12 +72,14 @@ def test_the_copied_scenario_is_valid_in_a_directory_named_like_a_glob(task1_dir
 ])
 def test_run_refuses_bad_options(task1_dir, capsys, argv, names):
     code = run.main([str(task1_dir / "task1.yaml"), "--check", *argv])
-    _one_error(capsys, code, *names)
+    line = _one_error(capsys, code)
+    assert all(n in line for n in names), line
 
 
 def test_evaluate_refuses_a_negative_seed(task1_dir, capsys, tmp_path):
     code = evaluate.main([str(task1_dir / "task1.yaml"), "--seed", "-1", "--out", str(tmp_path / "e")])
-    _one_error(capsys, code, "--seed", "at least 0")
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("--seed", "at least 0")), line
     assert not (tmp_path / "e").exists()
 
 
@@ -119,7 +108,8 @@ def test_scenario_nonsense_is_refused_when_it_loads(task1_dir, capsys, tmp_path,
     assert old in text
     bad = _write(task1_dir / f"bad_{abs(hash(case))}.yaml", text.replace(old, new, 1))
     code = run.main([str(bad), "--check", "--out", str(tmp_path / "out")])
-    _one_error(capsys, code, bad.name, *names)
+    line = _one_error(capsys, code)
+    assert all(n in line for n in (bad.name, *names)), line
 
 
 def test_a_number_in_yaml_1_2_notation_is_read_as_a_number(task1_dir):
@@ -132,18 +122,21 @@ def test_non_utf8_files_are_named(task1_dir, capsys, tmp_path):
     text = _scenario_text(task1_dir).replace("Lid off", "L\u00e9d off")
     latin = _write(task1_dir / "latin1.yaml", text.encode("latin-1"))
     code = run.main([str(latin), "--check"])
-    _one_error(capsys, code, "latin1.yaml", "not UTF-8", "0xe9")
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("latin1.yaml", "not UTF-8", "0xe9")), line
 
     state = _write(tmp_path / "start.yaml", "robot: {base: [0.0, 0.0, 0.0], torso: 0.3}  # \u00e9\n".encode("latin-1"))
     code = run.main([str(task1_dir / "task1.yaml"), "--check", "--initial-state", str(state)])
-    _one_error(capsys, code, "start.yaml", "not UTF-8")
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("start.yaml", "not UTF-8")), line
 
     d = tmp_path / "utf16"
     (d / "demos" / "task1").mkdir(parents=True)
     shutil.copy(task1_dir / "task1.yaml", d / "task1.yaml")
     _write(d / "demos" / "task1" / "task_000.json", DEMO.read_text().encode("utf-16"))
     code = run.main([str(d / "task1.yaml"), "--check", "--out", str(tmp_path / "out")])
-    _one_error(capsys, code, "task_000.json", "not UTF-8")
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("task_000.json", "not UTF-8")), line
 
 
 @pytest.mark.parametrize("field,value,names", [
@@ -160,7 +153,8 @@ def test_demonstration_fields_of_the_wrong_kind(task1_dir, capsys, tmp_path, fie
     doc[field] = value
     _write(d / "demos" / "task1" / "task_000.json", json.dumps(doc))
     code = run.main([str(d / "task1.yaml"), "--check", "--out", str(tmp_path / "out")])
-    line = _one_error(capsys, code, "task_000.json", *names)
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("task_000.json", *names)), line
     assert line.count("task_000.json") == 1  # the file is named once, not once per layer
 
 
@@ -190,7 +184,8 @@ def test_a_plan_that_cannot_be_executed_is_refused(task1_dir, capsys, tmp_path, 
     scenario = load_scenario(task1_dir / "task1.yaml")
     plan = _plan_file(tmp_path, scenario, mutate=mutate)
     code = run.main([str(task1_dir / "task1.yaml"), "--check", "--plan", str(plan)])
-    _one_error(capsys, code, "plan.json", *names)
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("plan.json", *names)), line
 
 
 def test_the_synthetic_plan_itself_is_valid(task1_dir, capsys, tmp_path):
@@ -210,13 +205,16 @@ def test_demos_plot_writes_where_it_says(capsys, tmp_path):
     assert code == 0 and capsys.readouterr().out.strip() == f"wrote {tmp_path / 'figure.png'}"
     assert (tmp_path / "figure.png").is_file()
     code = demos_main(["plot", str(DEMO), "--out", str(tmp_path / "figure.txt")])
-    _one_error(capsys, code, "--out", "figure.txt")
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("--out", "figure.txt")), line
 
 
 def test_demos_cli_bad_usage_and_seed(capsys, tmp_path):
-    _one_error(capsys, demos_main(["plot", str(DEMO)]), "--out")
+    line = _one_error(capsys, demos_main(["plot", str(DEMO)]))
+    assert "--out" in line, line
     code = demos_main(["generate", str(scenario_path("task1_box_lid")), "--seed", "-3", "--out", str(tmp_path)])
-    _one_error(capsys, code, "--seed")
+    line = _one_error(capsys, code)
+    assert "--seed" in line, line
 
 
 def test_yaml_loader_keeps_valid_scenarios_unchanged():
@@ -232,7 +230,8 @@ def test_a_weld_to_a_frame_no_model_has_names_the_directives(task1_dir, capsys, 
     text = _scenario_text(task1_dir).replace("child: floor::floor", "child: floor::nowhere")
     bad = _write(task1_dir / "weld.yaml", text)
     code = run.main([str(bad), "--check", "--out", str(tmp_path / "out")])
-    _one_error(capsys, code, "weld.yaml", "directives", "nowhere")
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("weld.yaml", "directives", "nowhere")), line
 
 
 def test_an_empty_directive_is_refused_before_drake_sees_it(task1_dir, capsys, tmp_path):
@@ -240,7 +239,8 @@ def test_an_empty_directive_is_refused_before_drake_sees_it(task1_dir, capsys, t
     text = _scenario_text(task1_dir).replace("- add_model:\n    name: floor", "- {}\n- add_model:\n    name: floor")
     bad = _write(task1_dir / "empty_directive.yaml", text)
     code = run.main([str(bad), "--check", "--out", str(tmp_path / "out")])
-    _one_error(capsys, code, "empty_directive.yaml", "directives[2]", "exactly one of")
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("empty_directive.yaml", "directives[2]", "exactly one of")), line
 
 
 def test_evaluate_refuses_sampling_ranges_that_give_no_start(task1_dir, capsys, tmp_path):
@@ -251,7 +251,8 @@ def test_evaluate_refuses_sampling_ranges_that_give_no_start(task1_dir, capsys, 
     assert text != _scenario_text(task1_dir)
     bad = _write(task1_dir / "sampling.yaml", text)
     code = evaluate.main([str(bad), "--trials", "2", "--out", str(tmp_path / "e"), "--quiet"])
-    _one_error(capsys, code, "sampling.yaml", "sampling.robot")
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("sampling.yaml", "sampling.robot")), line
     assert not (tmp_path / "e").exists()
 
 
@@ -260,4 +261,6 @@ def test_a_directive_field_of_the_wrong_type_is_named(task1_dir, capsys, tmp_pat
     assert text != _scenario_text(task1_dir)
     bad = _write(task1_dir / "directive_type.yaml", text)
     code = run.main([str(bad), "--check", "--out", str(tmp_path / "out")])
-    _one_error(capsys, code, "directive_type.yaml", "directives[3].add_weld.parent", "expected a string")
+    line = _one_error(capsys, code)
+    assert all(n in line for n in ("directive_type.yaml", "directives[3].add_weld.parent", "expected a string")), \
+        line

@@ -9,21 +9,17 @@ cases every run (same input, same result), 100 of them in about 30 s.
 
 import json
 import math
-import shutil
 
-import numpy as np
 import pytest
 import yaml
-from conftest import ROOT, scenario_path
+from conftest import TASK1_DEMO, one_step_plan, task1_with_one_demo
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tai_drake import run
-from tai_drake.planning.motion_plan import StepMotion
-from tai_drake.planning.plan import Plan, PlanStep
 from tai_drake.scenario import load_scenario
 
-DEMO = ROOT / "scenarios" / "demos" / "task1" / "task_000.json"
+DEMO = TASK1_DEMO
 EXAMPLES = 25  # per kind of file
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
@@ -36,14 +32,7 @@ CASES: dict[str, int] = {}  # kind -> cases run (read by the summary test at the
 def base(tmp_path_factory):
     """Task 1 with one demonstration, its initial state as a file, and a one-step plan of it."""
     d = tmp_path_factory.mktemp("fuzz")
-    (d / "demos" / "task1").mkdir(parents=True)
-    shutil.copy(DEMO, d / "demos" / "task1")
-    shutil.copy(scenario_path("task1_box_lid"), d / "task1.yaml")
-    scenario = load_scenario(d / "task1.yaml")
-    start = scenario.initial()
-    motion = StepMotion("lid", "r", np.array([0.0, 1.0]), np.zeros((2, 24)), 0.25, 0.75, np.eye(4),
-                        {"reach": (0, 1)}, np.zeros((2, 3)), np.zeros((2, 3)), {})
-    plan = Plan((PlanStep("lid", "table", start.pose("lid"), start, start, motion),), 0.0, 0.5, 0.02, True, False)
+    plan = one_step_plan(load_scenario(task1_with_one_demo(d)))
     raw = yaml.safe_load((d / "task1.yaml").read_text())
     return {"dir": d, "scenario": raw, "initial": raw["initial_state"], "demo": json.loads(DEMO.read_text()),
             "plan": plan.to_dict()}
@@ -106,9 +95,7 @@ def _serialise(kind: str, doc, original, how: str, draw_cut: float) -> bytes:
 
 def _check(base, kind, how, doc, cut, capsys, tmp_path):
     d = tmp_path / "case"
-    (d / "demos" / "task1").mkdir(parents=True, exist_ok=True)
-    shutil.copy(base["dir"] / "task1.yaml", d / "task1.yaml")
-    shutil.copy(base["dir"] / "demos" / "task1" / "task_000.json", d / "demos" / "task1")
+    task1_with_one_demo(d)  # afresh: the last case's mutation is undone
     target = {"scenario": d / "task1.yaml", "initial": d / "start.yaml", "demo": d / "demos" / "task1" / "task_000.json",
               "plan": d / "plan.json"}[kind]
     target.write_bytes(_serialise(kind, doc, base[kind], how, cut))

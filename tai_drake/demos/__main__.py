@@ -8,7 +8,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from tai_drake.cli import ArgumentParser
+from tai_drake.cli import ArgumentParser, check_seed
 from tai_drake.demos.format import DemonstrationError, load_demonstration
 from tai_drake.demos.segmentation import SegmentationError, segment_demonstration
 from tai_drake.demos.teacher import GenerationError, generate_set
@@ -36,8 +36,7 @@ def _parser() -> ArgumentParser:
 
 def _run(args) -> int:
     if args.command == "generate":
-        if args.seed < 0:  # numpy's generators take seeds >= 0 only
-            raise GenerationError(f"--seed must be at least 0, got {args.seed}")
+        check_seed(args.seed)
         problem = output_path_problem(args.out, directory=True)
         if problem:
             raise GenerationError(f"--out {args.out}: {problem}")

@@ -191,8 +191,8 @@ class DrakeTaskProblem:
         self._time_cap: TimeCap | None = None
 
     def limit_time(self, cap: TimeCap | None) -> None:
-        """Stop realising once ``cap`` runs out (None: no cap): between strategies, and at the next IK query
-        inside one; the search gives the same cap to its own loops."""
+        """Stop realising once ``cap`` runs out (None: no cap), at the next query to the world; the search
+        gives the same cap to its own loops."""
         self._time_cap = cap
 
     # ----------------------------------------------------------------------------- description
@@ -428,9 +428,6 @@ class DrakeTaskProblem:
         reasons = []
         self._retracts = {}  # the retract is the same for every strategy: planned once per step
         for strategy in self.config.strategies:
-            if self._time_cap is not None and self._time_cap.stops("realisation"):
-                reasons.append(f"{strategy}: not tried, the time cap ran out")
-                break
             ok, reason, motion = self._realize_with(context, step, strategy)
             if ok:
                 return ok, reason, motion
