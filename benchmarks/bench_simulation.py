@@ -1,55 +1,186 @@
-"""Real-time factor of the Task 1 pick-and-place (small_box moved 15 cm) in the SAP simulation.
+"""Simulation speed and outcomes: the current simulation settings against the ones before, in one run.
 
-Builds the plan with the planning world's IK (the same plan as ``tests/test_simulation.py``), then times the
-simulation world build and ``execute`` (without Meshcat). Prints simulated time, wall time, real-time factor,
-the box's final error and the worst arm tracking error.
+    python benchmarks/bench_simulation.py [--tasks task1_box_lid ...] [--repeats 2]
+    python benchmarks/bench_simulation.py --plans OUT/plans --tasks task1_box_lid [--workers 2] [--out F.jsonl]
 
-    python benchmarks/bench_simulation.py [--repeats 2]
+Timing (the default): per task, the plan of the scenario's own start state (what the README's first command
+plans, seed = planner.seed, the shipped model), simulated with each setting in alternating order (old, new,
+new, old, ...) so both see the same machine. Prints wall time / simulated time per setting and their ratio.
+Run it alone.
+
+Outcomes (``--plans``, an evaluation's ``OUT/plans`` directory of ``trial_NNN.json``): every saved plan is
+simulated with both settings; prints per plan whether the outcome (execution succeeded, success relations)
+is the same and how far each object's simulated final pose moved between the settings. ``--workers``
+simulates plans in parallel (then the times are not for comparison with a lone run; the ratio per plan still
+is, as both settings of a plan run in the same worker back to back).
+
+"before": a 2 ms SAP step, gravity feed-forward only, checks every 10 ms. "now": the scenario's
+``simulation`` section.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
 
-from test_simulation import pick_and_place_plan  # noqa: E402
+import numpy as np  # noqa: E402
+from pydrake.multibody.plant import MultibodyPlantConfig  # noqa: E402
 
+from tai_drake.execution.plan_conversion import execution_plan_from  # noqa: E402
 from tai_drake.execution.simulate import execute  # noqa: E402
-from tai_drake.scenario import load_scenario  # noqa: E402
+from tai_drake.improvise import improvise  # noqa: E402
+from tai_drake.learning.pipeline import learn_or_load  # noqa: E402
+from tai_drake.planning.motion_plan import StepMotion  # noqa: E402
+from tai_drake.planning.plan import Plan  # noqa: E402
+from tai_drake.scenario import Scenario, SimulationSpec, load_scenario  # noqa: E402
+from tai_drake.success import check_success  # noqa: E402
 from tai_drake.world.planning_world import PlanningWorld  # noqa: E402
-from tai_drake.world.simulation_world import build_simulation  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ("task1_box_lid", "task2_cabinet_cereal", "task3_door_cabinet")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=2)
-    args = ap.parse_args()
-    scenario = load_scenario(ROOT / "scenarios" / "task1_box_lid.yaml")
-    world = PlanningWorld(scenario)
+def before(spec: SimulationSpec) -> SimulationSpec:
+    """The simulation settings before the 4 ms step and the inverse-dynamics feed-forward."""
+    cfg = MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap")
+    return dataclasses.replace(spec, plant_config=cfg, feedforward="gravity", monitor_period_s=0.01)
+
+
+def with_simulation(scenario: Scenario, spec: SimulationSpec) -> Scenario:
+    return dataclasses.replace(scenario, simulation=spec)
+
+
+def simulate(scenario: Scenario, world: PlanningWorld, plan: Plan) -> dict:
+    exec_plan = execution_plan_from(plan, world)
     t = time.perf_counter()
-    plan = pick_and_place_plan(world)
-    print(f"plan (IK + tracking): {time.perf_counter() - t:.2f} s, trajectory {plan.trajectory.duration:.1f} s, "
-          f"{len(plan.trajectory)} knots")
-    cfg = scenario.simulation.plant_config
-    print(f"plant: time_step {cfg.time_step} s, {cfg.discrete_contact_approximation}, {cfg.contact_model}")
-    for i in range(args.repeats):
-        t = time.perf_counter()
-        sim_world = build_simulation(scenario, plan.start_state, plan.grasps)
-        build = time.perf_counter() - t
-        r = execute(scenario, plan, world=sim_world)
-        e = r.object_errors["small_box"]
-        print(f"run {i}: build {build:.2f} s; simulated {r.sim_time:.2f} s in {r.wall_time:.2f} s -> "
-              f"real-time factor {r.real_time_factor:.2f}; small_box error {e.position * 1000:.1f} mm "
-              f"{e.angle_deg:.2f} deg; worst r-arm tracking {r.arm_tracking_error('r') * 1000:.1f} mrad; "
-              f"{'succeeded' if r.succeeded else 'FAILED: ' + r.reason}")
+    r = execute(scenario, exec_plan, record=False)
+    wall = time.perf_counter() - t
+    start = plan.steps[0].state_before
+    relations = check_success(scenario, r.final_state, start, world=world)
+    return {"wall_s": wall, "sim_s": r.sim_time, "succeeded": bool(r.succeeded), "failure": r.failure,
+            "relations": relations, "all_relations": bool(relations) and all(relations.values()),
+            "final": {n: r.final_state.pose(n).translation().tolist() for n in r.final_state.names},
+            "errors_mm": {n: 1000 * e.position for n, e in r.object_errors.items()},
+            "tracking_mrad": 1000 * max(r.tracking_error_max[j] for j in r.tracking_error_max
+                                        if "finger" not in j)}
+
+
+def compare(old: dict, new: dict) -> dict:
+    moved = {n: 1000 * float(np.linalg.norm(np.subtract(new["final"][n], old["final"][n]))) for n in old["final"]}
+    return {"same_outcome": (old["succeeded"], old["relations"]) == (new["succeeded"], new["relations"]),
+            "moved_mm": max(moved.values()), "moved_object": max(moved, key=moved.get),
+            "speedup": (old["wall_s"] / old["sim_s"]) / (new["wall_s"] / new["sim_s"])}
+
+
+# ------------------------------------------------------------------------------------------ timing
+
+
+def timing(tasks: list[str], repeats: int) -> None:
+    print("| task | setting | simulated (s) | wall (s) | wall / simulated | outcome | max tracking (mrad) |")
+    print("|---|---|---:|---:|---:|---|---:|")
+    summary = []
+    for task in tasks:
+        scenario = load_scenario(ROOT / "scenarios" / f"{task}.yaml")
+        world = PlanningWorld(scenario)
+        seed = scenario.planner.seed
+        learned, _ = learn_or_load(scenario, world, rng=np.random.default_rng(seed))
+        plan = improvise(scenario, world, learned, scenario.initial(), seed=seed).plan
+        settings = {"before": with_simulation(scenario, before(scenario.simulation)), "now": scenario}
+        runs: dict[str, list[dict]] = {k: [] for k in settings}
+        order = ["before", "now"]
+        for i in range(repeats):
+            for name in order if i % 2 == 0 else order[::-1]:
+                runs[name].append(simulate(settings[name], world, plan))
+        ratios = {}
+        for name, rs in runs.items():
+            per = [r["wall_s"] / r["sim_s"] for r in rs]
+            ratios[name] = float(np.median(per))
+            r = rs[0]
+            print(f"| {task} | {name} | {r['sim_s']:.1f} | {np.median([x['wall_s'] for x in rs]):.1f} | "
+                  f"{ratios[name]:.3f} | {'success' if r['succeeded'] and r['all_relations'] else 'FAIL ' + r['failure']} "
+                  f"| {r['tracking_mrad']:.1f} |", flush=True)
+        c = compare(runs["before"][0], runs["now"][0])
+        summary.append((task, ratios["before"] / ratios["now"], c))
+    print()
+    for task, speedup, c in summary:
+        print(f"{task}: {speedup:.2f}x faster (median of {repeats} each); same outcome: {c['same_outcome']}; "
+              f"final poses within {c['moved_mm']:.2f} mm ({c['moved_object']})")
+
+
+# ------------------------------------------------------------------------------------------ outcomes
+
+_worker: dict = {}
+
+
+def _init(task: str) -> None:
+    scenario = load_scenario(ROOT / "scenarios" / f"{task}.yaml")
+    _worker.update(scenario=scenario, world=PlanningWorld(scenario),
+                   old=with_simulation(scenario, before(scenario.simulation)))
+
+
+def _one(path: str) -> dict:
+    plan = Plan.load(path, payload_loader=StepMotion.from_dict)
+    old = simulate(_worker["old"], _worker["world"], plan)
+    new = simulate(_worker["scenario"], _worker["world"], plan)
+    return {"plan": Path(path).name, "before": old, "now": new, **compare(old, new)}
+
+
+def outcomes(task: str, plans_dir: Path, workers: int, out: Path | None) -> int:
+    files = sorted(str(p) for p in plans_dir.glob("trial_*.json"))
+    if not files:
+        print(f"error: {plans_dir}: no trial_*.json plans", file=sys.stderr)
+        return 2
+    done = set()
+    if out is not None and out.exists():
+        done = {json.loads(line)["plan"] for line in out.read_text().splitlines() if line.strip()}
+    todo = [f for f in files if Path(f).name not in done]
+    print(f"{task}: {len(files)} plans in {plans_dir}, {len(done)} already in {out}, {workers} workers", flush=True)
+    rows = []
+    with ProcessPoolExecutor(workers, initializer=_init, initargs=(task,)) as pool:
+        for row in pool.map(_one, todo):
+            rows.append(row)
+            if out is not None:
+                with out.open("a") as f:
+                    f.write(json.dumps(row) + "\n")
+            b, n = row["before"], row["now"]
+            print(f"{row['plan']}: before {'ok' if b['succeeded'] else 'FAIL'} {b['wall_s']:.1f} s, now "
+                  f"{'ok' if n['succeeded'] else 'FAIL'} {n['wall_s']:.1f} s ({row['speedup']:.2f}x), "
+                  f"same outcome {row['same_outcome']}, moved {row['moved_mm']:.2f} mm ({row['moved_object']})",
+                  flush=True)
+    if out is not None:
+        rows = [json.loads(line) for line in out.read_text().splitlines() if line.strip()]
+    succeeded_before = [r for r in rows if r["before"]["succeeded"] and r["before"]["all_relations"]]
+    kept = [r for r in succeeded_before if r["now"]["succeeded"] and r["now"]["all_relations"]]
+    print(f"\n{task}: {len(rows)} plans; succeeded before {len(succeeded_before)}, of them now {len(kept)}; "
+          f"same outcome {sum(r['same_outcome'] for r in rows)}/{len(rows)}; final poses moved at most "
+          f"{max(r['moved_mm'] for r in rows):.2f} mm (median {np.median([r['moved_mm'] for r in rows]):.2f}); "
+          f"speedup median {np.median([r['speedup'] for r in rows]):.2f}x")
+    return 0
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
+    p.add_argument("--repeats", type=int, default=2, help="simulations per setting in the timing mode")
+    p.add_argument("--plans", type=Path, default=None, help="an evaluation's OUT/plans: the outcomes mode")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--out", type=Path, default=None, help="outcomes mode: JSON lines, appended, resumable")
+    a = p.parse_args()
+    if a.plans is not None:
+        if len(a.tasks) != 1:
+            p.error("--plans takes one task (--tasks NAME)")
+        return outcomes(a.tasks[0], a.plans, a.workers, a.out)
+    timing(a.tasks, a.repeats)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

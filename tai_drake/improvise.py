@@ -91,11 +91,13 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
               iterations: int | None = None, time_budget: float | None = None, simulate: bool = False,
               meshcat=None, progress: Callable[[int, float], None] | None = None,
               problem: DrakeTaskProblem | None = None, on_plan: Callable[[Plan], None] | None = None,
-              simulation_progress: Callable[[float, float], None] | None = None) -> Outcome:
+              simulation_progress: Callable[[float, float], None] | None = None,
+              status: Callable[[str], None] | None = None) -> Outcome:
     """Search, retrieve the best feasible plan, execute it if asked, and measure the result.
 
     ``on_plan`` is called with the plan as soon as it is known, before the (much longer) simulation;
-    ``simulation_progress(t, t_end)`` with the simulated time as the execution goes.
+    ``simulation_progress(t, t_end)`` with the simulated time as the execution goes; ``status`` with each
+    retrieval attempt and each step, strategy and phase being realised.
 
     The budgets that decide the plan count iterations and retrieval attempts (``planner`` section), so a
     seed gives the same plan on any machine. ``time_budget`` (default ``planner.time_budget_s``, none)
@@ -107,15 +109,17 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     budget = time_budget if time_budget is not None else p.time_budget_s
     cap = TimeCap(budget) if budget is not None else None
     problem.limit_time(cap)
+    problem.report_to(status)
     t = time.perf_counter()
     try:
         result = solve(problem, iterations=iterations or p.iterations, rng=np.random.default_rng(seed),
                        config=SearchConfig(max_depth=p.max_depth, retrieve_attempts=p.retrieve_attempts,
                                            retrieve_attempts_max=p.retrieve_attempts_max,
                                            regrow_rounds=p.regrow_rounds),
-                       progress=progress, time_cap=cap)
+                       progress=progress, time_cap=cap, status=status)
     finally:
         problem.limit_time(None)
+        problem.report_to(None)
     out = Outcome(result.plan, result, problem, timings={"plan_s": time.perf_counter() - t})
     if on_plan is not None:
         on_plan(out.plan)

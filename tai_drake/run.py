@@ -180,30 +180,41 @@ def check_inputs(scenario: Scenario, start: State, args) -> int:
 
 def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     """Learn or load, plan (or take ``saved``), execute, write the results and replay; returns the exit code."""
-    from tai_drake.learning.pipeline import learn_or_load
+    from tai_drake.progress import Heartbeat
 
     rep = Reporter(args.quiet, args.verbose)
+    with Heartbeat(rep.stage) as beat:  # what each long stage is doing, at least every 2 s
+        return _run(scenario, start, args, rep, beat, saved)
+
+
+def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved) -> int:
+    from tai_drake.learning.pipeline import learn_or_load
+
     seed = scenario.planner.seed if args.seed is None else args.seed
     out = Path(args.out or Path("out") / scenario.name)
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
 
     t = time.perf_counter()
-    rep.stage(f"building the Drake world of {scenario.name}")
+    beat.say(f"building the Drake world of {scenario.name}")
     world = build_world(scenario)
     _check_start(world, start, args.plan or args.initial_state or scenario.source)
     timings["world_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    rep.stage("learning the task and action models")
-    learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), progress=rep.detail,
+    beat.say("learning the task and action models")
+    def learning_progress(message: str) -> None:
+        rep.detail(message)
+        beat.status(f"  {message}")
+
+    learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), progress=learning_progress,
                                     cache=not args.no_cache)
     timings["learn_s"] = time.perf_counter() - t
-    rep.stage(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}")
+    beat.say(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}")
 
     from pydrake.geometry import Meshcat
 
-    from tai_drake.improvise import execute_saved, improvise
+    from tai_drake.improvise import execute_saved, improvise, make_problem
     from tai_drake.visualization.plan_drawing import draw_plan, kinematic_playback, write_replay
 
     meshcat = Meshcat()
@@ -213,30 +224,34 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     budget = args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s
     rounds = 1 + scenario.planner.regrow_rounds
     def simulation_progress(t: float, t_end: float) -> None:
-        rep.progress(f"  simulated {t:.1f} of {t_end:.1f} s")
+        beat.status(f"  simulated {t:.1f} of {t_end:.1f} s")
+
+    problem = make_problem(scenario, learned, world, start) if saved is None else None
 
     def announce(plan) -> None:
-        rep.stage(f"plan: {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f}"
-                  f" ({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'})")
+        beat.say(f"plan: {len(plan.steps)} steps, intention match {problem.intention_match(plan.psi_start):.2f}"
+                 f" -> {problem.intention_match(plan.psi_final):.2f} of the demonstrations'"
+                 f" ({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'})")
         for i, s in enumerate(plan.steps, 1):
-            rep.stage(f"  {i}. move {s.action} relative to {s.template}")
+            beat.say(f"  {i}. move {s.action} relative to {s.template}")
         if plan.steps and not args.no_simulate:
-            rep.stage("executing the plan in Drake's simulator")
+            beat.say("executing the plan in Drake's simulator")
 
     if saved is not None:
-        rep.stage(f"the saved plan {args.plan}: {len(saved.steps)} steps"
+        beat.say(f"the saved plan {args.plan}: {len(saved.steps)} steps"
                   + ("" if args.no_simulate else ", executing it in Drake's simulator"))
         outcome = execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat,
                                 simulation_progress=simulation_progress)
     else:
-        rep.stage(f"searching ({iterations} iterations, up to {scenario.planner.retrieve_attempts_max} retrieval "
+        beat.say(f"searching ({iterations} iterations, up to {scenario.planner.retrieve_attempts_max} retrieval "
                   "attempts" + ("" if budget is None else f", capped at {budget:g} s") + ")")
         def progress(it: int, best: float) -> None:
-            rep.progress(f"  iteration {it} (of up to {iterations * rounds}), best value {best:.3f}")
+            beat.status(f"  iteration {it} (of up to {iterations * rounds}), best value {best:.3f}")
 
-        outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations,
+        outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations, problem=problem,
                             time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,
-                            progress=progress, on_plan=announce, simulation_progress=simulation_progress)
+                            progress=progress, on_plan=announce, simulation_progress=simulation_progress,
+                            status=lambda message: beat.status(f"  {message}"))
     plan, problem, execution = outcome.plan, outcome.problem, outcome.execution
     timings.update(outcome.timings)
     plan_path = plan.save(out / "plan.json")
@@ -255,8 +270,9 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
         demos_drawn = draw_demonstrations(meshcat, {f.stem: load_demonstration(f)[0] for f in files})
         rep.detail(f"drew {demos_drawn} demonstrations into the replay")
     html = Path(args.html) if args.html else out / "replay.html"
+    beat.say("writing the replay")
     html_written = write_replay(meshcat, html)
-    rep.stage(f"replay written to {html_written}")
+    beat.say(f"replay written to {html_written}")
     final_sim = execution.final_state if execution is not None else None
     success_relations = outcome.success_relations
     psi_sim = None if final_sim is None else problem.score(final_sim)
@@ -267,13 +283,18 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
         "feasible": bool(plan.feasible),
         "complete": bool(plan.complete),
         "partial": bool(plan.partial),
-        "steps": [{"object": s.action, "reference": s.template,
-                   "goal_pose": {"xyz": s.goal_pose.translation().round(4).tolist(),
-                                 "rpy_deg": np.degrees(s.goal_pose.rotation().ToRollPitchYaw().vector()).round(2).tolist()}}
+        "steps": [{"object": s.action, "reference": s.template, "goal_pose": _pose_doc(s.goal_pose),
+                   "goal_in_reference": _pose_doc(s.state_before.pose(s.template).inverse() @ s.goal_pose)}
                   for s in plan.steps],
         "psi_start": plan.psi_start,
         "psi_final_planned": plan.psi_final,
         "psi_final_simulated": psi_sim,
+        "intention_match": {
+            "start": problem.intention_match(plan.psi_start),
+            "planned": problem.intention_match(plan.psi_final),
+            "simulated": None if psi_sim is None else problem.intention_match(psi_sim),
+            "complete_from": problem.config.complete_fraction,
+            "reference_psi": learned.task.reference_score()},
         "success_relations": success_relations,
         "execution": None if execution is None else {
             "succeeded": bool(execution.succeeded), "diverged": bool(execution.diverged),
@@ -305,18 +326,31 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     return 0 if produced else 1
 
 
+def _pose_doc(X) -> dict:
+    return {"xyz": X.translation().round(4).tolist(),
+            "rpy_deg": np.degrees(X.rotation().ToRollPitchYaw().vector()).round(2).tolist()}
+
+
 def summary_text(doc: dict) -> str:
     """The run's result document as the CLI prints it: plan steps, Psi, relations, timings."""
     lines = [f"{doc['scenario']} (seed {doc['seed']}): "
              + ("complete plan" if doc["complete"] else "partial plan" if doc["partial"] else "no plan")]
     for i, s in enumerate(doc["steps"], 1):
-        xyz = ", ".join(f"{v:+.2f}" for v in s["goal_pose"]["xyz"])
-        lines.append(f"  {i}. move {s['object']} relative to {s['reference']} -> ({xyz})")
+        offset = s["goal_in_reference"]
+        xyz = ", ".join(f"{v:+.2f}" for v in offset["xyz"])
+        where = (f"{xyz} m from where it starts" if s["reference"] == s["object"]
+                 else f"at ({xyz}) m in {s['reference']}'s frame")
+        lines.append(f"  {i}. move {s['object']} relative to {s['reference']}: {where}, "
+                     f"turned {offset['rpy_deg'][2]:+.0f} deg")
     sim = doc["psi_final_simulated"]
     cap = doc.get("time_cap")
     if cap and cap["cut"]:
         lines.append(f"  the {cap['seconds']:g} s time cap cut the {' and '.join(cap['cut'])}: "
                      "the plan is the best found by then")
+    match = doc["intention_match"]
+    lines.append(f"  intention match {match['planned']:.2f} of the demonstrations' (complete from "
+                 f"{match['complete_from']:.2f}; start {match['start']:.2f}"
+                 + (f", simulated {match['simulated']:.2f}" if match["simulated"] is not None else "") + ")")
     lines.append(f"  Psi start {doc['psi_start']:.3f}, planned final {doc['psi_final_planned']:.3f}"
                  + (f", simulated final {sim:.3f}" if sim is not None else ""))
     if doc["execution"] is not None:

@@ -1,6 +1,6 @@
 """Run an ``ExecutionPlan`` in the physics simulation and measure what actually happened.
 
-The simulator advances in short segments (``check_interval``, 10 ms by default). Between segments it switches
+The simulator advances in short segments (``scenario.simulation.monitor_period_s``). Between segments it switches
 grasp welds on at ``t_grasp`` and off at ``t_release``, records robot contacts, tracks the joint error against the
 command and stops early on divergence (NaN, a simulator exception, tracking error above a threshold). After the
 trajectory ends the scene settles for ``scenario.simulation.settle_time_s``. The outcome is read from the
@@ -179,7 +179,7 @@ def _finger_value(t: float, planned: float, grasps, traj, col: int) -> float:
 def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None = None, record: bool = True,
             realtime: bool = False, expected_final: State | None = None,
             progress: Callable[[float, float], None] | None = None, world: SimulationWorld | None = None,
-            check_interval: float = 0.01, max_tracking_error: float = 0.1, contact_grace: float = 0.3,
+            check_interval: float | None = None, max_tracking_error: float = 0.1, contact_grace: float = 0.3,
             held_grace: float = 1.0, position_tol: float = 0.02, angle_tol_deg: float = 10.0) -> ExecutionResult:
     """Simulate ``plan`` and report the outcome measured in the simulation.
 
@@ -191,8 +191,10 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
     is reported, and so is a held object touching anything but the robot more than ``held_grace`` s after
     its grasp and before its release (a box dragged along a shelf, a lid knocked against a rim; near the
     grasp and the release it rests on its support). ``progress(t, t_end)`` is called about every half second
-    of simulated time.
+    of simulated time. ``check_interval`` (s) overrides the scenario's monitor period.
     """
+    if check_interval is None:
+        check_interval = scenario.simulation.monitor_period_s
     if world is None:
         world = build_simulation(scenario, plan.start_state, plan.grasps, meshcat=meshcat)
     if len(world.welds) != len(plan.grasps) or any(

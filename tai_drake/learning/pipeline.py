@@ -196,7 +196,9 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
         adapted = []
         candidates = grasp_candidates(world, obj)
         chosen = None  # every demonstration of an action shares the robot grasp its first one chose
-        for a in demos:
+        for k, a in enumerate(demos, 1):
+            if progress:
+                progress(f"adapting the demonstrations of {obj} to the PR2 ({k} of {len(demos)})")
             res = adapt_action(world, a, candidates=candidates if chosen is None else [chosen])
             if chosen is None:
                 chosen = min(candidates, key=lambda c: float(np.abs(c.X_OG.GetAsMatrix4() - res.X_OG).max())
@@ -204,6 +206,8 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
             adapted.append(res)
             if progress:
                 progress(f"adapted {obj}: {res.feasible_share:.0%} of nodes feasible ({res.solve_time:.1f} s)")
+        if progress:
+            progress(f"fitting the motion models of {obj} (GMM per phase)")
         starts = np.stack([a.state_before.pose(obj).GetAsMatrix4() for a in demos])
         goals = np.stack([a.state_after.pose(obj).GetAsMatrix4() for a in demos])
         articulated = Articulation.fit([a.phases["manipulate"].object for a in demos])

@@ -549,11 +549,12 @@ class TreeSearch:
             node = nxt
         return tuple(path)
 
-    def retrieve(self, time_cap: TimeCap | None = None) -> Plan:
+    def retrieve(self, time_cap: TimeCap | None = None, status: Callable[[str], None] | None = None) -> Plan:
         """Best feasible plan: realize the recommended steps, prune the first failure, repeat.
 
         Terminates because every failed attempt sets one more node to -inf and the root's no-op (the
         empty plan) can never fail. A ``time_cap`` that runs out ends it with the best prefix proven so far.
+        ``status`` hears of each attempt.
         """
         t0 = time.perf_counter()
         check_before, refine_before = self.stats.time_s["check"], self.stats.time_s["refine"]
@@ -571,6 +572,9 @@ class TreeSearch:
                     continue  # sharpened goals have new values: recommend again
                 self.stats.retrievals += 1
                 attempts += 1
+                if status is not None:
+                    status(f"retrieval attempt {attempts}" + (f" (of up to {hard})" if hard is not None else "")
+                           + f": checking and realising a {len(path)}-step plan")
                 steps, failed = self._realize_path(path, time_cap)
                 if failed is None:
                     chosen = (path, steps)
@@ -679,15 +683,17 @@ def solve(
     config: SearchConfig | None = None,
     progress: ProgressFn | None = None,
     time_cap: TimeCap | None = None,
+    status: Callable[[str], None] | None = None,
 ) -> SearchResult:
     """Run Algorithm 1: grow the tree (K iterations or a solved root), then retrieve; while the plan is
     incomplete, grow the same tree again and retrieve again (``config.regrow_rounds`` times), keeping the
-    best plan by objective. A ``time_cap`` (started here) bounds all of it and is recorded in the stats."""
+    best plan by objective. A ``time_cap`` (started here) bounds all of it and is recorded in the stats.
+    ``status`` hears of each retrieval attempt."""
     if time_cap is not None:
         time_cap.start()
     search = TreeSearch(problem, rng=rng, config=config)
     search.run(iterations, time_cap=time_cap, progress=progress)
-    plan = search.retrieve(time_cap)
+    plan = search.retrieve(time_cap, status)
     for _ in range(search.config.regrow_rounds):
         if plan.complete or (search.tree.root.solved and not search.resample_exhausted()):
             break
@@ -697,7 +703,7 @@ def solve(
         reason = search.stats.stop_reason
         search.run(iterations, time_cap=time_cap, progress=progress)
         search.stats.stop_reason = f"{reason}+regrow:{search.stats.stop_reason}"
-        again = search.retrieve(time_cap)
+        again = search.retrieve(time_cap, status)
         if again.complete or again.objective > plan.objective + search.config.tie_tolerance:
             plan = again
     if time_cap is not None:

@@ -15,7 +15,7 @@ the search's geometric questions with Drake:
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -189,6 +189,15 @@ class DrakeTaskProblem:
         # the torso stays where it starts (the PR2's lifts at 1.3 cm/s): placing checks hold it there
         self._torso = float(self.q_start[world.torso_index])
         self._time_cap: TimeCap | None = None
+        self._status: Callable[[str], None] | None = None
+
+    def report_to(self, status: Callable[[str], None] | None) -> None:
+        """Say which step, strategy and phase is being realised (a few seconds each; None: silent)."""
+        self._status = status
+
+    def _say(self, message: str) -> None:
+        if self._status is not None:
+            self._status(message)
 
     def limit_time(self, cap: TimeCap | None) -> None:
         """Stop realising once ``cap`` runs out (None: no cap), at the next query to the world; the search
@@ -217,6 +226,12 @@ class DrakeTaskProblem:
         if task.score(state) < self._threshold:
             return False
         return all(v >= self.config.complete_fraction for v in task.object_scores(state).values())
+
+    def intention_match(self, psi: float) -> float:
+        """Psi as a share of the demonstrations' own (their leave-one-out median, the completeness
+        reference): about 1 is as typical of the teacher's intention as a demonstration; a plan is complete
+        from ``config.complete_fraction``. Psi alone has no scale a reader knows."""
+        return float(psi / self.learned.task.reference_score())
 
     def exclude_action(self, name: str) -> None:
         """Make an action unavailable (e.g. an object the robot cannot grasp), for what-if studies."""
@@ -428,6 +443,7 @@ class DrakeTaskProblem:
         reasons = []
         self._retracts = {}  # the retract is the same for every strategy: planned once per step
         for strategy in self.config.strategies:
+            self._say(f"realising: move {step.action} relative to {step.template}, {strategy} strategy")
             ok, reason, motion = self._realize_with(context, step, strategy)
             if ok:
                 return ok, reason, motion
@@ -576,6 +592,7 @@ class DrakeTaskProblem:
         carried = Carried(obj, RigidTransform(X_GO))
         t_grasp = t_release = 0.0
         for name in ("reach", "manipulate", "release"):
+            self._say(f"realising: move {obj} relative to {step.template}, {strategy} strategy, {name}")
             traj = phases[name]
             also = ""  # why the fall-backs failed too
             X = to_rigid_transforms(traj.gripper[1:])
