@@ -14,8 +14,8 @@ is the same and how far each object's simulated final pose moved between the set
 simulates plans in parallel (then the times are not for comparison with a lone run; the ratio per plan still
 is, as both settings of a plan run in the same worker back to back).
 
-"before": a 2 ms SAP step, gravity feed-forward only, checks every 10 ms. "now": the scenario's
-``simulation`` section.
+"before": a 2 ms SAP step, checks every 10 ms. "now": the scenario's ``simulation`` section (a 4 ms
+step, checks every 20 ms).
 """
 
 from __future__ import annotations
@@ -49,9 +49,9 @@ TASKS = ("task1_box_lid", "task2_cabinet_cereal", "task3_door_cabinet")
 
 
 def before(spec: SimulationSpec) -> SimulationSpec:
-    """The simulation settings before the 4 ms step and the inverse-dynamics feed-forward."""
+    """The simulation settings before: a 2 ms step, checked every 10 ms."""
     cfg = MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap")
-    return dataclasses.replace(spec, plant_config=cfg, feedforward="gravity", monitor_period_s=0.01)
+    return dataclasses.replace(spec, plant_config=cfg, monitor_period_s=0.01)
 
 
 def with_simulation(scenario: Scenario, spec: SimulationSpec) -> Scenario:

@@ -184,20 +184,13 @@ class PlannerSpec:
     ik: str = "closed_form"
 
 
-FEEDFORWARDS = ("inverse_dynamics", "gravity")
-
-
 @dc.dataclass
 class SimulationSpec:
-    """Drake's plant configuration for execution, how the robot is driven and watched, how long objects settle."""
+    """Drake's plant configuration for execution, how often the run is checked, how long objects settle."""
     plant_config: MultibodyPlantConfig = dc.field(
         default_factory=lambda: MultibodyPlantConfig(time_step=0.004, discrete_contact_approximation="sap")
     )
     settle_time_s: float = 0.5
-    # joint torques fed forward along the planned path besides the PD actuators: "inverse_dynamics" (the
-    # robot's own inertia, Coriolis, damping and gravity; PD then handles only payloads and errors, which keeps
-    # tracking tight at a 4 ms step) or "gravity" (the counterbalance alone, the settings before)
-    feedforward: str = "inverse_dynamics"
     # how often the run is checked (tracking error, contacts, grasp switches fall on these boundaries too)
     monitor_period_s: float = 0.02
 
@@ -620,9 +613,6 @@ def validate_simulation(sim: SimulationSpec, f: str) -> None:
         raise ScenarioError(f, "simulation.plant_config.discrete_contact_approximation",
                             f"{cfg.discrete_contact_approximation!r}: expected one of "
                             f"{', '.join(repr(a) for a in CONTACT_APPROXIMATIONS[1:])}")
-    if sim.feedforward not in FEEDFORWARDS:
-        raise ScenarioError(f, "simulation.feedforward",
-                            f"{sim.feedforward!r}: expected one of {', '.join(repr(a) for a in FEEDFORWARDS)}")
     if not (math.isfinite(sim.monitor_period_s) and cfg.time_step <= sim.monitor_period_s <= 1.0):
         raise ScenarioError(f, "simulation.monitor_period_s",
                             f"must be between the time step ({cfg.time_step} s) and 1 s, got {sim.monitor_period_s}")

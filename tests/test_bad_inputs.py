@@ -96,8 +96,6 @@ SCENARIO_EDITS = {
     "unknown contact model": (("planner:", "simulation:\n  plant_config: {discrete_contact_approximation: fast}\n"
                                "planner:"), ["discrete_contact_approximation"]),
     "negative time budget": (("planner:\n", "planner:\n  time_budget_s: -5\n"), ["planner.time_budget_s"]),
-    "unknown feed-forward": (("planner:", "simulation:\n  feedforward: pid\nplanner:"),
-                             ["simulation.feedforward", "'pid'", "inverse_dynamics"]),
     "monitor period below the step": (("planner:", "simulation:\n  monitor_period_s: 0.001\nplanner:"),
                                       ["simulation.monitor_period_s", "time step"]),
     "retrieve_attempts_max below retrieve_attempts": (("retrieve_attempts_max: 40", "retrieve_attempts_max: 3"),

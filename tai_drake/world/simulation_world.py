@@ -13,9 +13,7 @@ high gains stay stable at a 2 ms step) fed by trajectory sources:
 The PR2's arms are spring counterbalanced and its motors cannot hold the arm alone (the right shoulder lift needs
 ~39 N m against gravity at the ready pose; its URDF effort limit is 30 N m, and the plant clamps PD output there).
 The counterbalance is modelled as the robot's own gravity torques along the *planned* path, applied as
-generalized forces (not clamped). By default the feed-forward is the robot's whole inverse dynamics along that
-path (inertia, Coriolis, joint damping and gravity), so the PD actuators only handle tracking error and
-payloads; with gravity alone they also carry the arm's dynamics and lag more, which a coarser step amplifies.
+generalized forces (not clamped); the PD actuators then only handle dynamics, tracking error and payloads.
 This module knows nothing of plans: ``tai_drake.execution.simulate`` builds the command trajectories.
 """
 
@@ -42,13 +40,7 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
-from pydrake.multibody.tree import (
-    BodyIndex,
-    JointActuatorIndex,
-    MultibodyConstraintId,
-    MultibodyForces,
-    PdControllerGains,
-)
+from pydrake.multibody.tree import BodyIndex, JointActuatorIndex, MultibodyConstraintId, PdControllerGains
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, Multiplexer, TrajectorySource
@@ -63,7 +55,6 @@ SIDES = ("r", "l")
 HYDRO_MODULUS = 1e7  # Pa, hydroelastic modulus of the task objects (stiff plastic / cardboard-ish)
 HYDRO_RESOLUTION = 0.01  # m, mesh resolution hint for curved compliant shapes
 SQUEEZE = 0.003  # m per finger: the closing target sits this far inside the object's faces
-FEEDFORWARD_PERIODS = {"gravity": 0.05, "inverse_dynamics": 0.02}  # s between feed-forward samples (plus knots)
 
 
 @dataclass(frozen=True)
@@ -154,7 +145,6 @@ class SimulationWorld:
     start_state: State
     meshcat: Meshcat | None
     visualizer: object | None  # MeshcatVisualizer when a Meshcat was given
-    feedforward: str  # "inverse_dynamics" or "gravity" (SimulationSpec.feedforward)
     _q_source: TrajectorySource
     _finger_source: TrajectorySource
     _ff_source: TrajectorySource
@@ -177,34 +167,23 @@ class SimulationWorld:
             raise ValueError(f"command sizes {q.rows()}, {fingers.rows()}; expected {len(self.layout.q_global)}, 2")
         self._q_source.UpdateTrajectory(q)
         self._finger_source.UpdateTrajectory(fingers)
-        self._ff_source.UpdateTrajectory(self._feedforward(q))
+        self._ff_source.UpdateTrajectory(self._gravity_feedforward(q))
 
-    def _feedforward(self, q: PiecewisePolynomial) -> PiecewisePolynomial:
-        """The robot's generalized forces along the commanded path, sampled (plus its knots) and held linearly:
-        the inverse dynamics of q(t), q'(t), q''(t), or minus gravity alone."""
+    def _gravity_feedforward(self, q: PiecewisePolynomial) -> PiecewisePolynomial:
+        """Counterbalance: minus the robot's gravity generalized forces along the commanded path (20 Hz + knots)."""
         plant, lay = self.plant, self.layout
         ctx = plant.CreateDefaultContext()
         t0, t1 = q.start_time(), q.end_time()
-        times = np.union1d(np.array(q.get_segment_times()), np.arange(t0, t1, FEEDFORWARD_PERIODS[self.feedforward]))
+        times = np.union1d(np.array(q.get_segment_times()), np.arange(t0, t1, 0.05))
         times = times[np.concatenate([[True], np.diff(times) > 1e-6])]  # knots from both lists can nearly coincide
         times = times[(times >= t0) & (times <= t1)]
         if len(times) < 2:
             times = np.array([t0, t0 + 1.0])
         tau = np.zeros((plant.num_velocities(), len(times)))
-        inverse = self.feedforward == "inverse_dynamics"
-        qd, qdd = q.derivative(1), q.derivative(2)
-        v, vdot = np.zeros(plant.num_velocities()), np.zeros(plant.num_velocities())
-        forces = MultibodyForces(plant)
         for i, t in enumerate(times):
             plant.SetPositions(ctx, self.robot, q.value(t).reshape(-1))
-            if not inverse:
-                tau[lay.v_global, i] = -plant.CalcGravityGeneralizedForces(ctx)[lay.v_global]
-                continue
-            v[lay.v_global] = qd.value(t).reshape(-1)
-            vdot[lay.v_global] = qdd.value(t).reshape(-1)
-            plant.SetVelocities(ctx, v)
-            plant.CalcForceElementsContribution(ctx, forces)  # gravity and joint damping
-            tau[lay.v_global, i] = plant.CalcInverseDynamics(ctx, vdot, forces)[lay.v_global]
+            g = plant.CalcGravityGeneralizedForces(ctx)
+            tau[lay.v_global, i] = -g[lay.v_global]
         return PiecewisePolynomial.FirstOrderHold(times, tau)
 
     # ------------------------------------------------------------------ contexts and state
@@ -266,17 +245,12 @@ class SimulationWorld:
 
 def build_simulation(scenario: Scenario, start_state: State | None, grasps: Sequence[GraspLike], *,
                      meshcat: Meshcat | None = None, gains: dict[str, PdGains] | None = None,
-                     plant_config: MultibodyPlantConfig | None = None,
-                     feedforward: str | None = None) -> SimulationWorld:
+                     plant_config: MultibodyPlantConfig | None = None) -> SimulationWorld:
     """A discrete SAP plant of ``scenario`` with one (inactive) weld per grasp and PD-driven robot joints.
 
     The robot holds still at the plant's default positions until ``SimulationWorld.set_command`` is called.
-    ``plant_config`` and ``feedforward`` default to the scenario's ``simulation`` section.
     """
     config = plant_config or scenario.simulation.plant_config
-    feedforward = feedforward or scenario.simulation.feedforward
-    if feedforward not in FEEDFORWARD_PERIODS:
-        raise ValueError(f"feedforward {feedforward!r}: expected one of {', '.join(FEEDFORWARD_PERIODS)}")
     if config.time_step <= 0:
         raise ValueError("the simulation needs a discrete plant (plant_config.time_step > 0)")
     if config.discrete_contact_approximation not in ("sap", "lagged", "similar"):
@@ -334,7 +308,7 @@ def build_simulation(scenario: Scenario, start_state: State | None, grasps: Sequ
         Weld(g.object, g.side, cid, _finger_target(plant, inspector, models.object_bodies[g.object], g.X_GO))
         for g, cid in welds)
     world = SimulationWorld(scenario, diagram, plant, scene_graph, models, layout, weld_handles,
-                            start_state or scenario.initial(), meshcat, visualizer, feedforward,
+                            start_state or scenario.initial(), meshcat, visualizer,
                             q_source, finger_source, ff_source)
     q_default = plant.GetPositions(plant.CreateDefaultContext(), robot)
     world.set_command(_hold(q_default), _hold(q_default[[layout.gripper_indices[s][0] for s in SIDES]]))
