@@ -1,10 +1,21 @@
-"""What the command lines share: bad usage is one line on stderr and exit code 2, like every other bad input."""
+"""What the command lines share: bad usage is one line on stderr and exit code 2, like every other bad input;
+progress goes through Python's ``logging`` (configured here, once per command); one ``tai-drake`` command
+dispatches to the run, evaluate and demos CLIs.
+
+Nothing here imports Drake: ``--help`` of every command stays fast.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import logging
 import math
+import re
 import sys
+import time
+
+LOGGER = "tai_drake"  # the package's loggers are its module names, children of this one
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -15,26 +26,40 @@ class ArgumentParser(argparse.ArgumentParser):
         sys.exit(2)
 
 
+def plain(text: str) -> str:
+    """Docstring markup as a terminal shows it: ````code```` -> code."""
+    return re.sub(r"``([^`]+)``", r"\1", text)
+
+
+def doc_parser(doc: str, prog: str) -> ArgumentParser:
+    """A parser whose description is the module docstring's first line (without its leading ````command````:)
+    and whose epilog is the rest, as plain text with its line breaks kept."""
+    first, _, rest = doc.strip().partition("\n")
+    first = re.sub(r"^``[^`]+``:\s*", "", first)
+    return ArgumentParser(prog=prog, description=plain(first[:1].upper() + first[1:]),
+                          epilog=plain(rest.strip()) or None, formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def fail(msg: str) -> int:
     """Report bad input on one line; the exit code for it."""
     print(f"error: {msg}", file=sys.stderr)
     return 2
 
 
-def check_positive(value, option: str) -> None:
+def check_positive(value, option: str, source: str = "<command line>") -> None:
     """A numeric option, if given, is finite and > 0 (else a ScenarioError naming it)."""
     from tai_drake.scenario import ScenarioError
 
     if value is not None and (not math.isfinite(value) or value <= 0):
-        raise ScenarioError("<command line>", option, f"must be positive, got {value}")
+        raise ScenarioError(source, option, f"must be positive, got {value}")
 
 
-def check_seed(value, option: str = "--seed") -> None:
+def check_seed(value, option: str = "--seed", source: str = "<command line>") -> None:
     """numpy's generators take seeds >= 0 only."""
     from tai_drake.scenario import ScenarioError
 
-    if value is not None and value < 0:
-        raise ScenarioError("<command line>", option, f"must be at least 0, got {value}")
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
+        raise ScenarioError(source, option, f"must be an integer of at least 0, got {value!r}")
 
 
 def build_world(scenario):
@@ -48,3 +73,111 @@ def build_world(scenario):
     except RuntimeError as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise ScenarioError(scenario.source, "directives", f"Drake cannot build the world: {first}") from None
+
+
+# ------------------------------------------------------------------------------------------------ logging
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is at the time (pytest's capture, a notebook's stream)."""
+
+    def __init__(self):
+        super().__init__()
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):  # StreamHandler.__init__ assigns it; the current sys.stderr is always used
+        pass
+
+
+class ProgressFormatter(logging.Formatter):
+    """``[  12.3 s] message`` (seconds since the command started) for progress, the same stamp and the
+    logger's name for other libraries' lines (Drake's C++ log arrives as the "drake" logger), an indented
+    line for details and ``warning: ...`` for the package's warnings."""
+
+    def __init__(self, t0: float):
+        super().__init__()
+        self.t0 = t0
+
+    def format(self, record: logging.LogRecord) -> str:
+        msg = record.getMessage()
+        if record.exc_info:
+            msg += "\n" + self.formatException(record.exc_info)
+        ours = record.name == LOGGER or record.name.startswith(LOGGER + ".")
+        stamp = f"[{record.created - self.t0:6.1f} s]"
+        if not ours:
+            level = "" if record.levelno < logging.WARNING else f" {record.levelname.lower()}"
+            return f"{stamp} {record.name}{level}: {msg}"
+        if record.levelno >= logging.WARNING:
+            return f"{record.levelname.lower()}: {msg}"
+        if record.levelno < logging.INFO:
+            return " " * (len(stamp) + 1) + msg
+        return f"{stamp} {msg}"
+
+
+def configure_logging(quiet: bool = False, verbose: bool = False) -> logging.Handler:
+    """The command lines' logging, in one place: progress (INFO) on stderr by default, only errors with
+    ``quiet``, details (DEBUG) and Drake's informational lines too with ``verbose``. Drake's warnings show
+    by default. Calling it again replaces the previous configuration; returns the handler installed."""
+    root = logging.getLogger()
+    for h in [h for h in root.handlers if isinstance(h, _StderrHandler)]:
+        root.removeHandler(h)
+    handler = _StderrHandler()
+    handler.setFormatter(ProgressFormatter(time.time()))
+    root.addHandler(handler)  # on the root: no library's first log call installs a second handler
+    root.setLevel(logging.ERROR if quiet else logging.WARNING)
+    logging.getLogger(LOGGER).setLevel(logging.ERROR if quiet else logging.DEBUG if verbose else logging.INFO)
+    # pydrake hands spdlog's lines to this logger and sets spdlog's threshold from its level
+    logging.getLogger("drake").setLevel(logging.ERROR if quiet else logging.INFO if verbose else logging.WARNING)
+    return handler
+
+
+class Reporter:
+    """Progress of a long command as log records: ``stage`` lines (INFO), throttled ``progress`` lines, and
+    ``detail`` lines (DEBUG, shown with --verbose). Where they go is ``configure_logging``'s business."""
+
+    def __init__(self, name: str = LOGGER):
+        self.log = logging.getLogger(name)
+        self._last_progress = -math.inf
+
+    def stage(self, msg: str) -> None:
+        self.log.info(msg)
+
+    def progress(self, msg: str, every: float = 2.0) -> None:
+        """A stage line at most every ``every`` seconds (the search and the simulation call this often)."""
+        now = time.perf_counter()
+        if now - self._last_progress > every:
+            self._last_progress = now
+            self.stage(msg)
+
+    def detail(self, msg: str) -> None:
+        self.log.debug(msg)
+
+
+# ------------------------------------------------------------------------------------------ tai-drake CMD
+
+COMMANDS = {  # command -> (module with main(argv, prog=...), one-line summary)
+    "run": ("tai_drake.run", "learn from the demonstrations, improvise a plan, execute it"),
+    "evaluate": ("tai_drake.evaluate", "the paper's evaluation protocol: many trials from sampled start states"),
+    "demos": ("tai_drake.demos.__main__", "generate, segment and plot demonstrations"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``tai-drake run|evaluate|demos ...``: the module CLIs under one command; returns the exit code."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    p = ArgumentParser(prog="tai-drake", description="Teach and improvise mobile manipulation on a PR2 "
+                       "(Drake). Each command takes --help.", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="commands:\n" + "\n".join(f"  {k:10s}{v[1]}" for k, v in COMMANDS.items())
+                       + "\n\nThe same as python -m tai_drake.run / tai_drake.evaluate / tai_drake.demos.")
+    p.add_argument("command", choices=tuple(COMMANDS), help="what to do")
+    p.add_argument("args", nargs=argparse.REMAINDER, help="the command's own arguments")
+    try:
+        args = p.parse_args(argv[:1])
+    except SystemExit as e:
+        return int(e.code or 0)
+    module = importlib.import_module(COMMANDS[args.command][0])
+    return module.main(argv[1:], prog=f"tai-drake {args.command}")

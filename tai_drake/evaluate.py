@@ -15,14 +15,20 @@ from pathlib import Path
 
 import numpy as np
 
-from tai_drake.cli import ArgumentParser, build_world, check_positive, check_seed, fail
-from tai_drake.run import Reporter
-from tai_drake.scenario import ScenarioError, load_scenario
+from tai_drake.cli import (
+    Reporter,
+    build_world,
+    check_positive,
+    check_seed,
+    configure_logging,
+    doc_parser,
+    fail,
+)
 
 
-def build_arg_parser() -> ArgumentParser:
+def build_arg_parser(prog: str = "python -m tai_drake.evaluate"):
     """The evaluation CLI's options (the README's CLI reference lists them)."""
-    p = ArgumentParser(prog="python -m tai_drake.evaluate", description=__doc__.splitlines()[0])
+    p = doc_parser(__doc__, prog)
     p.add_argument("scenario", help="scenario YAML file (see scenarios/)")
     p.add_argument("--trials", type=int, default=50, help="number of trials (default 50)")
     p.add_argument("--seed", type=int, default=None, help="evaluation seed (default: the scenario's planner.seed)")
@@ -44,7 +50,9 @@ def build_arg_parser() -> ArgumentParser:
                    "caps; default: planner.time_budget_s, none); the iteration and retrieval budgets decide the "
                    "plan, a cap makes it depend on the machine's speed")
     p.add_argument("--no-cache", action="store_true", help="relearn even if a cached model matches")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quiet", action="store_true", help="print only errors and the summary (no progress)")
+    g.add_argument("--verbose", action="store_true", help="print details (the learner's, Drake's) too")
     return p
 
 
@@ -52,16 +60,19 @@ def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt  # SIGTERM ends the run as Ctrl-C does: workers stopped, trials.jsonl whole
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str = "python -m tai_drake.evaluate") -> int:
     """``python -m tai_drake.evaluate``; returns the exit code (2 on bad input, 130 when interrupted)."""
-    parser = build_arg_parser()
+    parser = build_arg_parser(prog)
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
         return int(e.code or 0)
+    configure_logging(args.quiet, args.verbose)
     from tai_drake.demos.teacher import GenerationError
     from tai_drake.evaluation import BackendError, OutputDirError, ResumeError
+    from tai_drake.scenario import ScenarioError, load_scenario
 
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM ends the run as Ctrl-C does
     try:
         for name in ("trials", "workers", "iterations", "time_budget"):
             check_positive(getattr(args, name), "--" + name.replace("_", "-"))
@@ -77,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("\ninterrupted; finished trials are in trials.jsonl (continue with --resume)", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def evaluate_cli(scenario, args) -> int:
@@ -98,7 +111,7 @@ def evaluate_cli(scenario, args) -> int:
 
     if args.backend == "ray":
         import_ray()  # fail before learning, not after
-    rep = Reporter(args.quiet, verbose=False)
+    rep = Reporter("tai_drake.evaluate")
     seed = scenario.planner.seed if args.seed is None else args.seed
     out = Path(args.out or Path("out") / f"{scenario.name}-eval")
     check_output_dir(out, resume=args.resume, overwrite=args.overwrite)  # before any work
@@ -119,7 +132,8 @@ def evaluate_cli(scenario, args) -> int:
                       "(the finished trials are kept)")
     if not resumed_model:
         rep.stage(f"learning the task and action models of {scenario.name} (once, for all trials)")
-        learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), cache=not args.no_cache)
+        learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), progress=rep.detail,
+                                        cache=not args.no_cache)
         learned.save(model_path)
         rep.stage(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}"
                   f" -> {model_path}")
@@ -146,5 +160,4 @@ def evaluate_cli(scenario, args) -> int:
 
 
 if __name__ == "__main__":
-    signal.signal(signal.SIGTERM, _interrupt)
     sys.exit(main())

@@ -138,6 +138,14 @@ def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask
                                 progress=simulation_progress)
 
 
+def execute_outcome(out: Outcome, scenario: Scenario, world: PlanningWorld, *, meshcat=None,
+                    simulation_progress: Callable[[float, float], None] | None = None) -> Outcome:
+    """An episode planned without the simulator (``improvise(simulate=False)``) executed now and measured as
+    ``improvise(simulate=True)`` would have measured it: planning and execution can be separate calls."""
+    return _execute_and_measure(out, scenario, world, out.problem.initial_state, simulate=True, meshcat=meshcat,
+                                progress=simulation_progress)
+
+
 def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld, start: State, *,
                          simulate: bool, meshcat, progress: Callable[[float, float], None] | None = None
                          ) -> Outcome:

@@ -8,45 +8,33 @@ Exit codes: 0 a plan was produced (complete or partial), 1 no plan, 2 bad input.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tai_drake.cli import ArgumentParser, build_world, check_positive, check_seed, fail
-from tai_drake.scenario import Scenario, ScenarioError, load_initial_state, load_scenario
-from tai_drake.state import State
+from tai_drake.cli import (
+    Reporter,
+    build_world,
+    check_positive,
+    check_seed,
+    configure_logging,
+    doc_parser,
+    fail,
+)
+
+if TYPE_CHECKING:
+    from tai_drake.scenario import Scenario
+    from tai_drake.state import State
+
+__all__ = ["Reporter", "build_arg_parser", "main", "run"]  # Reporter: its home is tai_drake.cli
 
 
-class Reporter:
-    """Progress lines on stderr (long stages), the summary on stdout."""
-
-    def __init__(self, quiet: bool, verbose: bool):
-        self.quiet, self.verbose = quiet, verbose
-        self.t0 = time.perf_counter()
-        self._last_progress = -math.inf
-
-    def stage(self, msg: str) -> None:
-        if not self.quiet:
-            print(f"[{time.perf_counter() - self.t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
-
-    def progress(self, msg: str, every: float = 2.0) -> None:
-        """A stage line at most every ``every`` seconds (the search and the simulation call this often)."""
-        now = time.perf_counter()
-        if now - self._last_progress > every:
-            self._last_progress = now
-            self.stage(msg)
-
-    def detail(self, msg: str) -> None:
-        if self.verbose and not self.quiet:
-            print(f"           {msg}", file=sys.stderr, flush=True)
-
-
-def build_arg_parser() -> ArgumentParser:
+def build_arg_parser(prog: str = "python -m tai_drake.run"):
     """The run CLI's options (the README's CLI reference lists them)."""
-    p = ArgumentParser(prog="python -m tai_drake.run", description=__doc__.splitlines()[0])
+    p = doc_parser(__doc__, prog)
     p.add_argument("scenario", help="scenario YAML file (see scenarios/)")
     p.add_argument("--initial-state", metavar="FILE.yaml", help="start state overriding the scenario's initial_state")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's planner.seed)")
@@ -76,13 +64,17 @@ def build_arg_parser() -> ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str = "python -m tai_drake.run") -> int:
     """``python -m tai_drake.run``; returns the exit code (0 plan, 1 no plan, 2 bad input, 130 interrupted)."""
-    parser = build_arg_parser()
+    parser = build_arg_parser(prog)
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
         return int(e.code or 0)
+    configure_logging(args.quiet, args.verbose)
+    from tai_drake.episode_inputs import load_saved_plan
+    from tai_drake.scenario import ScenarioError, load_initial_state, load_scenario
+
     try:
         check_positive(args.iterations, "--iterations")
         check_positive(args.time_budget, "--time-budget")
@@ -108,41 +100,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-def load_saved_plan(path: str, scenario: Scenario):
-    """A plan file with its joint trajectories, for this scenario's objects, or a ScenarioError naming it."""
-    import json
-
-    from tai_drake.planning.motion_plan import StepMotion
-    from tai_drake.planning.plan import Plan, PlanFormatError
-
-    try:
-        plan = Plan.load(path, payload_loader=StepMotion.from_dict)
-    except FileNotFoundError:
-        raise ScenarioError(path, "--plan", "plan file not found") from None
-    except PlanFormatError as e:
-        raise ScenarioError(path, e.field, e.problem) from None
-    except UnicodeDecodeError as e:
-        raise ScenarioError(path, "--plan", f"not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset "
-                            f"{e.start}): not a plan file") from None
-    except (OSError, ValueError, KeyError, TypeError, IndexError, RecursionError) as e:
-        what = f"not JSON: {e.msg}, line {e.lineno}" if isinstance(e, json.JSONDecodeError) else (
-            f"{type(e).__name__}: {e}")
-        raise ScenarioError(path, "--plan", f"not a readable plan file ({what})") from None
-    if not plan.steps:
-        raise ScenarioError(path, "steps", "the plan has no steps to execute")
-    expected, got = set(scenario.initial().names), set(plan.steps[0].state_before.names)
-    if got != expected:
-        raise ScenarioError(path, "steps[0].state_before.objects",
-                            f"objects {sorted(got)} are not the scenario's {sorted(expected)}")
-    if any(s.payload is None for s in plan.steps):
-        raise ScenarioError(path, "steps[].payload", "a step has no joint trajectory (a plan from the search "
-                            "alone, before realisation, cannot be executed)")
-    return plan
-
-
 def _check_output_paths(args, scenario: Scenario) -> None:
     """--out, --json and --html checked before the search and simulation, not found unwritable after them."""
     from tai_drake.output_paths import output_path_problem
+    from tai_drake.scenario import ScenarioError
 
     out = Path(args.out or Path("out") / scenario.name)
     for option, path, directory in (("--out", out, True), ("--json", args.json, False),
@@ -152,25 +113,13 @@ def _check_output_paths(args, scenario: Scenario) -> None:
             raise ScenarioError("<command line>", option, f"{path}: {problem}")
 
 
-def _check_start(world, state: State, source: str) -> None:
-    from tai_drake.world.kinematics import Kinematics
-
-    world.set_robot_positions(world.robot_q(state.base, state.torso))
-    world.set_state(state)
-    bad = [f"{c.a} touches {c.b} ({c.depth * 1000:.1f} mm)" for c in world.contacts()]
-    bad += [f"{n} is not supported" for n in world.movable if not world.is_supported(n)]
-    if Kinematics(world).collision_reason(world.robot_positions()):
-        bad.append("the robot collides in its start pose")
-    if bad:
-        raise ScenarioError(source, "initial_state", "start state is not valid: " + "; ".join(bad))
-
-
 def check_inputs(scenario: Scenario, start: State, args) -> int:
     """``--check``: everything ``run`` reads, validated as ``run`` would, without learning or planning."""
+    from tai_drake.episode_inputs import check_start_state
     from tai_drake.learning.pipeline import check_demonstrations
 
     world = build_world(scenario)
-    _check_start(world, start, args.plan or args.initial_state or scenario.source)
+    check_start_state(world, start, args.plan or args.initial_state or scenario.source)
     n = check_demonstrations(scenario)
     if not args.quiet:
         print(f"{scenario.source}: valid ({len(scenario.objects)} objects, {n} demonstrations, "
@@ -180,9 +129,11 @@ def check_inputs(scenario: Scenario, start: State, args) -> int:
 
 def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     """Learn or load, plan (or take ``saved``), execute, write the results and replay; returns the exit code."""
+    from tai_drake.episode_inputs import check_start_state
+    from tai_drake.episode_report import plan_lines, result_document, save_replay, summary_text
     from tai_drake.learning.pipeline import learn_or_load
 
-    rep = Reporter(args.quiet, args.verbose)
+    rep = Reporter("tai_drake.run")
     seed = scenario.planner.seed if args.seed is None else args.seed
     out = Path(args.out or Path("out") / scenario.name)
     out.mkdir(parents=True, exist_ok=True)
@@ -191,7 +142,7 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     t = time.perf_counter()
     rep.stage(f"building the Drake world of {scenario.name}")
     world = build_world(scenario)
-    _check_start(world, start, args.plan or args.initial_state or scenario.source)
+    check_start_state(world, start, args.plan or args.initial_state or scenario.source)
     timings["world_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -204,7 +155,6 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     from pydrake.geometry import Meshcat
 
     from tai_drake.improvise import execute_saved, improvise
-    from tai_drake.visualization.plan_drawing import draw_plan, kinematic_playback, write_replay
 
     meshcat = Meshcat()
     if args.meshcat:
@@ -216,10 +166,8 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
         rep.progress(f"  simulated {t:.1f} of {t_end:.1f} s")
 
     def announce(plan) -> None:
-        rep.stage(f"plan: {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f}"
-                  f" ({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'})")
-        for i, s in enumerate(plan.steps, 1):
-            rep.stage(f"  {i}. move {s.action} relative to {s.template}")
+        for line in plan_lines(plan):
+            rep.stage(line)
         if plan.steps and not args.no_simulate:
             rep.stage("executing the plan in Drake's simulator")
 
@@ -237,63 +185,19 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
         outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations,
                             time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,
                             progress=progress, on_plan=announce, simulation_progress=simulation_progress)
-    plan, problem, execution = outcome.plan, outcome.problem, outcome.execution
+    plan, execution = outcome.plan, outcome.execution
     timings.update(outcome.timings)
     plan_path = plan.save(out / "plan.json")
     if execution is not None:
         rep.detail(execution.summary())
-    else:
-        kinematic_playback(scenario, plan, meshcat, start=start, q_start=problem.q_start)
-    draw_plan(meshcat, world, plan, learned)
-    demos_drawn = 0
+    html, demos_drawn = save_replay(meshcat, scenario, world, learned, outcome,
+                                    Path(args.html) if args.html else out / "replay.html", demonstrations=args.demos)
     if args.demos:
-        from tai_drake.demos.format import load_demonstration
-        from tai_drake.learning.pipeline import learning_inputs
-        from tai_drake.visualization.plan_drawing import draw_demonstrations
-
-        files = learning_inputs(scenario).task_files
-        demos_drawn = draw_demonstrations(meshcat, {f.stem: load_demonstration(f)[0] for f in files})
         rep.detail(f"drew {demos_drawn} demonstrations into the replay")
-    html = Path(args.html) if args.html else out / "replay.html"
-    html_written = write_replay(meshcat, html)
-    rep.stage(f"replay written to {html_written}")
-    final_sim = execution.final_state if execution is not None else None
-    success_relations = outcome.success_relations
-    psi_sim = None if final_sim is None else problem.score(final_sim)
-    result_doc = {
-        "scenario": scenario.name,
-        "scenario_file": str(scenario.source),
-        "seed": seed,
-        "feasible": bool(plan.feasible),
-        "complete": bool(plan.complete),
-        "partial": bool(plan.partial),
-        "steps": [{"object": s.action, "reference": s.template,
-                   "goal_pose": {"xyz": s.goal_pose.translation().round(4).tolist(),
-                                 "rpy_deg": np.degrees(s.goal_pose.rotation().ToRollPitchYaw().vector()).round(2).tolist()}}
-                  for s in plan.steps],
-        "psi_start": plan.psi_start,
-        "psi_final_planned": plan.psi_final,
-        "psi_final_simulated": psi_sim,
-        "success_relations": success_relations,
-        "execution": None if execution is None else {
-            "succeeded": bool(execution.succeeded), "diverged": bool(execution.diverged),
-            "reason": execution.failure,
-            "unplanned_contacts": [f"{c.robot_body} - {c.other}" for c in execution.contacts],
-            "object_errors": {k: {"position_m": e.position, "angle_deg": e.angle_deg}
-                              for k, e in execution.object_errors.items()},
-            "knocked_over": list(execution.knocked_over), "wall_time_s": execution.wall_time},
-        "search": plan.stats,
-        "time_cap": None if budget is None or saved is not None else {
-            "seconds": budget, "cut": outcome.time_cap_cut},
-        "queries": outcome.queries(world),
-        "profile": outcome.profile(world),
-        "timings": timings,
-        "model_cached": cached,
-        "plan_file": str(plan_path),
-        "replayed_plan": args.plan,  # the saved plan executed instead of a search (--plan), else None
-        "html": str(html_written),
-        "html_demonstrations": demos_drawn,
-    }
+    rep.stage(f"replay written to {html}")
+    result_doc = result_document(scenario, world, outcome, seed=seed, time_budget=budget, timings=timings,
+                                 model_cached=cached, plan_file=str(plan_path), replayed_plan=args.plan,
+                                 html=str(html), html_demonstrations=demos_drawn)
     json_path = Path(args.json) if args.json else out / "result.json"
     from tai_drake.demos.format import write_json_atomic
 
@@ -303,35 +207,6 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
         print(f"result: {json_path}")
     produced = bool(plan.steps) or plan.complete
     return 0 if produced else 1
-
-
-def summary_text(doc: dict) -> str:
-    """The run's result document as the CLI prints it: plan steps, Psi, relations, timings."""
-    lines = [f"{doc['scenario']} (seed {doc['seed']}): "
-             + ("complete plan" if doc["complete"] else "partial plan" if doc["partial"] else "no plan")]
-    for i, s in enumerate(doc["steps"], 1):
-        xyz = ", ".join(f"{v:+.2f}" for v in s["goal_pose"]["xyz"])
-        lines.append(f"  {i}. move {s['object']} relative to {s['reference']} -> ({xyz})")
-    sim = doc["psi_final_simulated"]
-    cap = doc.get("time_cap")
-    if cap and cap["cut"]:
-        lines.append(f"  the {cap['seconds']:g} s time cap cut the {' and '.join(cap['cut'])}: "
-                     "the plan is the best found by then")
-    lines.append(f"  Psi start {doc['psi_start']:.3f}, planned final {doc['psi_final_planned']:.3f}"
-                 + (f", simulated final {sim:.3f}" if sim is not None else ""))
-    if doc["execution"] is not None:
-        e = doc["execution"]
-        lines.append("  execution: " + ("ok" if e["succeeded"] else f"failed ({e['reason']})"))
-    rel = doc["success_relations"]
-    if rel:
-        lines.append("  success relations: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in rel.items()))
-    lines.append("  timings: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in doc["timings"].items()))
-    stages = doc.get("profile", {}).get("stages", {})
-    if stages:
-        lines.append("  planning: " + ", ".join(f"{k} {v['s']:.1f} s ({v['n']})" for k, v in stages.items()))
-    if doc["html"]:
-        lines.append(f"  replay: {doc['html']}")
-    return "\n".join(lines)
 
 
 if __name__ == "__main__":

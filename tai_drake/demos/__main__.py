@@ -1,23 +1,22 @@
-"""Command line: ``python -m tai_drake.demos generate|segment|plot ...``.
+"""``python -m tai_drake.demos generate|segment|plot ...``: generate, segment and plot demonstrations.
 
 Bad input gives one clear message on stderr and exit code 2 (no traceback).
 """
 
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 
-from tai_drake.cli import ArgumentParser, check_seed
-from tai_drake.demos.format import DemonstrationError, load_demonstration
-from tai_drake.demos.segmentation import SegmentationError, segment_demonstration
-from tai_drake.demos.teacher import GenerationError, generate_set
-from tai_drake.output_paths import output_path_problem
-from tai_drake.scenario import ScenarioError, load_scenario
+from tai_drake.cli import ArgumentParser, check_seed, configure_logging, doc_parser, fail
+
+_log = logging.getLogger("tai_drake.demos")
 
 
-def _parser() -> ArgumentParser:
-    p = ArgumentParser(prog="python -m tai_drake.demos", description=__doc__.splitlines()[0])
+def _parser(prog: str = "python -m tai_drake.demos") -> ArgumentParser:
+    """The options; nothing Drake-bound is imported until a command runs (``--help`` stays fast)."""
+    p = doc_parser(__doc__, prog)
     sub = p.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="simulated-teacher demonstrations of a scenario")
     g.add_argument("scenario", type=Path)
@@ -35,6 +34,12 @@ def _parser() -> ArgumentParser:
 
 
 def _run(args) -> int:
+    from tai_drake.demos.format import load_demonstration
+    from tai_drake.demos.segmentation import SegmentationError, segment_demonstration
+    from tai_drake.demos.teacher import GenerationError, generate_set
+    from tai_drake.output_paths import output_path_problem
+    from tai_drake.scenario import load_scenario
+
     if args.command == "generate":
         check_seed(args.seed)
         problem = output_path_problem(args.out, directory=True)
@@ -61,7 +66,7 @@ def _run(args) -> int:
         try:
             seg = segment_demonstration(demo)
         except SegmentationError as e:
-            print(f"warning: {e}; plotting without phases", file=sys.stderr)
+            _log.warning("%s; plotting without phases", e)
             seg = None
         print(f"wrote {plot_demonstration(demo, seg, out)}")
         return 0
@@ -79,27 +84,36 @@ def _figure_path(out: Path, demo_file: Path) -> Path:
     elif not out.suffix:
         out = out.with_suffix(".png")
     elif out.suffix.lower() not in FIGURE_SUFFIXES:
+        from tai_drake.demos.teacher import GenerationError
+
         raise GenerationError(f"--out {out}: a figure is written as {', '.join(FIGURE_SUFFIXES)}")
+    from tai_drake.demos.teacher import GenerationError
+    from tai_drake.output_paths import output_path_problem
+
     problem = output_path_problem(out, directory=False)
     if problem:
         raise GenerationError(f"--out {out}: {problem}")
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str = "python -m tai_drake.demos") -> int:
     """The ``python -m tai_drake.demos`` CLI; returns the exit code (2 on bad input, with one message)."""
     try:
-        args = _parser().parse_args(argv)
+        args = _parser(prog).parse_args(argv)
     except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
         return int(e.code or 0)
+    configure_logging()
+    from tai_drake.demos.format import DemonstrationError
+    from tai_drake.demos.segmentation import SegmentationError
+    from tai_drake.demos.teacher import GenerationError
+    from tai_drake.scenario import ScenarioError
+
     try:
         return _run(args)
     except (ScenarioError, DemonstrationError, GenerationError, SegmentationError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(str(e))
     except OSError as e:
-        print(f"error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
-        return 2
+        return fail(f"{e.filename or ''}: {e.strerror}")
 
 
 if __name__ == "__main__":

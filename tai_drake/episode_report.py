@@ -1,0 +1,132 @@
+"""One episode's record: the result document (``run``'s result.json, the API's ``to_dict``), its summary as
+the CLI prints it, and the HTML replay. The CLI and the Python API both build their output here.
+
+``save_replay`` is the one place the episode's record calls into ``tai_drake.visualization``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from tai_drake.improvise import Outcome
+    from tai_drake.learning.learned import LearnedTask
+    from tai_drake.planning.plan import Plan
+    from tai_drake.scenario import Scenario
+    from tai_drake.world.planning_world import PlanningWorld
+
+
+def plan_lines(plan: Plan) -> list[str]:
+    """The plan as the progress lines announce it: its size and Psi, then one line per step."""
+    kind = "complete" if plan.complete else "partial" if plan.partial else "no improvement"
+    return [f"plan: {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f} ({kind})",
+            *(f"  {i}. move {s.action} relative to {s.template}" for i, s in enumerate(plan.steps, 1))]
+
+
+def _execution_doc(execution) -> dict[str, Any] | None:
+    if execution is None:
+        return None
+    return {"succeeded": bool(execution.succeeded), "diverged": bool(execution.diverged),
+            "reason": execution.failure,
+            "unplanned_contacts": [f"{c.robot_body} - {c.other}" for c in execution.contacts],
+            "object_errors": {k: {"position_m": e.position, "angle_deg": e.angle_deg}
+                              for k, e in execution.object_errors.items()},
+            "knocked_over": list(execution.knocked_over), "wall_time_s": execution.wall_time}
+
+
+def _step_doc(s) -> dict[str, Any]:
+    rpy = np.degrees(s.goal_pose.rotation().ToRollPitchYaw().vector())
+    return {"object": s.action, "reference": s.template,
+            "goal_pose": {"xyz": s.goal_pose.translation().round(4).tolist(), "rpy_deg": rpy.round(2).tolist()}}
+
+
+def result_document(scenario: Scenario, world: PlanningWorld, outcome: Outcome, *, seed: int,
+                    time_budget: float | None, timings: dict[str, float], model_cached: bool,
+                    plan_file: str | None = None, replayed_plan: str | None = None, html: str | None = None,
+                    html_demonstrations: int = 0) -> dict[str, Any]:
+    """The episode as plain JSON-ready data (the keys the README's result.json reference lists)."""
+    plan, execution = outcome.plan, outcome.execution
+    psi_sim = None if execution is None else outcome.problem.score(execution.final_state)
+    return {
+        "scenario": scenario.name,
+        "scenario_file": str(scenario.source),
+        "seed": seed,
+        "feasible": bool(plan.feasible),
+        "complete": bool(plan.complete),
+        "partial": bool(plan.partial),
+        "steps": [_step_doc(s) for s in plan.steps],
+        "psi_start": plan.psi_start,
+        "psi_final_planned": plan.psi_final,
+        "psi_final_simulated": psi_sim,
+        "success_relations": outcome.success_relations,
+        "execution": _execution_doc(execution),
+        "search": plan.stats,
+        "time_cap": None if time_budget is None or outcome.search is None else {
+            "seconds": time_budget, "cut": outcome.time_cap_cut},
+        "queries": outcome.queries(world),
+        "profile": outcome.profile(world),
+        "timings": timings,
+        "model_cached": model_cached,
+        "plan_file": plan_file,
+        "replayed_plan": replayed_plan,  # the saved plan executed instead of a search (--plan), else None
+        "html": html,
+        "html_demonstrations": html_demonstrations,
+    }
+
+
+def save_replay(meshcat, scenario: Scenario, world: PlanningWorld, learned: LearnedTask, outcome: Outcome,
+                path: str | Path, *, demonstrations: bool = False) -> tuple[Path, int]:
+    """The episode's self-contained HTML replay: the simulated execution Meshcat recorded or, without one, a
+    kinematic playback of the plan; the plan's goals and paths drawn over it and, if asked, the task
+    demonstrations. Returns the file written and how many demonstrations were drawn."""
+    from tai_drake.visualization.plan_drawing import (
+        draw_demonstrations,
+        draw_plan,
+        kinematic_playback,
+        write_replay,
+    )
+
+    if outcome.execution is None:
+        kinematic_playback(scenario, outcome.plan, meshcat, start=outcome.problem.initial_state,
+                           q_start=outcome.problem.q_start)
+    draw_plan(meshcat, world, outcome.plan, learned)
+    drawn = 0
+    if demonstrations:
+        from tai_drake.demos.format import load_demonstration
+        from tai_drake.learning.pipeline import learning_inputs
+
+        files = learning_inputs(scenario).task_files
+        drawn = draw_demonstrations(meshcat, {f.stem: load_demonstration(f)[0] for f in files})
+    return write_replay(meshcat, Path(path)), drawn
+
+
+def summary_text(doc: dict) -> str:
+    """The run's result document as the CLI prints it: plan steps, Psi, relations, timings."""
+    lines = [f"{doc['scenario']} (seed {doc['seed']}): "
+             + ("complete plan" if doc["complete"] else "partial plan" if doc["partial"] else "no plan")]
+    for i, s in enumerate(doc["steps"], 1):
+        xyz = ", ".join(f"{v:+.2f}" for v in s["goal_pose"]["xyz"])
+        lines.append(f"  {i}. move {s['object']} relative to {s['reference']} -> ({xyz})")
+    sim = doc["psi_final_simulated"]
+    cap = doc.get("time_cap")
+    if cap and cap["cut"]:
+        lines.append(f"  the {cap['seconds']:g} s time cap cut the {' and '.join(cap['cut'])}: "
+                     "the plan is the best found by then")
+    lines.append(f"  Psi start {doc['psi_start']:.3f}, planned final {doc['psi_final_planned']:.3f}"
+                 + (f", simulated final {sim:.3f}" if sim is not None else ""))
+    if doc["execution"] is not None:
+        e = doc["execution"]
+        lines.append("  execution: " + ("ok" if e["succeeded"] else f"failed ({e['reason']})"))
+    rel = doc["success_relations"]
+    if rel:
+        lines.append("  success relations: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in rel.items()))
+    lines.append("  timings: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in doc["timings"].items()))
+    stages = doc.get("profile", {}).get("stages", {})
+    if stages:
+        lines.append("  planning: " + ", ".join(f"{k} {v['s']:.1f} s ({v['n']})" for k, v in stages.items()))
+    if doc["html"]:
+        lines.append(f"  replay: {doc['html']}")
+    return "\n".join(lines)
