@@ -25,12 +25,9 @@
 
 # %%
 import os
+import sys
 import time
 from pathlib import Path
-
-import matplotlib
-
-matplotlib.use("Agg")  # files only, never a window
 
 import numpy as np
 
@@ -111,4 +108,8 @@ for a in seg.actions:
 # %%
 png = plot_demonstration(loaded, seg, OUT / "01_demonstration.png")
 print(f"wrote {png} ({png.stat().st_size / 1024:.0f} kB)")
+if "ipykernel" in sys.modules:  # in Jupyter, show the figure inline too
+    from IPython.display import Image, display
+
+    display(Image(filename=str(png)))
 print(f"tutorial 01 done in {time.perf_counter() - T0:.1f} s")

@@ -24,12 +24,14 @@
 
 # %%
 import os
+import sys
 import time
 from pathlib import Path
 
 import matplotlib
 
-matplotlib.use("Agg")
+if "ipykernel" not in sys.modules and "MPLBACKEND" not in os.environ:
+    matplotlib.use("Agg")  # as a script: files only, never a window (Jupyter keeps its inline backend)
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -150,6 +152,6 @@ ax2.legend(loc="lower left", fontsize=8)
 fig.colorbar(im2, ax=ax2, shrink=0.8)
 png = OUT / "02_relation_density.png"
 fig.savefig(png, dpi=110)
-plt.close(fig)
+plt.show()  # inline in Jupyter; nothing as a script
 print(f"wrote {png} ({png.stat().st_size / 1024:.0f} kB)")
 print(f"tutorial 02 done in {time.perf_counter() - T0:.1f} s")

@@ -30,42 +30,39 @@
 
 # %%
 import os
+import sys
 import time
 from pathlib import Path
 
 import matplotlib
 
-matplotlib.use("Agg")
+if "ipykernel" not in sys.modules and "MPLBACKEND" not in os.environ:
+    matplotlib.use("Agg")  # as a script: files only, never a window (Jupyter keeps its inline backend)
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-import tai_drake
-from tai_drake.evaluation.sampling import draw_trial_start
+import tai_drake as tai
 from tai_drake.improvise import make_problem
-from tai_drake.learning.pipeline import learn_or_load
 from tai_drake.planning.search import NodeKind, SearchConfig, TreeSearch
-from tai_drake.scenario import load_scenario
 from tai_drake.success import check_success
-from tai_drake.world.planning_world import PlanningWorld
 
 T0 = time.perf_counter()
 OUT = Path(os.environ.get("TAI_DRAKE_TUTORIAL_OUT", "out/tutorials"))
 OUT.mkdir(parents=True, exist_ok=True)
-SCENARIOS = Path(tai_drake.__file__).resolve().parents[1] / "scenarios"
+SCENARIOS = Path(tai.__file__).resolve().parents[1] / "scenarios"
 ITERATIONS = 60
 
 # %% [markdown]
 # ## The learned task (from the shared model cache)
-# `learn_or_load` keys the cache by the demonstration files and the learner's code: the first run learns
-# (about a minute), later runs load.
+# `tai.load_task` (the Python API) loads the scenario, builds its Drake world and learns the models with
+# `learning.pipeline.learn_or_load`, which keys the cache by the demonstration files and the learner's
+# code: the first run learns (about a minute), later runs load. We use its parts directly below.
 
 # %%
-scenario = load_scenario(SCENARIOS / "task1_box_lid.yaml")
-world = PlanningWorld(scenario)
-t = time.perf_counter()
-learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(scenario.planner.seed))
-print(f"model {'loaded from the cache' if cached else 'learned'} in {time.perf_counter() - t:.1f} s; "
+task = tai.load_task(SCENARIOS / "task1_box_lid.yaml")
+scenario, world, learned = task.scenario, task.world, task.learned
+print(f"model {'loaded from the cache' if task.model_cached else 'learned'} in {task.timings['learn_s']:.1f} s; "
       f"skills: {list(learned.skills)}; Psi of a demonstration-like final state ~ {learned.task.reference_score():.3f}")
 
 # %% [markdown]
@@ -75,7 +72,7 @@ print(f"model {'loaded from the cache' if cached else 'learned'} in {time.perf_c
 # `state.with_object("small_box", RigidTransform(...))`.
 
 # %%
-start = draw_trial_start(scenario, world, seed=scenario.planner.seed, index=3)
+start = task.start_state(trial=3)  # evaluation.sampling.draw_trial_start(scenario, world, planner.seed, 3)
 init = scenario.initial()
 for name in scenario.movable_objects:
     d = start.pose(name).translation() - init.pose(name).translation()
@@ -174,6 +171,6 @@ ax.set(aspect="equal", xlabel="x [m]", ylabel="y [m]",
 ax.legend(fontsize=8, loc="upper left")
 png = OUT / "04_search.png"
 fig.savefig(png, dpi=110)
-plt.close(fig)
+plt.show()  # inline in Jupyter; nothing as a script
 print(f"wrote {png} ({png.stat().st_size / 1024:.0f} kB)")
 print(f"tutorial 04 done in {time.perf_counter() - T0:.1f} s")

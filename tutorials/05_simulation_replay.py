@@ -30,27 +30,21 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
 from pydrake.geometry import Meshcat
 
-import tai_drake
-from tai_drake.evaluation.sampling import draw_trial_start
+import tai_drake as tai
 from tai_drake.execution.plan_conversion import execution_plan_from
 from tai_drake.execution.trajectory import ExecutionPlan, JointTrajectory
-from tai_drake.improvise import improvise
-from tai_drake.learning.pipeline import learn_or_load
 from tai_drake.planning.motion_plan import StepMotion
 from tai_drake.planning.plan import Plan
-from tai_drake.scenario import load_scenario
 from tai_drake.success import check_success
 from tai_drake.visualization.plan_drawing import draw_plan, kinematic_playback
 from tai_drake.visualization.replay import html_has_animation, record_execution, write_html
-from tai_drake.world.planning_world import PlanningWorld
 
 T0 = time.perf_counter()
 OUT = Path(os.environ.get("TAI_DRAKE_TUTORIAL_OUT", "out/tutorials"))
 OUT.mkdir(parents=True, exist_ok=True)
-SCENARIOS = Path(tai_drake.__file__).resolve().parents[1] / "scenarios"
+SCENARIOS = Path(tai.__file__).resolve().parents[1] / "scenarios"
 ITERATIONS = 60
 
 # %% [markdown]
@@ -58,18 +52,17 @@ ITERATIONS = 60
 # Saved plans keep each step's motion as a plain dict; `StepMotion.from_dict` turns it back.
 
 # %%
-scenario = load_scenario(SCENARIOS / "task1_box_lid.yaml")
-world = PlanningWorld(scenario)
-learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(scenario.planner.seed))
-start = draw_trial_start(scenario, world, seed=scenario.planner.seed, index=3)  # tutorial 4's start state
+task = tai.load_task(SCENARIOS / "task1_box_lid.yaml")  # scenario, Drake world, learned models (cached)
+scenario, world, learned = task.scenario, task.world, task.learned
+start = task.start_state(trial=3)  # tutorial 4's start state
 plan_file = OUT / "04_plan.json"
 if plan_file.is_file():
     plan = Plan.load(plan_file, payload_loader=StepMotion.from_dict)
     print(f"loaded {plan_file}: {len(plan.steps)} steps")
 else:
-    outcome = improvise(scenario, world, learned, start, seed=1, iterations=ITERATIONS)
-    plan = outcome.plan
-    print(f"planned here: {len(plan.steps)} steps ({outcome.timings['plan_s']:.1f} s)")
+    episode = task.improvise(seed=1, start=start, iterations=ITERATIONS)
+    plan = episode.plan
+    print(f"planned here: {len(plan.steps)} steps ({episode.timings['plan_s']:.1f} s)")
 if plan.steps:
     start = plan.steps[0].state_before
 for i, s in enumerate(plan.steps, 1):
@@ -112,3 +105,12 @@ print(f"simulation took {time.perf_counter() - t:.1f} s")
 html = write_html(meshcat, OUT / "05_replay.html")
 print(f"wrote {html} ({html.stat().st_size / 1024:.0f} kB, animation: {html_has_animation(html.read_text())})")
 print(f"tutorial 05 done in {time.perf_counter() - T0:.1f} s")
+
+# %% [markdown]
+# ## The same in three lines of the Python API
+# `Task.execute_plan` loads and checks a saved plan, executes it from its first step's start state and
+# measures the result as above; `Episode.save_replay` draws the plan over the recording and writes the page:
+#
+#     episode = task.execute_plan(OUT / "04_plan.json")   # simulates (simulate=False: plan only)
+#     print(episode.summary())                            # what python -m tai_drake.run prints
+#     episode.save_replay(OUT / "05_replay_api.html")

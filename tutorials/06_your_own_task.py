@@ -26,31 +26,20 @@
 
 # %%
 import os
+import sys
 import textwrap
 import time
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-
 import numpy as np
-from pydrake.geometry import Meshcat
 
+import tai_drake as tai
 from tai_drake.demos.format import Demonstration, load_demonstration, write_demonstration
 from tai_drake.demos.segmentation import segment_demonstration
 from tai_drake.demos.teacher import generate_demonstration, generate_set
 from tai_drake.demos.viewing import plot_demonstration
-from tai_drake.evaluation.sampling import draw_trial_start
-from tai_drake.execution.plan_conversion import execution_plan_from
-from tai_drake.execution.trajectory import ExecutionPlan, JointTrajectory
-from tai_drake.improvise import improvise
-from tai_drake.learning.pipeline import learn_or_load
 from tai_drake.poses import matrices_from_pq, quat_wxyz_from_matrices
 from tai_drake.scenario import load_scenario
-from tai_drake.success import check_success
-from tai_drake.visualization.plan_drawing import draw_plan, kinematic_playback
-from tai_drake.visualization.replay import record_execution, write_html
 from tai_drake.world.planning_world import PlanningWorld
 
 T0 = time.perf_counter()
@@ -171,60 +160,63 @@ seg = segment_demonstration(loaded)
 print("segmented:", [(a.object, round(a.grasp, 2), round(a.release, 2)) for a in seg.actions])
 png = plot_demonstration(loaded, seg, OUT / "06_tracked_demo.png")
 print(f"wrote {png}")
+if "ipykernel" in sys.modules:  # in Jupyter, show the figure inline too
+    from IPython.display import Image, display
+
+    display(Image(filename=str(png)))
 
 # %% [markdown]
-# ## 4. Learn, plan, execute
-# `learn_or_load` segments every file matching `demonstrations.task`, fits Psi and the templates, adapts
-# every demonstrated action to the PR2 and fits its motion models (this is the slow part: some seconds
-# per demonstration), then caches the result keyed by the files' content.
+# ## 4. Learn, plan, execute -- with the Python API
+# `tai.load_task` loads the scenario, builds its Drake world and calls `learning.pipeline.learn_or_load`:
+# it segments every file matching `demonstrations.task`, fits Psi and the templates, adapts every
+# demonstrated action to the PR2 and fits its motion models (this is the slow part: some seconds per
+# demonstration), then caches the result keyed by the files' content.
 
 # %%
-t = time.perf_counter()
-learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(0))
-print(f"model {'loaded from the cache' if cached else 'learned'} in {time.perf_counter() - t:.1f} s: "
+task = tai.load_task(scenario_file)
+learned = task.learned
+print(f"model {'loaded from the cache' if task.model_cached else 'learned'} in {task.timings['learn_s']:.1f} s: "
       f"actions {learned.task.actions}, skills {list(learned.skills)}")
 psi = learned.task.intention
 for rel in sorted(psi.relations_, key=lambda r: -psi.weights_[r])[:3]:
     print(f"  relation {rel[0]} | {rel[1]}: weight {psi.weights_[rel]:.2f}")
 
 # %% [markdown]
-# New start states come from the scenario's `sampling` ranges. We try up to three of them and execute the
-# first plan found (a small search budget each; a start whose every goal fails its checks ends quickly).
+# New start states come from the scenario's `sampling` ranges (`task.start_state(trial=i)`, as the
+# evaluation draws them). We try up to three of them and execute the first plan found (a small search
+# budget each; a start whose every goal fails its checks ends quickly). Every random choice is seeded:
+# the start state by `(seed, trial)`, the search by `seed`.
 
 # %%
-meshcat = Meshcat()
-meshcat.SetCameraPose([1.9, -1.9, 1.7], [0.55, 0.0, 0.75])
 for index in range(3):
-    start = draw_trial_start(scenario, world, seed=0, index=index)
-    outcome = improvise(scenario, world, learned, start, seed=index)
-    plan = outcome.plan
+    episode = task.improvise(seed=index, start=task.start_state(trial=index, seed=0))
+    plan = episode.plan
     print(f"start state {index}: plan of {len(plan.steps)} steps, Psi {plan.psi_start:.3f} -> {plan.psi_final:.3f} "
           f"({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'}), "
-          f"search {outcome.timings['plan_s']:.1f} s")
+          f"search {episode.timings['plan_s']:.1f} s")
     if plan.steps:
         break
     reasons: dict[str, int] = {}
-    for p in outcome.search.tree.pruned():
+    for p in episode.outcome.search.tree.pruned():
         key = f"{p.stage}: {p.reason.split(' (')[0]}"
         reasons[key] = reasons.get(key, 0) + 1
-    print(f"  no plan ({outcome.search.stats.iterations} iterations); pruned: {reasons or 'nothing'}")
+    print(f"  no plan ({episode.outcome.search.stats.iterations} iterations); pruned: {reasons or 'nothing'}")
 for i, s in enumerate(plan.steps, 1):
     print(f"  {i}. move {s.action} relative to {s.template} to {np.round(s.goal_pose.translation(), 3)}")
-if plan.steps:
-    try:
-        result = record_execution(scenario, execution_plan_from(plan, world), meshcat, overlays=True)
-        print(result.summary())
-        print("success relations of the simulated final state:",
-              check_success(scenario, result.final_state, start, world=world))
-    except (RuntimeError, ValueError) as e:  # report a simulator failure, replay the plan kinematically
-        print(f"execution in the simulator failed: {e}; saving the kinematic replay of the plan instead")
-        kinematic_playback(scenario, plan, meshcat)
-    draw_plan(meshcat, world, plan, learned)
-else:
-    print("no plan was found from any of the start states: saving a replay of the last one instead")
-    q0 = world.robot_q(start.base, start.torso)
-    record_execution(scenario, ExecutionPlan(JointTrajectory([0.0, 1.0], [q0, q0]), (), start, start), meshcat)
-    print("success relations of the start state:", outcome.success_relations)
-html = write_html(meshcat, OUT / "06_replay.html")
+
+# %% [markdown]
+# Execute it in Drake's simulator and save the replay. Without a plan (or should the simulation fail) the
+# replay shows the plan kinematically: the start state when the plan is empty. `episode.meshcat.web_url()`
+# is the live view of the same scene.
+
+# %%
+try:
+    execution = episode.simulate()  # None when the plan has no steps
+    if execution is not None:
+        print(execution.summary())
+except (RuntimeError, ValueError) as e:  # report a simulator failure, replay the plan kinematically
+    print(f"execution in the simulator failed: {e}; saving the kinematic replay of the plan instead")
+print(episode.summary())
+html = episode.save_replay(OUT / "06_replay.html")
 print(f"wrote {html} ({html.stat().st_size / 1024:.0f} kB)")
 print(f"tutorial 06 done in {time.perf_counter() - T0:.1f} s")

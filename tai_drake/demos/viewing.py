@@ -23,14 +23,15 @@ def _speed(T: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def plot_demonstration(demo: Demonstration, segmented: SegmentedDemonstration | None, out: str | Path) -> Path:
-    """Save a PNG: object speeds, hand speed, hand-object distance (phases shaded) and the top view."""
-    import matplotlib
+    """Save a PNG: object speeds, hand speed, hand-object distance (phases shaded) and the top view.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Drawn on a bare ``Figure`` (no pyplot): the caller's matplotlib backend, a notebook's inline one
+    included, is left as it is."""
+    from matplotlib.figure import Figure
 
     t = demo.times
-    fig, axes = plt.subplots(2, 2, figsize=(13, 8), constrained_layout=True)
+    fig = Figure(figsize=(13, 8), layout="constrained")
+    axes = fig.subplots(2, 2)
     ax_o, ax_top, ax_h, ax_d = axes[0, 0], axes[0, 1], axes[1, 0], axes[1, 1]
     for name in demo.object_names:
         ax_o.plot(t, _speed(demo.objects[name], t), label=name, lw=1)
@@ -63,5 +64,4 @@ def plot_demonstration(demo: Demonstration, segmented: SegmentedDemonstration | 
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
-    plt.close(fig)
     return out

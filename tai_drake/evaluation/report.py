@@ -8,6 +8,7 @@ file is derived from the rows at the end, sorted by trial index.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sys
 import time
@@ -21,6 +22,8 @@ import numpy as np
 
 from tai_drake.atomic_files import write_json_atomic
 from tai_drake.evaluation.trials import OUTCOMES, TrialResult
+
+_log = logging.getLogger(__name__)
 
 RESULTS_FORMAT = "tai_drake.evaluation"
 RESULTS_VERSION = 1
@@ -50,7 +53,7 @@ class TrialLog:
             try:
                 r = TrialResult.from_dict(json.loads(line))
             except (ValueError, KeyError, TypeError) as e:
-                print(f"warning: {self.path}:{n}: skipping an unreadable trial line ({e})", file=sys.stderr)
+                _log.warning("%s:%d: skipping an unreadable trial line (%s)", self.path, n, e)
                 continue
             rows[r.index] = r
         return rows
@@ -228,14 +231,12 @@ COLOURS = {"success": "#2e7d32", "partial": "#f9a825", "failure": "#c62828", "no
 
 def figure(info: RunInfo, rows: Sequence[TrialResult], path: Path) -> Path:
     """Outcome counts (bars) and the planning-time distribution (histogram with median and p90)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend is left as it is
     from matplotlib.ticker import MaxNLocator
 
     s = summarize(rows)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig = Figure(figsize=(10, 3.8))
+    ax1, ax2 = fig.subplots(1, 2)
     bars = ax1.bar(OUTCOMES, [s[o] for o in OUTCOMES], color=[COLOURS[o] for o in OUTCOMES])
     ax1.bar_label(bars)
     ax1.yaxis.set_major_locator(MaxNLocator(integer=True))
@@ -254,7 +255,6 @@ def figure(info: RunInfo, rows: Sequence[TrialResult], path: Path) -> Path:
     ax2.set_title("planning time")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
