@@ -29,8 +29,9 @@ def check_start_state(world: PlanningWorld, state: State, source: str) -> None:
         raise ScenarioError(source, "initial_state", "start state is not valid: " + "; ".join(bad))
 
 
-def load_saved_plan(path: str | Path, scenario: Scenario) -> Plan:
-    """A plan file with its joint trajectories, for this scenario's objects, or a ScenarioError naming it."""
+def load_saved_plan(path: str | Path, scenario: Scenario, option: str = "--plan") -> Plan:
+    """A plan file with its joint trajectories, for this scenario's objects, or a ScenarioError naming it
+    (``option``: how the caller names the file's field when the file as a whole is at fault)."""
     import json
 
     from tai_drake.planning.motion_plan import StepMotion
@@ -39,16 +40,16 @@ def load_saved_plan(path: str | Path, scenario: Scenario) -> Plan:
     try:
         plan = Plan.load(path, payload_loader=StepMotion.from_dict)
     except FileNotFoundError:
-        raise ScenarioError(path, "--plan", "plan file not found") from None
+        raise ScenarioError(path, option, "plan file not found") from None
     except PlanFormatError as e:
         raise ScenarioError(path, e.field, e.problem) from None
     except UnicodeDecodeError as e:
-        raise ScenarioError(path, "--plan", f"not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset "
+        raise ScenarioError(path, option, f"not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset "
                             f"{e.start}): not a plan file") from None
     except (OSError, ValueError, KeyError, TypeError, IndexError, RecursionError) as e:
         what = f"not JSON: {e.msg}, line {e.lineno}" if isinstance(e, json.JSONDecodeError) else (
             f"{type(e).__name__}: {e}")
-        raise ScenarioError(path, "--plan", f"not a readable plan file ({what})") from None
+        raise ScenarioError(path, option, f"not a readable plan file ({what})") from None
     if not plan.steps:
         raise ScenarioError(path, "steps", "the plan has no steps to execute")
     expected, got = set(scenario.initial().names), set(plan.steps[0].state_before.names)

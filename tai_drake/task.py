@@ -136,7 +136,7 @@ class Task:
         source = None
         if not isinstance(plan, Plan):
             source = str(plan)
-            plan = load_saved_plan(plan, self.scenario)
+            plan = load_saved_plan(plan, self.scenario, option="plan")
         elif not plan.steps or any(s.payload is None for s in plan.steps):
             raise ScenarioError("Task.execute_plan()", "plan", "a plan with steps and their joint trajectories "
                                 "(realised by the search) is needed")

@@ -54,7 +54,10 @@ def _size_floor(name: str) -> int:
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
                                   for n in sorted(EXPECTED)])
 def test_tutorial_runs(name, out_dir):
-    env = dict(os.environ, TAI_DRAKE_TUTORIAL_OUT=str(out_dir), DRAKE_ALLOW_NETWORK="meshcat", MPLBACKEND="Agg")
+    # a script's sys.path starts at tutorials/: put this checkout first, not whichever tai_drake is installed
+    path = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+    env = dict(os.environ, TAI_DRAKE_TUTORIAL_OUT=str(out_dir), DRAKE_ALLOW_NETWORK="meshcat", MPLBACKEND="Agg",
+               PYTHONPATH=path)
     proc = subprocess.run([sys.executable, str(TUTORIALS / name)], cwd=ROOT, env=env, capture_output=True,
                           text=True, timeout=600)
     assert proc.returncode == 0, f"{name} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
