@@ -113,8 +113,8 @@ class ProgressFormatter(logging.Formatter):
             return f"{stamp} {record.name}{level}: {msg}"
         if record.levelno >= logging.WARNING:
             return f"{record.levelname.lower()}: {msg}"
-        if record.levelno < logging.INFO:
-            return " " * (len(stamp) + 1) + msg
+        if record.levelno < logging.INFO:  # a detail, under the message of the stage line above it
+            return "\n".join(" " * (len(stamp) + 1) + line for line in msg.splitlines())
         return f"{stamp} {msg}"
 
 
@@ -173,9 +173,14 @@ def main(argv: list[str] | None = None) -> int:
                        "(Drake). Each command takes --help.", formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="commands:\n" + "\n".join(f"  {k:10s}{v[1]}" for k, v in COMMANDS.items())
                        + "\n\nThe same as python -m tai_drake.run / tai_drake.evaluate / tai_drake.demos.")
+    from tai_drake import __version__
+
+    p.add_argument("--version", action="version", version=f"tai-drake {__version__}")
     p.add_argument("command", choices=tuple(COMMANDS), help="what to do")
     p.add_argument("args", nargs=argparse.REMAINDER, help="the command's own arguments")
     try:
+        if not argv:
+            p.error(f"a command is required: {', '.join(COMMANDS)}")
         args = p.parse_args(argv[:1])
     except SystemExit as e:
         return int(e.code or 0)

@@ -46,6 +46,8 @@ def test_help_names_the_command_it_was_called_as(capsys):
     for command in ("run", "evaluate", "demos"):
         assert main([command, "--help"]) == 0
         assert capsys.readouterr().out.startswith(f"usage: tai-drake {command} ")
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out == f"tai-drake {__import__('tai_drake').__version__}\n"
     assert main(["--help"]) == 0
     text = capsys.readouterr().out
     assert text.startswith("usage: tai-drake ") and all(f"  {c} " in text for c in ("run", "evaluate", "demos"))
@@ -68,7 +70,7 @@ def test_bad_usage_and_bad_input_are_one_line_exit_2(capsys, tmp_path):
     from tai_drake.cli import main
 
     cases = [(["frobnicate"], "error: argument command: invalid choice: 'frobnicate'"),
-             ([], "error: the following arguments are required: command"),
+             ([], "error: a command is required: run, evaluate, demos (see tai-drake --help)"),
              (["run", str(tmp_path / "missing.yaml")], f"error: {tmp_path / 'missing.yaml'}: "),
              (["run", str(scenario_path("task1_box_lid")), "--seed", "-1"],
               "error: <command line>: --seed: must be an integer of at least 0, got -1"),
@@ -109,9 +111,10 @@ def test_log_lines_look_like_the_progress_lines(restore_logging, capsys):
     assert re.fullmatch(r"\[ {3}\d\.\d s\] drake warning: a warning from Drake", lines[1])
     assert lines[2] == "warning: plotting without phases"
     configure_logging(verbose=True)  # again: replaces the handler, one line per message
-    rep.detail("a detail")
+    rep.detail("a detail\nover two lines")
     logging.getLogger("drake").info("Drake's info")
-    assert capsys.readouterr().err.splitlines() == [" " * 11 + "a detail", lines[0][:10] + " drake: Drake's info"]
+    assert capsys.readouterr().err.splitlines() == [" " * 11 + "a detail", " " * 11 + "over two lines",
+                                                    lines[0][:10] + " drake: Drake's info"]
     configure_logging(quiet=True)
     rep.stage("hidden")
     logging.getLogger("drake").warning("hidden")

@@ -47,6 +47,18 @@ def test_tutorial_is_jupytext_percent(name):
     assert text.count("# %% [markdown]") >= 2 and "\n# %%\n" in text
 
 
+def test_notebooks_keep_their_inline_figures():
+    """Jupyter's inline backend is left alone: the tutorials pick Agg only as a plain script without an
+    MPLBACKEND, never close a figure before the cell shows it, and the package never switches backends."""
+    guard = 'if "ipykernel" not in sys.modules and "MPLBACKEND" not in os.environ:\n    matplotlib.use("Agg")'
+    for name in EXPECTED:
+        text = (TUTORIALS / name).read_text()
+        assert text.count("matplotlib.use(") == text.count(guard), name
+        assert "plt.close(" not in text, name
+    for f in (ROOT / "tai_drake").rglob("*.py"):
+        assert "matplotlib.use(" not in f.read_text(), f
+
+
 def _size_floor(name: str) -> int:
     return PNG_MIN if name.endswith(".png") else HTML_MIN if name.endswith(".html") else OTHER_MIN
 
