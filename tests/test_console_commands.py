@@ -10,6 +10,8 @@ import time
 import pytest
 from conftest import ROOT, scenario_path
 
+import tai_drake
+
 HELPS = [["-m", "tai_drake", "--help"], ["-m", "tai_drake", "demos", "--help"],
          ["-m", "tai_drake.demos", "--help"], ["-m", "tai_drake.demos", "generate", "--help"],
          ["-m", "tai_drake.demos", "segment", "--help"], ["-m", "tai_drake.demos", "plot", "--help"],
@@ -47,7 +49,7 @@ def test_help_names_the_command_it_was_called_as(capsys):
         assert main([command, "--help"]) == 0
         assert capsys.readouterr().out.startswith(f"usage: tai-drake {command} ")
     assert main(["--version"]) == 0
-    assert capsys.readouterr().out == f"tai-drake {__import__('tai_drake').__version__}\n"
+    assert capsys.readouterr().out == f"tai-drake {tai_drake.__version__}\n"
     assert main(["--help"]) == 0
     text = capsys.readouterr().out
     assert text.startswith("usage: tai-drake ") and all(f"  {c} " in text for c in ("run", "evaluate", "demos"))
