@@ -32,11 +32,12 @@ def test_help_is_plain_text_and_imports_no_drake(args):
     assert imported and not [m for m in imported if m.startswith("pydrake")]
 
 
-def test_demos_help_takes_under_a_second():
+@pytest.mark.parametrize("command", [["tai_drake.demos"], ["tai_drake", "demos"]], ids=" ".join)
+def test_demos_help_takes_under_a_second(command):
     times = []
     for _ in range(3):  # the best of three: the machine may be busy with other work
         t = time.perf_counter()
-        out = _python("-m", "tai_drake.demos", "--help")
+        out = _python("-m", *command, "--help")
         times.append(time.perf_counter() - t)
         assert out.returncode == 0 and "generate" in out.stdout
     assert min(times) < 1.0, times
