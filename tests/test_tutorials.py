@@ -47,6 +47,18 @@ def test_tutorial_is_jupytext_percent(name):
     assert text.count("# %% [markdown]") >= 2 and "\n# %%\n" in text
 
 
+def test_notebooks_keep_their_inline_figures():
+    """Jupyter's inline backend is left alone: the tutorials pick Agg only as a plain script without an
+    MPLBACKEND, never close a figure before the cell shows it, and the package never switches backends."""
+    guard = 'if "ipykernel" not in sys.modules and "MPLBACKEND" not in os.environ:\n    matplotlib.use("Agg")'
+    for name in EXPECTED:
+        text = (TUTORIALS / name).read_text()
+        assert text.count("matplotlib.use(") == text.count(guard), name
+        assert "plt.close(" not in text, name
+    for f in (ROOT / "tai_drake").rglob("*.py"):
+        assert "matplotlib.use(" not in f.read_text(), f
+
+
 def _size_floor(name: str) -> int:
     return PNG_MIN if name.endswith(".png") else HTML_MIN if name.endswith(".html") else OTHER_MIN
 
@@ -54,7 +66,10 @@ def _size_floor(name: str) -> int:
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
                                   for n in sorted(EXPECTED)])
 def test_tutorial_runs(name, out_dir):
-    env = dict(os.environ, TAI_DRAKE_TUTORIAL_OUT=str(out_dir), DRAKE_ALLOW_NETWORK="meshcat", MPLBACKEND="Agg")
+    # a script's sys.path starts at tutorials/: put this checkout first, not whichever tai_drake is installed
+    path = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+    env = dict(os.environ, TAI_DRAKE_TUTORIAL_OUT=str(out_dir), DRAKE_ALLOW_NETWORK="meshcat", MPLBACKEND="Agg",
+               PYTHONPATH=path)
     proc = subprocess.run([sys.executable, str(TUTORIALS / name)], cwd=ROOT, env=env, capture_output=True,
                           text=True, timeout=600)
     assert proc.returncode == 0, f"{name} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-5000:]}"
