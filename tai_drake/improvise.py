@@ -91,11 +91,14 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
               iterations: int | None = None, time_budget: float | None = None, simulate: bool = False,
               meshcat=None, progress: Callable[[int, float], None] | None = None,
               problem: DrakeTaskProblem | None = None, on_plan: Callable[[Plan], None] | None = None,
-              simulation_progress: Callable[[float, float], None] | None = None) -> Outcome:
+              simulation_progress: Callable[[float, float], None] | None = None,
+              realtime: bool = False) -> Outcome:
     """Search, retrieve the best feasible plan, execute it if asked, and measure the result.
 
     ``on_plan`` is called with the plan as soon as it is known, before the (much longer) simulation;
-    ``simulation_progress(t, t_end)`` with the simulated time as the execution goes.
+    ``simulation_progress(t, t_end)`` with the simulated time as the execution goes. With ``meshcat``
+    the simulation is recorded into it; ``realtime`` also shows it there as it runs, at real-time speed
+    (a live view).
 
     The budgets that decide the plan count iterations and retrieval attempts (``planner`` section), so a
     seed gives the same plan on any machine. ``time_budget`` (default ``planner.time_budget_s``, none)
@@ -120,12 +123,13 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     if on_plan is not None:
         on_plan(out.plan)
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
-                                progress=simulation_progress)
+                                progress=simulation_progress, realtime=realtime)
 
 
 def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, plan: Plan, *,
                   simulate: bool = True, meshcat=None,
-                  simulation_progress: Callable[[float, float], None] | None = None) -> Outcome:
+                  simulation_progress: Callable[[float, float], None] | None = None,
+                  realtime: bool = False) -> Outcome:
     """A saved plan (``run``'s plan.json, an evaluation's plans/trial_NNN.json) executed again from the
     state its first step starts in, and measured as ``improvise`` measures a new one: a failing trial
     replays without searching again."""
@@ -135,12 +139,12 @@ def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask
     problem = make_problem(scenario, learned, world, start)
     out = Outcome(plan, None, problem, timings={"plan_s": 0.0})
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
-                                progress=simulation_progress)
+                                progress=simulation_progress, realtime=realtime)
 
 
 def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld, start: State, *,
-                         simulate: bool, meshcat, progress: Callable[[float, float], None] | None = None
-                         ) -> Outcome:
+                         simulate: bool, meshcat, progress: Callable[[float, float], None] | None = None,
+                         realtime: bool = False) -> Outcome:
     if simulate and out.plan.steps:
         from tai_drake.execution.plan_conversion import execution_plan_from
         from tai_drake.visualization.replay import record_execution
@@ -148,7 +152,8 @@ def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld,
         t = time.perf_counter()
         exec_plan = execution_plan_from(out.plan, world)
         if meshcat is not None:
-            out.execution = record_execution(scenario, exec_plan, meshcat, overlays=False, progress=progress)
+            out.execution = record_execution(scenario, exec_plan, meshcat, overlays=False, progress=progress,
+                                             realtime=realtime)
         else:
             from tai_drake.execution.simulate import execute
 

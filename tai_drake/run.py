@@ -61,7 +61,12 @@ def build_arg_parser() -> ArgumentParser:
                    help="execute this saved plan (run's OUT/plan.json, evaluate's OUT/plans/trial_NNN.json) "
                         "from its first step's start state instead of searching")
     p.add_argument("--html", metavar="PATH", help="write the Meshcat replay here (default: OUT/replay.html)")
-    p.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view and print its URL")
+    p.add_argument("--meshcat", action="store_true",
+                   help="live Meshcat view: print its URL at start, draw the plan as soon as it is found, play "
+                        "the simulation in real time, then keep serving until Enter (see --meshcat-wait)")
+    p.add_argument("--meshcat-wait", type=float, default=None, metavar="S",
+                   help="with --meshcat: keep serving S s after the run instead of until Enter (0: exit at "
+                        "once). Without it and with stdin not a terminal, the run exits at once")
     p.add_argument("--demos", action="store_true",
                    help="draw the task demonstrations (hand, torso, moved objects) into the replay")
     p.add_argument("--out", metavar="DIR", default=None, help="output directory (default: out/<scenario name>)")
@@ -87,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         check_positive(args.iterations, "--iterations")
         check_positive(args.time_budget, "--time-budget")
         check_seed(args.seed)
+        _check_meshcat_wait(args)
         scenario = load_scenario(args.scenario)
         saved = None
         if args.plan:
@@ -140,6 +146,16 @@ def load_saved_plan(path: str, scenario: Scenario):
     return plan
 
 
+def _check_meshcat_wait(args) -> None:
+    wait = args.meshcat_wait
+    if wait is None:
+        return
+    if not args.meshcat:
+        raise ScenarioError("<command line>", "--meshcat-wait", "only means something with --meshcat")
+    if not math.isfinite(wait) or wait < 0:
+        raise ScenarioError("<command line>", "--meshcat-wait", f"must be a number of seconds >= 0, got {wait}")
+
+
 def _check_output_paths(args, scenario: Scenario) -> None:
     """--out, --json and --html checked before the search and simulation, not found unwritable after them."""
     from tai_drake.output_paths import output_path_problem
@@ -181,18 +197,23 @@ def check_inputs(scenario: Scenario, start: State, args) -> int:
 def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     """Learn or load, plan (or take ``saved``), execute, write the results and replay; returns the exit code."""
     from tai_drake.learning.pipeline import learn_or_load
+    from tai_drake.visualization.live_view import keep_serving, open_meshcat
 
     rep = Reporter(args.quiet, args.verbose)
     seed = scenario.planner.seed if args.seed is None else args.seed
     out = Path(args.out or Path("out") / scenario.name)
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
+    meshcat = open_meshcat(live=args.meshcat)
+    if args.meshcat:
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
 
     t = time.perf_counter()
     rep.stage(f"building the Drake world of {scenario.name}")
     world = build_world(scenario)
     _check_start(world, start, args.plan or args.initial_state or scenario.source)
     timings["world_s"] = time.perf_counter() - t
+    _frame_task(meshcat, scenario, start)
 
     t = time.perf_counter()
     rep.stage("learning the task and action models")
@@ -201,14 +222,9 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     timings["learn_s"] = time.perf_counter() - t
     rep.stage(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}")
 
-    from pydrake.geometry import Meshcat
-
     from tai_drake.improvise import execute_saved, improvise
-    from tai_drake.visualization.plan_drawing import draw_plan, kinematic_playback, write_replay
+    from tai_drake.visualization.plan_drawing import DEMO_LEGEND, PLAN_LEGEND, draw_plan, kinematic_playback
 
-    meshcat = Meshcat()
-    if args.meshcat:
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
     iterations = args.iterations or scenario.planner.iterations
     budget = args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s
     rounds = 1 + scenario.planner.regrow_rounds
@@ -220,14 +236,17 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
                   f" ({'complete' if plan.complete else 'partial' if plan.partial else 'no improvement'})")
         for i, s in enumerate(plan.steps, 1):
             rep.stage(f"  {i}. move {s.action} relative to {s.template}")
+        draw_plan(meshcat, world, plan, learned)  # the live view shows the plan before the simulation
         if plan.steps and not args.no_simulate:
-            rep.stage("executing the plan in Drake's simulator")
+            rep.stage("executing the plan in Drake's simulator" + (" in real time (live in Meshcat)"
+                                                                   if args.meshcat else ""))
 
     if saved is not None:
         rep.stage(f"the saved plan {args.plan}: {len(saved.steps)} steps"
                   + ("" if args.no_simulate else ", executing it in Drake's simulator"))
+        draw_plan(meshcat, world, saved, learned)
         outcome = execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat,
-                                simulation_progress=simulation_progress)
+                                simulation_progress=simulation_progress, realtime=args.meshcat)
     else:
         rep.stage(f"searching ({iterations} iterations, up to {scenario.planner.retrieve_attempts_max} retrieval "
                   "attempts" + ("" if budget is None else f", capped at {budget:g} s") + ")")
@@ -236,7 +255,8 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
 
         outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations,
                             time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,
-                            progress=progress, on_plan=announce, simulation_progress=simulation_progress)
+                            progress=progress, on_plan=announce, simulation_progress=simulation_progress,
+                            realtime=args.meshcat)
     plan, problem, execution = outcome.plan, outcome.problem, outcome.execution
     timings.update(outcome.timings)
     plan_path = plan.save(out / "plan.json")
@@ -244,7 +264,7 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
         rep.detail(execution.summary())
     else:
         kinematic_playback(scenario, plan, meshcat, start=start, q_start=problem.q_start)
-    draw_plan(meshcat, world, plan, learned)
+    legend = PLAN_LEGEND
     demos_drawn = 0
     if args.demos:
         from tai_drake.demos.format import load_demonstration
@@ -253,10 +273,14 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
 
         files = learning_inputs(scenario).task_files
         demos_drawn = draw_demonstrations(meshcat, {f.stem: load_demonstration(f)[0] for f in files})
+        legend = PLAN_LEGEND + DEMO_LEGEND
         rep.detail(f"drew {demos_drawn} demonstrations into the replay")
     html = Path(args.html) if args.html else out / "replay.html"
-    html_written = write_replay(meshcat, html)
+    rep.stage("writing the replay")
+    html_written = _write_replay(meshcat, html, legend, f"{scenario.name}: {_plan_title(plan)}", rep)
     rep.stage(f"replay written to {html_written}")
+    if not args.meshcat:
+        meshcat = None  # the quiet local server stops with its last reference (live_view)
     final_sim = execution.final_state if execution is not None else None
     success_relations = outcome.success_relations
     psi_sim = None if final_sim is None else problem.score(final_sim)
@@ -301,8 +325,29 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     if not args.quiet:
         print(summary_text(result_doc))
         print(f"result: {json_path}")
+    if args.meshcat:
+        keep_serving(meshcat, args.meshcat_wait)
     produced = bool(plan.steps) or plan.complete
     return 0 if produced else 1
+
+
+def _frame_task(meshcat, scenario: Scenario, start: State) -> None:
+    """Meshcat's camera on the robot and every object of the scenario (live view and replay alike)."""
+    from tai_drake.visualization.replay_page import show_camera, task_camera
+
+    points = np.array([start.pose(n).translation() for n in start.names])
+    show_camera(meshcat, task_camera((start.base.x, start.base.y), points))
+
+
+def _plan_title(plan) -> str:
+    kind = "complete plan" if plan.complete else "partial plan" if plan.partial else "no plan"
+    return f"{kind}, " + (" then ".join(f"{s.action} to {s.template}" for s in plan.steps) or "no steps")
+
+
+def _write_replay(meshcat, html: Path, legend, title: str, rep: Reporter) -> Path:
+    from tai_drake.visualization.plan_drawing import write_replay
+
+    return write_replay(meshcat, html, legend, title=title, progress=lambda msg: rep.progress(f"  {msg}"))
 
 
 def summary_text(doc: dict) -> str:

@@ -5,7 +5,7 @@ joint trajectory."""
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -21,16 +21,31 @@ from tai_drake.planning.motion_plan import StepMotion, concatenate_motions
 from tai_drake.planning.plan import Plan
 from tai_drake.scenario import Scenario
 from tai_drake.state import State
-from tai_drake.visualization.replay import draw_ghost, draw_path, draw_spheres, object_shapes, write_html
+from tai_drake.visualization.replay import GHOST_RGBA, draw_ghost, draw_path, draw_spheres, object_shapes
+from tai_drake.visualization.replay_page import LegendEntry, write_replay_page
 from tai_drake.world.assembly import add_scenario_models
 
+GHOST_INFLATE = 1.06  # goal ghosts a little larger than the object, visible round it once it is there
 GRIPPER_RGBA = Rgba(0.85, 0.1, 0.75, 1.0)  # magenta, as in the paper's figures
 BASE_RGBA = Rgba(0.1, 0.45, 0.95, 1.0)
 DEMO_HAND_RGBA = Rgba(0.95, 0.5, 0.05, 0.8)  # orange: the teacher's hand
 DEMO_TORSO_RGBA = Rgba(0.35, 0.35, 0.4, 0.8)  # grey, at the floor: the teacher's torso (the base's counterpart)
 DEMO_OBJECT_RGBA = Rgba(0.55, 0.55, 0.55, 0.6)
+# the motion models' mixture centres per phase; release is cyan, not green: green is the goal ghosts'
 PHASE_RGBA = {"reach": Rgba(0.95, 0.75, 0.1, 0.55), "manipulate": Rgba(0.9, 0.2, 0.2, 0.55),
-              "release": Rgba(0.2, 0.75, 0.3, 0.55)}
+              "release": Rgba(0.1, 0.75, 0.85, 0.55)}
+
+PLAN_LEGEND = (
+    LegendEntry(GRIPPER_RGBA, "planned gripper path (tool frame)"),
+    LegendEntry(BASE_RGBA, "planned base path (on the floor)"),
+    LegendEntry(GHOST_RGBA, "goal pose of each moved object (translucent ghost)"),
+    *(LegendEntry(rgba, f"motion model's mixture centres: {phase}") for phase, rgba in PHASE_RGBA.items()),
+)
+DEMO_LEGEND = (
+    LegendEntry(DEMO_HAND_RGBA, "demonstrations: the teacher's hand"),
+    LegendEntry(DEMO_TORSO_RGBA, "demonstrations: the teacher's torso (on the floor)"),
+    LegendEntry(DEMO_OBJECT_RGBA, "demonstrations: the objects moved"),
+)
 
 
 def mixture_centres(learned: LearnedTask, step) -> dict[str, np.ndarray]:
@@ -57,7 +72,8 @@ def draw_plan(meshcat: Meshcat, world, plan: Plan, learned: LearnedTask | None =
     meshcat.Delete("/plan")
     for i, step in enumerate(plan.steps):
         root = f"/plan/step{i + 1}_{step.action}"
-        draw_ghost(meshcat, f"{root}/goal", object_shapes(world, step.action, Role.kProximity), step.goal_pose)
+        draw_ghost(meshcat, f"{root}/goal", object_shapes(world, step.action, Role.kProximity), step.goal_pose,
+                   inflate=GHOST_INFLATE)
         m = step.payload
         if isinstance(m, StepMotion) and len(m.gripper_path) > 1:
             draw_path(meshcat, f"{root}/gripper_path", m.gripper_path.T, GRIPPER_RGBA, 4.0)
@@ -138,6 +154,9 @@ def kinematic_playback(scenario: Scenario, plan: Plan, meshcat: Meshcat, *, dt: 
     vis.PublishRecording()
 
 
-def write_replay(meshcat: Meshcat, path: str | os.PathLike) -> Path:
-    """Save what Meshcat shows as one self-contained HTML file (``write_html``)."""
-    return write_html(meshcat, path)
+def write_replay(meshcat: Meshcat, path: str | os.PathLike, legend: Sequence[LegendEntry] = PLAN_LEGEND, *,
+                 title: str = "", progress: Callable[[str], None] | None = None) -> Path:
+    """Save what Meshcat shows as one self-contained HTML file: the animation compacted, ``legend`` (default:
+    the plan's drawings; add ``DEMO_LEGEND`` with the demonstrations) in a corner, the controls open
+    (``replay_page.write_replay_page``)."""
+    return write_replay_page(meshcat, path, legend, title=title, progress=progress).path

@@ -40,13 +40,17 @@ def object_shapes(world, name: str, role: Role = Role.kIllustration) -> list[tup
 
 
 def draw_ghost(meshcat: Meshcat, path: str, shapes: Sequence[tuple[Shape, RigidTransform]], X_WO: RigidTransform,
-               rgba: Rgba = GHOST_RGBA) -> None:
-    """A translucent copy of an object at a goal pose, one Meshcat child per shape."""
+               rgba: Rgba = GHOST_RGBA, inflate: float = 1.0) -> None:
+    """A translucent copy of an object at a goal pose, one Meshcat child per shape. ``inflate`` > 1 scales
+    each shape about its own frame, so the ghost stays visible as a shell round the object once the object
+    has reached the goal (a ghost exactly the object's size hides inside it)."""
     meshcat.Delete(path)
     for i, (shape, X_BG) in enumerate(shapes):
         child = f"{path}/{i}"
         meshcat.SetObject(child, shape, rgba)
         meshcat.SetTransform(child, X_WO @ X_BG)
+        if inflate != 1.0:
+            meshcat.SetProperty(child, "scale", [inflate] * 3)
 
 
 def draw_path(meshcat: Meshcat, path: str, points: np.ndarray, rgba: Rgba = PATH_RGBA, width: float = 3.0) -> None:
