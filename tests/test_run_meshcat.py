@@ -7,10 +7,12 @@ few seconds.
 
 from __future__ import annotations
 
+import base64
 import gc
 import os
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -117,6 +119,103 @@ def test_meshcat_keeps_serving_the_scene_until_interrupted(saved_plan, tmp_path)
 
 @pytest.mark.parametrize("extra, message", [(("--meshcat-wait", "5"), "only means something with --meshcat"),
                                             (("--meshcat", "--meshcat-wait", "-1"), "must be a number of seconds")])
+def holding_plan(path):
+    """Task 1's start held still for 3 s, the lid welded to the right gripper where it already is from 1 to
+    2 s: a plan the simulator executes without divergence, so the live view has seconds of motion to stream."""
+    import numpy as np
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from tai_drake.planning.motion_plan import StepMotion
+    from tai_drake.planning.plan import Plan, PlanStep
+    from tai_drake.scenario import load_scenario
+    from tai_drake.world import pr2
+    from tai_drake.world.assembly import add_scenario_models
+    from tai_drake.world.planning_world import PlanningWorld
+
+    scenario = load_scenario(scenario_path("task1_box_lid"))
+    start = scenario.initial()
+    q0 = PlanningWorld(scenario).robot_q(start.base, start.torso)
+    plant = MultibodyPlant(0.0)
+    models = add_scenario_models(plant, scenario, hinged=False)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, models.robot, q0)
+    X_WT = plant.GetFrameByName(pr2.tool_frame("r"), models.robot).CalcPoseInWorld(context)
+    motion = StepMotion("lid", "r", np.array([0.0, 3.0]), np.vstack([q0, q0]), 1.0, 2.0,
+                        (X_WT.inverse() @ start.pose("lid")).GetAsMatrix4(), {"reach": (0, 2)}, np.zeros((2, 3)),
+                        np.zeros((2, 3)), {})
+    return Plan((PlanStep("lid", "table", start.pose("lid"), start, start, motion),), 0.0, 0.0, 0.0, False,
+                False).save(path)
+
+
+def meshcat_messages(port: int, timeout: float = 120.0) -> list[dict]:
+    """Every command a Meshcat server sends one websocket client, in order, until the server closes (a
+    bare RFC 6455 client: server frames are unmasked, Meshcat's are binary msgpack)."""
+    import msgpack
+
+    sock = socket.create_connection(("127.0.0.1", port), timeout=timeout)
+    key = base64.b64encode(os.urandom(16)).decode()
+    sock.sendall(f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                 f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n".encode())
+    data = b""
+    while b"\r\n\r\n" not in data:
+        data += sock.recv(4096)
+    head, data = data.split(b"\r\n\r\n", 1)
+    assert b" 101 " in head.split(b"\r\n")[0], head
+
+    def take(n: int) -> bytes:
+        nonlocal data
+        while len(data) < n:
+            chunk = sock.recv(1 << 20)
+            if not chunk:
+                raise EOFError
+            data += chunk
+        out, data = data[:n], data[n:]
+        return out
+
+    messages = []
+    try:
+        while True:
+            b0, b1 = take(2)
+            n = b1 & 0x7F
+            n = struct.unpack(">H", take(2))[0] if n == 126 else struct.unpack(">Q", take(8))[0] if n == 127 else n
+            payload = take(n)
+            if b0 & 0x0F == 8:  # close
+                break
+            if b0 & 0x0F == 2:
+                messages.append(msgpack.unpackb(payload, strict_map_key=False))
+    except (EOFError, ConnectionError, TimeoutError):
+        pass
+    finally:
+        sock.close()
+    return messages
+
+
+def test_meshcat_shows_the_plan_then_streams_the_simulation_live(tmp_path):
+    """A browser connected at start gets the plan's drawings before the simulation starts streaming the
+    robot's poses (64 Hz while it runs: thousands of transforms for a 3 s plan, where a run without the live
+    view sends only the first pose and the recording), then the recording."""
+    plan = holding_plan(tmp_path / "hold.json")
+    proc = subprocess.Popen([sys.executable, "-m", "tai_drake.run", str(scenario_path("task1_box_lid")),
+                             "--plan", str(plan), "--meshcat", "--meshcat-wait", "0", "--out", str(tmp_path / "out"),
+                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+                            text=True, cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        url = proc.stdout.readline().split()[1]
+        messages = meshcat_messages(int(url.rsplit(":", 1)[1]))
+        assert proc.wait(timeout=120) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    kinds = [(m.get("type"), str(m.get("path", ""))) for m in messages]
+    robot = [i for i, (kind, path) in enumerate(kinds) if kind == "set_transform" and "/pr2/" in path]
+    plan_drawn = [i for i, (kind, path) in enumerate(kinds) if kind == "set_object" and path.startswith("/plan/")]
+    animation = [i for i, (kind, _) in enumerate(kinds) if kind == "set_animation"]
+    assert plan_drawn and len(robot) > 1000 and animation, (len(plan_drawn), len(robot), len(animation))
+    assert plan_drawn[0] < robot[100] and robot[-1] < animation[-1]
+
+
 def test_bad_meshcat_wait_exits_2(saved_plan, tmp_path, extra, message):
     done = run_cli(*run_args(saved_plan, tmp_path / "out", *extra))
     assert done.returncode == 2 and message in done.stderr, done.stderr
