@@ -207,6 +207,8 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
     meshcat = open_meshcat(live=args.meshcat)
     if args.meshcat:
         print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        rep.stage("Meshcat draws the plan's gripper path magenta, its base path blue, the goal poses as green "
+                  "ghosts (the replay's legend names every colour)")
 
     t = time.perf_counter()
     rep.stage(f"building the Drake world of {scenario.name}")
