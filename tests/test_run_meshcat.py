@@ -117,8 +117,6 @@ def test_meshcat_keeps_serving_the_scene_until_interrupted(saved_plan, tmp_path)
             proc.wait()
 
 
-@pytest.mark.parametrize("extra, message", [(("--meshcat-wait", "5"), "only means something with --meshcat"),
-                                            (("--meshcat", "--meshcat-wait", "-1"), "must be a number of seconds")])
 def holding_plan(path):
     """Task 1's start held still for 3 s, the lid welded to the right gripper where it already is from 1 to
     2 s: a plan the simulator executes without divergence, so the live view has seconds of motion to stream."""
@@ -216,6 +214,8 @@ def test_meshcat_shows_the_plan_then_streams_the_simulation_live(tmp_path):
     assert plan_drawn[0] < robot[100] and robot[-1] < animation[-1]
 
 
+@pytest.mark.parametrize("extra, message", [(("--meshcat-wait", "5"), "only means something with --meshcat"),
+                                            (("--meshcat", "--meshcat-wait", "-1"), "must be a number of seconds")])
 def test_bad_meshcat_wait_exits_2(saved_plan, tmp_path, extra, message):
     done = run_cli(*run_args(saved_plan, tmp_path / "out", *extra))
     assert done.returncode == 2 and message in done.stderr, done.stderr
