@@ -219,3 +219,32 @@ def test_meshcat_shows_the_plan_then_streams_the_simulation_live(tmp_path):
 def test_bad_meshcat_wait_exits_2(saved_plan, tmp_path, extra, message):
     done = run_cli(*run_args(saved_plan, tmp_path / "out", *extra))
     assert done.returncode == 2 and message in done.stderr, done.stderr
+
+
+class _Url:
+    def web_url(self) -> str:
+        return "http://localhost:7999"
+
+
+def test_keep_serving_ends_on_enter_time_or_at_once_without_a_terminal():
+    """On a terminal (a pty here) Enter ends the wait, and a timed wait ends by itself; without a terminal
+    and without a time it returns at once, saying so."""
+    import io
+    import pty
+
+    from tai_drake.visualization.live_view import keep_serving
+
+    master, slave = pty.openpty()
+    with os.fdopen(slave, "r") as terminal:
+        os.write(master, b"\n")
+        out = io.StringIO()
+        assert keep_serving(_Url(), None, stdin=terminal, out=out) == "enter"
+        assert "until you press Enter" in out.getvalue()
+        t = time.perf_counter()
+        assert keep_serving(_Url(), 0.3, stdin=terminal, out=io.StringIO()) == "time"
+        assert time.perf_counter() - t >= 0.3
+    os.close(master)
+    out = io.StringIO()
+    assert keep_serving(_Url(), None, stdin=io.StringIO(), out=out) == "no terminal"
+    assert "stdin is not a terminal" in out.getvalue()
+    assert keep_serving(_Url(), 0, stdin=io.StringIO(), out=out) == "none"

@@ -40,27 +40,31 @@ def keep_serving(meshcat: Meshcat, wait_s: float | None, *, stdin: TextIO | None
     Returns how the wait ended ("time", "enter", "no terminal", "interrupt", "none")."""
     stdin = stdin or sys.stdin
     out = out or sys.stderr
+    try:  # from the first line on: a Ctrl-C right after the message still ends the wait, not the run
+        return _wait(meshcat.web_url(), wait_s, stdin, out)
+    except KeyboardInterrupt:
+        return "interrupt"
+
+
+def _wait(url: str, wait_s: float | None, stdin: TextIO, out: TextIO) -> str:
     tty = _is_tty(stdin)
     if wait_s == 0:
         return "none"
     if wait_s is None and not tty:
-        print(f"Meshcat: stdin is not a terminal, so not waiting for Enter; the view at {meshcat.web_url()} "
-              "closes now (--meshcat-wait S keeps it S s)", file=out, flush=True)
+        print(f"Meshcat: stdin is not a terminal, so not waiting for Enter; the view at {url} closes now "
+              "(--meshcat-wait S keeps it S s)", file=out, flush=True)
         return "no terminal"
     how = f"for {wait_s:g} s" + (" (Enter stops sooner)" if tty else "") if wait_s is not None else (
         "until you press Enter")
-    print(f"Meshcat: still serving at {meshcat.web_url()} {how}", file=out, flush=True)
-    try:
-        if tty:
-            ready, _, _ = select.select([stdin], [], [], wait_s)
-            if ready:
-                stdin.readline()
-                return "enter"
-            return "time"
-        time.sleep(wait_s)
+    print(f"Meshcat: still serving at {url} {how}", file=out, flush=True)
+    if tty:
+        ready, _, _ = select.select([stdin], [], [], wait_s)
+        if ready:
+            stdin.readline()
+            return "enter"
         return "time"
-    except KeyboardInterrupt:
-        return "interrupt"
+    time.sleep(wait_s)
+    return "time"
 
 
 def _is_tty(stream: TextIO) -> bool:
