@@ -3,8 +3,8 @@ animation from the page's JavaScript, screenshot it, check the picture, the robo
 
 Meshcat's StaticHtml is a self-contained page (three.js + the recorded scene as base64 msgpack). A broken
 page shows as a blank canvas or a JavaScript error, which no Python-side check of the HTML text catches.
-The replay is Task 1's plan as ``run --no-simulate`` writes it (the planned motion played kinematically);
-the slow test also checks the simulated run's replay. Skipped when Chromium is absent; CI installs it
+The replay is Task 1's plan as ``run --no-simulate`` writes it (the planned motion played kinematically;
+``test_run_cli`` checks the simulated run's replay for size and legend). Skipped when Chromium is absent; CI installs it
 (``.ci/install_chromium.sh``).
 """
 
@@ -209,20 +209,3 @@ def test_replay_page_has_legend_camera_and_open_controls(planned_replay):
                for c in commands)
     assert "viewer.gui.open()" in page
     assert html_has_animation(page)
-
-
-@pytest.mark.slow
-def test_simulated_task1_replay_is_small_and_plays(tmp_path):
-    """The full Task 1 run's replay (simulated execution) is at most 3 MB, has the legend, and renders the
-    robot at the planned place mid-animation within the simulation's tracking and the tolerance above."""
-    out = tmp_path / "task1"
-    done = run_task1(out)
-    assert done.returncode == 0, done.stderr[-2000:]
-    page = out / "replay.html"
-    assert page.stat().st_size <= 3_000_000, page.stat().st_size
-    from tai_drake.visualization.replay_page import LEGEND_ID
-
-    assert f'id="{LEGEND_ID}"' in page.read_text()
-    _, mid, _ = render_at(page, 0.5, tmp_path)
-    planned = planned_base_position(out, mid["t"])
-    assert np.linalg.norm(np.array(mid["base"])[:2] - planned[:2]) <= BASE_TOLERANCE_M, (mid["base"], planned)

@@ -151,10 +151,13 @@ def test_initial_state_changes_the_plan(planned, tmp_path):
 @pytest.mark.slow
 def test_the_plan_is_printed_before_the_simulation_which_shows_progress(tmp_path):
     """The first command's stages as a user sees them on stderr: the plan and its steps as soon as the search
-    has it, then the simulation with a line at least every ~2 s of wall time, then the replay (about 40 s)."""
+    has it, then the simulation and the writing of the replay with a line at least every ~2 s of wall time
+    (about 50 s). Its replay is the Task 1 replay users open: at most 3 MB, with the legend."""
     import re
 
-    out = _run(scenario_path("task1_box_lid"), "--iterations", "40", "--out", tmp_path)
+    from tai_drake.visualization.replay_page import LEGEND_ID
+
+    out = _run(scenario_path("task1_box_lid"), "--out", tmp_path)
     assert out.returncode == 0, out.stderr[-2000:]
     lines = [x for x in out.stderr.splitlines() if x.startswith("[")]
     text = [x.split("]", 1)[1].strip() for x in lines]
@@ -163,7 +166,11 @@ def test_the_plan_is_printed_before_the_simulation_which_shows_progress(tmp_path
     assert text[plan + 1].startswith("1. move ")
     sim = text.index("executing the plan in Drake's simulator")
     progress = [i for i, x in enumerate(text) if x.startswith("simulated ")]
+    writing = text.index("writing the replay")
     replay = next(i for i, x in enumerate(text) if x.startswith("replay written"))
-    assert plan < sim < progress[0] and progress[-1] < replay, text
-    gaps = np.diff([stamps[sim], *[stamps[i] for i in progress]])
+    assert plan < sim < progress[0] and progress[-1] < writing < replay, text
+    gaps = np.diff([stamps[i] for i in range(sim, replay + 1)])
     assert len(progress) >= 3 and gaps.max() < 3.0, (gaps, text)  # 2 s throttle, +1 s for one check interval
+    html = tmp_path / "replay.html"
+    assert html.stat().st_size <= 3_000_000, html.stat().st_size
+    assert f'id="{LEGEND_ID}"' in html.read_text()

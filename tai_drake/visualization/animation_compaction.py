@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import base64
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import msgpack
@@ -41,15 +42,17 @@ class CompactionStats:
     bytes_after: int
 
 
-def compact_page(html: str, tolerance: Tolerance | None = None) -> tuple[str, CompactionStats | None]:
-    """``html`` (a StaticHtml page) with its animation compacted; stats None when the page has none."""
+def compact_page(html: str, tolerance: Tolerance | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> tuple[str, CompactionStats | None]:
+    """``html`` (a StaticHtml page) with its animation compacted; stats None when the page has none.
+    ``progress(done, total)`` as it goes through the animated bodies."""
     tolerance = tolerance or Tolerance()
     commands = [(m, _decode(m.group(1))) for m in BLOB.finditer(html)]
     placed = {c["path"]: c["matrix"] for _, c in commands if c.get("type") == "set_transform"}
     for match, command in commands:
         if command.get("type") != "set_animation":
             continue
-        compacted, stats = _compact_command(command, placed, tolerance)
+        compacted, stats = _compact_command(command, placed, tolerance, progress)
         blob = base64.b64encode(msgpack.packb(compacted, use_single_float=True)).decode("ascii")
         page = html[:match.start(1)] + blob + html[match.end(1):]
         return page, CompactionStats(stats[0], stats[1], stats[2], stats[3], len(html), len(page))
@@ -64,10 +67,13 @@ def _decode(blob: str) -> dict:
     return command if isinstance(command, dict) else {}
 
 
-def _compact_command(command: dict, placed: dict, tolerance: Tolerance) -> tuple[dict, tuple[int, int, int, int]]:
+def _compact_command(command: dict, placed: dict, tolerance: Tolerance,
+                     progress: Callable[[int, int], None] | None) -> tuple[dict, tuple[int, int, int, int]]:
     """The set_animation command reduced; (bodies, still bodies, keys before, keys after)."""
     animations, kept, before, after = command["animations"], [], 0, 0
-    for animation in animations:
+    for done, animation in enumerate(animations, 1):
+        if progress is not None:
+            progress(done, len(animations))
         tracks = animation["clip"]["tracks"]
         before += sum(len(t["keys"]) for t in tracks)
         if _still_and_placed(animation["path"], tracks, placed, tolerance):

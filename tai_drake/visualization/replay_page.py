@@ -83,8 +83,10 @@ def write_replay_page(meshcat: Meshcat, path: str | os.PathLike, legend: Sequenc
     say("replay: collecting the scene and recording from Meshcat")
     page = meshcat.StaticHtml()
     say(f"replay: compacting the recorded animation ({len(page) / 1e6:.1f} MB page)")
-    page, stats = compact_page(page, tolerance or Tolerance())
+    page, stats = compact_page(page, tolerance or Tolerance(),
+                               lambda done, total: say(f"replay: compacting the animation, body {done} of {total}"))
     page = _with_overlay(page, legend, title)
+    say(f"replay: writing {len(page) / 1e6:.1f} MB")
     written = write_text_atomic(path, page)
     size = written.stat().st_size
     say(f"replay: {size / 1e6:.2f} MB written in {time.perf_counter() - t:.1f} s"
