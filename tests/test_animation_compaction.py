@@ -109,3 +109,16 @@ def test_task_camera_sees_the_robot_and_the_objects():
     assert 0.0 < target[0] < 0.85 and target[2] == pytest.approx(0.7)
     assert eye[2] > target[2] + 0.5
     assert np.linalg.norm(eye - target) > np.linalg.norm(points - target, axis=1).max() + 0.6
+
+
+def test_an_animation_in_another_layout_is_left_alone():
+    """A set_animation message this module does not know the layout of (a future Meshcat's) is kept as is."""
+    import base64
+
+    import msgpack
+
+    from tai_drake.visualization.animation_compaction import compact_page
+
+    blob = base64.b64encode(msgpack.packb({"type": "set_animation", "clips": [1, 2]})).decode()
+    page = f'<html><body><script>fetch("data:application/octet-binary;base64,{blob}")</script></body></html>'
+    assert compact_page(page) == (page, None)

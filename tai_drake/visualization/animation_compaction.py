@@ -52,7 +52,10 @@ def compact_page(html: str, tolerance: Tolerance | None = None,
     for match, command in commands:
         if command.get("type") != "set_animation":
             continue
-        compacted, stats = _compact_command(command, placed, tolerance, progress)
+        try:
+            compacted, stats = _compact_command(command, placed, tolerance, progress)
+        except (KeyError, TypeError, ValueError):  # not the message layout this reads: leave the page as it is
+            return html, None
         blob = base64.b64encode(msgpack.packb(compacted, use_single_float=True)).decode("ascii")
         page = html[:match.start(1)] + blob + html[match.end(1):]
         return page, CompactionStats(stats[0], stats[1], stats[2], stats[3], len(html), len(page))
