@@ -6,6 +6,7 @@ the CLI prints it, and the HTML replay. The CLI and the Python API both build th
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -94,12 +95,22 @@ def result_document(scenario: Scenario, world: PlanningWorld, outcome: Outcome, 
     }
 
 
+def plan_title(plan: Plan) -> str:
+    """The plan in one line, for the replay's title."""
+    kind = "complete plan" if plan.complete else "partial plan" if plan.partial else "no plan"
+    return f"{kind}, " + (" then ".join(f"{s.action} to {s.template}" for s in plan.steps) or "no steps")
+
+
 def save_replay(meshcat, scenario: Scenario, world: PlanningWorld, learned: LearnedTask, outcome: Outcome,
-                path: str | Path, *, demonstrations: bool = False) -> tuple[Path, int]:
+                path: str | Path, *, demonstrations: bool = False,
+                progress: Callable[[str], None] | None = None) -> tuple[Path, int]:
     """The episode's self-contained HTML replay: the simulated execution Meshcat recorded or, without one, a
     kinematic playback of the plan; the plan's goals and paths drawn over it and, if asked, the task
-    demonstrations. Returns the file written and how many demonstrations were drawn."""
+    demonstrations, with a legend of the drawings. Returns the file written and how many demonstrations
+    were drawn."""
     from tai_drake.visualization.plan_drawing import (
+        DEMO_LEGEND,
+        PLAN_LEGEND,
         draw_demonstrations,
         draw_plan,
         kinematic_playback,
@@ -117,7 +128,9 @@ def save_replay(meshcat, scenario: Scenario, world: PlanningWorld, learned: Lear
 
         files = learning_inputs(scenario).task_files
         drawn = draw_demonstrations(meshcat, {f.stem: load_demonstration(f)[0] for f in files})
-    return write_replay(meshcat, Path(path)), drawn
+    legend = PLAN_LEGEND + DEMO_LEGEND if demonstrations else PLAN_LEGEND
+    title = f"{scenario.name}: {plan_title(outcome.plan)}"
+    return write_replay(meshcat, Path(path), legend, title=title, progress=progress), drawn
 
 
 def summary_text(doc: dict) -> str:

@@ -49,7 +49,12 @@ def build_arg_parser(prog: str = "python -m tai_drake.run"):
                    help="execute this saved plan (run's OUT/plan.json, evaluate's OUT/plans/trial_NNN.json) "
                         "from its first step's start state instead of searching")
     p.add_argument("--html", metavar="PATH", help="write the Meshcat replay here (default: OUT/replay.html)")
-    p.add_argument("--meshcat", action="store_true", help="serve a live Meshcat view and print its URL")
+    p.add_argument("--meshcat", action="store_true",
+                   help="live Meshcat view: print its URL at start, draw the plan as soon as it is found, play "
+                        "the simulation in real time, then keep serving until Enter (see --meshcat-wait)")
+    p.add_argument("--meshcat-wait", type=float, default=None, metavar="S",
+                   help="with --meshcat: keep serving S s after the run instead of until Enter (0: exit at "
+                        "once). Without it and with stdin not a terminal, the run exits at once")
     p.add_argument("--demos", action="store_true",
                    help="draw the task demonstrations (hand, torso, moved objects) into the replay")
     p.add_argument("--out", metavar="DIR", default=None, help="output directory (default: out/<scenario name>)")
@@ -79,6 +84,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m tai_drake.run") -
         check_positive(args.iterations, "--iterations")
         check_positive(args.time_budget, "--time-budget")
         check_seed(args.seed)
+        _check_meshcat_wait(args)
         scenario = load_scenario(args.scenario)
         saved = None
         if args.plan:
@@ -98,6 +104,20 @@ def main(argv: list[str] | None = None, prog: str = "python -m tai_drake.run") -
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+
+
+def _check_meshcat_wait(args) -> None:
+    import math
+
+    from tai_drake.scenario import ScenarioError
+
+    wait = args.meshcat_wait
+    if wait is None:
+        return
+    if not args.meshcat:
+        raise ScenarioError("<command line>", "--meshcat-wait", "only means something with --meshcat")
+    if not math.isfinite(wait) or wait < 0:
+        raise ScenarioError("<command line>", "--meshcat-wait", f"must be a number of seconds >= 0, got {wait}")
 
 
 def _check_output_paths(args, scenario: Scenario) -> None:
@@ -140,17 +160,24 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved) -> 
     from tai_drake.episode_inputs import check_start_state
     from tai_drake.episode_report import plan_lines, result_document, save_replay, summary_text
     from tai_drake.learning.pipeline import learn_or_load
+    from tai_drake.visualization.live_view import keep_serving, open_meshcat
 
     seed = scenario.planner.seed if args.seed is None else args.seed
     out = Path(args.out or Path("out") / scenario.name)
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
+    meshcat = open_meshcat(live=args.meshcat)
+    if args.meshcat:
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+        rep.stage("Meshcat draws the plan's gripper path magenta, its base path blue, the goal poses as green "
+                  "ghosts (the replay's legend names every colour)")
 
     t = time.perf_counter()
     beat.say(f"building the Drake world of {scenario.name}")
     world = build_world(scenario)
     check_start_state(world, start, args.plan or args.initial_state or scenario.source)
     timings["world_s"] = time.perf_counter() - t
+    _frame_task(meshcat, scenario, start)
 
     t = time.perf_counter()
     beat.say("learning the task and action models")
@@ -163,13 +190,9 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved) -> 
     timings["learn_s"] = time.perf_counter() - t
     beat.say(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}")
 
-    from pydrake.geometry import Meshcat
-
     from tai_drake.improvise import execute_saved, improvise, make_problem
+    from tai_drake.visualization.plan_drawing import draw_plan
 
-    meshcat = Meshcat()
-    if args.meshcat:
-        print(f"Meshcat: {meshcat.web_url()}", flush=True)
     iterations = args.iterations or scenario.planner.iterations
     budget = args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s
     rounds = 1 + scenario.planner.regrow_rounds
@@ -181,14 +204,17 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved) -> 
     def announce(plan) -> None:
         for line in plan_lines(plan, problem):
             beat.say(line)
+        draw_plan(meshcat, world, plan, learned)  # the live view shows the plan before the simulation
         if plan.steps and not args.no_simulate:
-            beat.say("executing the plan in Drake's simulator")
+            beat.say("executing the plan in Drake's simulator" + (" in real time (live in Meshcat)"
+                                                                  if args.meshcat else ""))
 
     if saved is not None:
         beat.say(f"the saved plan {args.plan}: {len(saved.steps)} steps"
                   + ("" if args.no_simulate else ", executing it in Drake's simulator"))
+        draw_plan(meshcat, world, saved, learned)
         outcome = execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat,
-                                simulation_progress=simulation_progress)
+                                simulation_progress=simulation_progress, realtime=args.meshcat)
     else:
         beat.say(f"searching ({iterations} iterations, up to {scenario.planner.retrieve_attempts_max} retrieval "
                   "attempts" + ("" if budget is None else f", capped at {budget:g} s") + ")")
@@ -198,7 +224,7 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved) -> 
         outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations, problem=problem,
                             time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,
                             progress=progress, on_plan=announce, simulation_progress=simulation_progress,
-                            status=lambda message: beat.status(f"  {message}"))
+                            status=lambda message: beat.status(f"  {message}"), realtime=args.meshcat)
     plan, execution = outcome.plan, outcome.execution
     timings.update(outcome.timings)
     plan_path = plan.save(out / "plan.json")
@@ -206,10 +232,13 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved) -> 
         rep.detail(execution.summary())
     beat.say("writing the replay")
     html, demos_drawn = save_replay(meshcat, scenario, world, learned, outcome,
-                                    Path(args.html) if args.html else out / "replay.html", demonstrations=args.demos)
+                                    Path(args.html) if args.html else out / "replay.html", demonstrations=args.demos,
+                                    progress=lambda message: beat.status(f"  {message}"))
     if args.demos:
         rep.detail(f"drew {demos_drawn} demonstrations into the replay")
     beat.say(f"replay written to {html}")
+    if not args.meshcat:
+        meshcat = None  # the quiet local server stops with its last reference (live_view)
     result_doc = result_document(scenario, world, outcome, seed=seed, time_budget=budget, timings=timings,
                                  model_cached=cached, plan_file=str(plan_path), replayed_plan=args.plan,
                                  html=str(html), html_demonstrations=demos_drawn)
@@ -220,8 +249,18 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved) -> 
     if not args.quiet:
         print(summary_text(result_doc))
         print(f"result: {json_path}")
+    if args.meshcat:
+        keep_serving(meshcat, args.meshcat_wait)
     produced = bool(plan.steps) or plan.complete
     return 0 if produced else 1
+
+
+def _frame_task(meshcat, scenario: Scenario, start: State) -> None:
+    """Meshcat's camera on the robot and every object of the scenario (live view and replay alike)."""
+    from tai_drake.visualization.replay_page import show_camera, task_camera
+
+    points = np.array([start.pose(n).translation() for n in start.names])
+    show_camera(meshcat, task_camera((start.base.x, start.base.y), points))
 
 
 if __name__ == "__main__":
