@@ -14,7 +14,7 @@ is the same and how far each object's simulated final pose moved between the set
 simulates plans in parallel (then the times are not for comparison with a lone run; the ratio per plan still
 is, as both settings of a plan run in the same worker back to back).
 
-"before": a 2 ms SAP step, checks every 10 ms. "now": the scenario's ``simulation`` section (a 4 ms
+"before": a 2 ms SAP step, checks every 10 ms. "now": the scenario's ``simulation`` section (a 3 ms
 step, checks every 20 ms).
 """
 

@@ -153,14 +153,20 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
 
     rep = Reporter("tai_drake.run")
     with Heartbeat(rep.stage) as beat:  # what each long stage is doing, at least every 2 s
-        return _run(scenario, start, args, rep, beat, saved)
+        code, live = _run(scenario, start, args, rep, beat, saved)
+    if live is not None:  # the live view stays up after the run, without a heartbeat repeating its end
+        from tai_drake.visualization.live_view import keep_serving
+
+        keep_serving(live, args.meshcat_wait)
+    return code
 
 
-def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved) -> int:
+def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved):
+    """The run; returns its exit code and the live Meshcat to keep serving (None without --meshcat)."""
     from tai_drake.episode_inputs import check_start_state
     from tai_drake.episode_report import plan_lines, result_document, save_replay, summary_text
     from tai_drake.learning.pipeline import learn_or_load
-    from tai_drake.visualization.live_view import keep_serving, open_meshcat
+    from tai_drake.visualization.live_view import open_meshcat
 
     seed = scenario.planner.seed if args.seed is None else args.seed
     out = Path(args.out or Path("out") / scenario.name)
@@ -249,10 +255,8 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved) -> 
     if not args.quiet:
         print(summary_text(result_doc))
         print(f"result: {json_path}")
-    if args.meshcat:
-        keep_serving(meshcat, args.meshcat_wait)
     produced = bool(plan.steps) or plan.complete
-    return 0 if produced else 1
+    return (0 if produced else 1), meshcat
 
 
 def _frame_task(meshcat, scenario: Scenario, start: State) -> None:

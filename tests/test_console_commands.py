@@ -136,20 +136,26 @@ def _planning_run(tmp_path, *flags):
 def test_quiet_and_verbose_set_what_run_prints_on_stderr(level, restore_logging, capsys, tmp_path):
     """A short planning run of Task 1: --quiet prints nothing on stderr (nor the summary on stdout),
     the default prints the stage lines only, --verbose the details and Drake's own informational lines (its
-    C++ log, "Meshcat listening ...") in the same format."""
-    flags = {"quiet": ["--quiet"], "default": [], "verbose": ["--verbose", "--demos"]}[level]
+    C++ log, "Meshcat listening ..." of the live view's server: without --meshcat the replay's quiet local
+    Meshcat says nothing) in the same format."""
+    flags = {"quiet": ["--quiet"], "default": [],
+             "verbose": ["--verbose", "--demos", "--meshcat", "--meshcat-wait", "0"]}[level]
     assert _planning_run(tmp_path, *flags) in (0, 1)
     out, err = capsys.readouterr()
     lines = err.splitlines()
     if level == "quiet":
         assert err == "" and out == ""
         return
+    if level == "verbose":  # the live view's URL comes first, on stdout
+        assert out.startswith("Meshcat: http://"), out
+        out = out.split("\n", 1)[1]
     assert out.startswith("task1_box_lid (seed 0): ") and "result: " in out
     stamped = [x for x in lines if re.match(r"\[ *\d+\.\d s\] ", x)]
     details = [x for x in lines if x.startswith(" " * 11) and x.strip()]
     assert len(stamped) + len(details) == len(lines), lines
     text = [x.split("] ", 1)[1] for x in stamped]
-    assert text[0] == "building the Drake world of task1_box_lid" and any(t.startswith("plan: ") for t in text)
+    ours = [t for t in text if not t.startswith("drake: ") and not t.startswith("Meshcat draws")]
+    assert ours[0] == "building the Drake world of task1_box_lid" and any(t.startswith("plan: ") for t in text)
     assert any(t.startswith("replay written to ") for t in text)
     drake = [t for t in text if t.startswith("drake: ")]
     if level == "default":

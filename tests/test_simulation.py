@@ -267,8 +267,8 @@ def test_demonstrations_drawn_into_the_replay(scenarios):
 
 
 @pytest.mark.slow
-def test_the_4ms_settings_end_where_the_2ms_ones_do(scenarios, task1_plan, task1_result):
-    """The simulation settings before (2 ms step, checks every 10 ms) and now (the scenario's, twice the
+def test_the_3ms_settings_end_where_the_2ms_ones_do(scenarios, task1_plan, task1_result):
+    """The simulation settings before (2 ms step, checks every 10 ms) and now (the scenario's, 1.5 times the
     step): the same outcome, the box within 2 mm of where the old settings put it, tracking as tight."""
     import dataclasses
 
@@ -276,7 +276,7 @@ def test_the_4ms_settings_end_where_the_2ms_ones_do(scenarios, task1_plan, task1
 
     scenario = scenarios["task1_box_lid"]
     now = scenario.simulation
-    assert (now.plant_config.time_step, now.monitor_period_s) == (0.004, 0.02)
+    assert (now.plant_config.time_step, now.monitor_period_s) == (0.003, 0.02)
     old = dataclasses.replace(now, plant_config=MultibodyPlantConfig(time_step=0.002,
                                                                      discrete_contact_approximation="sap"),
                               monitor_period_s=0.01)
