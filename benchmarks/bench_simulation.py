@@ -1,6 +1,6 @@
-"""Simulation speed and outcomes: the current simulation settings against the ones before, in one run.
+"""Simulation speed and outcomes: the scenario's simulation settings against candidate ones, in one run.
 
-    python benchmarks/bench_simulation.py [--tasks task1_box_lid ...] [--repeats 2]
+    python benchmarks/bench_simulation.py [--tasks task1_box_lid ...] [--repeats 2] [--step 0.003] [--monitor 0.02]
     python benchmarks/bench_simulation.py --plans OUT/plans --tasks task1_box_lid [--workers 2] [--out F.jsonl]
 
 Timing (the default): per task, the plan of the scenario's own start state (what the README's first command
@@ -14,8 +14,8 @@ is the same and how far each object's simulated final pose moved between the set
 simulates plans in parallel (then the times are not for comparison with a lone run; the ratio per plan still
 is, as both settings of a plan run in the same worker back to back).
 
-"before": a 2 ms SAP step, checks every 10 ms. "now": the scenario's ``simulation`` section (a 3 ms
-step, checks every 20 ms).
+"before": the scenario's ``simulation`` section (a 2 ms SAP step, checks every 10 ms). "now": the candidate,
+the same with ``--step`` (s) and ``--monitor`` (s, ``simulation.monitor_period_s``), 3 ms and 20 ms unless given.
 """
 
 from __future__ import annotations
@@ -48,10 +48,10 @@ ROOT = Path(__file__).resolve().parents[1]
 TASKS = ("task1_box_lid", "task2_cabinet_cereal", "task3_door_cabinet")
 
 
-def before(spec: SimulationSpec) -> SimulationSpec:
-    """The simulation settings before: a 2 ms step, checked every 10 ms."""
-    cfg = MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap")
-    return dataclasses.replace(spec, plant_config=cfg, monitor_period_s=0.01)
+def candidate(spec: SimulationSpec, step: float, monitor: float) -> SimulationSpec:
+    """The scenario's simulation settings with another time step and monitor period."""
+    cfg = MultibodyPlantConfig(time_step=step, discrete_contact_approximation=spec.plant_config.discrete_contact_approximation)
+    return dataclasses.replace(spec, plant_config=cfg, monitor_period_s=monitor)
 
 
 def with_simulation(scenario: Scenario, spec: SimulationSpec) -> Scenario:
@@ -83,7 +83,7 @@ def compare(old: dict, new: dict) -> dict:
 # ------------------------------------------------------------------------------------------ timing
 
 
-def timing(tasks: list[str], repeats: int) -> None:
+def timing(tasks: list[str], repeats: int, step: float, monitor: float) -> None:
     print("| task | setting | simulated (s) | wall (s) | wall / simulated | outcome | max tracking (mrad) |")
     print("|---|---|---:|---:|---:|---|---:|")
     summary = []
@@ -93,7 +93,7 @@ def timing(tasks: list[str], repeats: int) -> None:
         seed = scenario.planner.seed
         learned, _ = learn_or_load(scenario, world, rng=np.random.default_rng(seed))
         plan = improvise(scenario, world, learned, scenario.initial(), seed=seed).plan
-        settings = {"before": with_simulation(scenario, before(scenario.simulation)), "now": scenario}
+        settings = {"before": scenario, "now": with_simulation(scenario, candidate(scenario.simulation, step, monitor))}
         runs: dict[str, list[dict]] = {k: [] for k in settings}
         order = ["before", "now"]
         for i in range(repeats):
@@ -120,20 +120,20 @@ def timing(tasks: list[str], repeats: int) -> None:
 _worker: dict = {}
 
 
-def _init(task: str) -> None:
+def _init(task: str, step: float, monitor: float) -> None:
     scenario = load_scenario(ROOT / "scenarios" / f"{task}.yaml")
-    _worker.update(scenario=scenario, world=PlanningWorld(scenario),
-                   old=with_simulation(scenario, before(scenario.simulation)))
+    _worker.update(old=scenario, world=PlanningWorld(scenario),
+                   new=with_simulation(scenario, candidate(scenario.simulation, step, monitor)))
 
 
 def _one(path: str) -> dict:
     plan = Plan.load(path, payload_loader=StepMotion.from_dict)
     old = simulate(_worker["old"], _worker["world"], plan)
-    new = simulate(_worker["scenario"], _worker["world"], plan)
+    new = simulate(_worker["new"], _worker["world"], plan)
     return {"plan": Path(path).name, "before": old, "now": new, **compare(old, new)}
 
 
-def outcomes(task: str, plans_dir: Path, workers: int, out: Path | None) -> int:
+def outcomes(task: str, plans_dir: Path, workers: int, out: Path | None, step: float, monitor: float) -> int:
     files = sorted(str(p) for p in plans_dir.glob("trial_*.json"))
     if not files:
         print(f"error: {plans_dir}: no trial_*.json plans", file=sys.stderr)
@@ -144,7 +144,7 @@ def outcomes(task: str, plans_dir: Path, workers: int, out: Path | None) -> int:
     todo = [f for f in files if Path(f).name not in done]
     print(f"{task}: {len(files)} plans in {plans_dir}, {len(done)} already in {out}, {workers} workers", flush=True)
     rows = []
-    with ProcessPoolExecutor(workers, initializer=_init, initargs=(task,)) as pool:
+    with ProcessPoolExecutor(workers, initializer=_init, initargs=(task, step, monitor)) as pool:
         for row in pool.map(_one, todo):
             rows.append(row)
             if out is not None:
@@ -173,12 +173,14 @@ def main() -> int:
     p.add_argument("--plans", type=Path, default=None, help="an evaluation's OUT/plans: the outcomes mode")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=None, help="outcomes mode: JSON lines, appended, resumable")
+    p.add_argument("--step", type=float, default=0.003, help="the candidate's time step (s)")
+    p.add_argument("--monitor", type=float, default=0.02, help="the candidate's monitor period (s)")
     a = p.parse_args()
     if a.plans is not None:
         if len(a.tasks) != 1:
             p.error("--plans takes one task (--tasks NAME)")
-        return outcomes(a.tasks[0], a.plans, a.workers, a.out)
-    timing(a.tasks, a.repeats)
+        return outcomes(a.tasks[0], a.plans, a.workers, a.out, a.step, a.monitor)
+    timing(a.tasks, a.repeats, a.step, a.monitor)
     return 0
 
 

@@ -188,11 +188,12 @@ class PlannerSpec:
 class SimulationSpec:
     """Drake's plant configuration for execution, how often the run is checked, how long objects settle."""
     plant_config: MultibodyPlantConfig = dc.field(
-        default_factory=lambda: MultibodyPlantConfig(time_step=0.003, discrete_contact_approximation="sap")
+        default_factory=lambda: MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap")
     )
     settle_time_s: float = 0.5
-    # how often the run is checked (tracking error, contacts, grasp switches fall on these boundaries too)
-    monitor_period_s: float = 0.02
+    # how often the run is checked for tracking error and contacts (a contact shorter than this can be missed);
+    # it does not change the physics: the plant steps at its time step regardless
+    monitor_period_s: float = 0.01
 
 
 @dc.dataclass
@@ -608,7 +609,7 @@ def validate_simulation(sim: SimulationSpec, f: str) -> None:
                             f"must be a positive step in s (the simulation is discrete), got {cfg.time_step}")
     if cfg.time_step > 0.05:
         raise ScenarioError(f, "simulation.plant_config.time_step",
-                            f"{cfg.time_step} s is too coarse for contact (at most 0.05 s; the tasks use 0.003)")
+                            f"{cfg.time_step} s is too coarse for contact (at most 0.05 s; the tasks use 0.002)")
     if cfg.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
         raise ScenarioError(f, "simulation.plant_config.discrete_contact_approximation",
                             f"{cfg.discrete_contact_approximation!r}: expected one of "

@@ -267,23 +267,18 @@ def test_demonstrations_drawn_into_the_replay(scenarios):
 
 
 @pytest.mark.slow
-def test_the_3ms_settings_end_where_the_2ms_ones_do(scenarios, task1_plan, task1_result):
-    """The simulation settings before (2 ms step, checks every 10 ms) and now (the scenario's, 1.5 times the
-    step): the same outcome, the box within 2 mm of where the old settings put it, tracking as tight."""
+def test_the_monitor_period_changes_what_is_watched_not_the_physics(scenarios, task1_plan, task1_result):
+    """Checking every 20 ms instead of the scenario's 10 ms: the plant still steps at its time step and the
+    grasps switch at their own times, so the run ends in the same state to the last digit; only the checks
+    are fewer."""
     import dataclasses
 
-    from pydrake.multibody.plant import MultibodyPlantConfig
-
     scenario = scenarios["task1_box_lid"]
-    now = scenario.simulation
-    assert (now.plant_config.time_step, now.monitor_period_s) == (0.003, 0.02)
-    old = dataclasses.replace(now, plant_config=MultibodyPlantConfig(time_step=0.002,
-                                                                     discrete_contact_approximation="sap"),
-                              monitor_period_s=0.01)
-    before = execute(dataclasses.replace(scenario, simulation=old), task1_plan)
-    assert before.succeeded and task1_result.succeeded, (before.failure, task1_result.failure)
-    moved = np.linalg.norm(task1_result.final_state.pose("small_box").translation()
-                           - before.final_state.pose("small_box").translation())
-    assert moved < 0.002, moved
-    assert task1_result.arm_tracking_error("r") < 1.5 * before.arm_tracking_error("r") + 1e-3, (
-        task1_result.arm_tracking_error("r"), before.arm_tracking_error("r"))
+    assert (scenario.simulation.plant_config.time_step, scenario.simulation.monitor_period_s) == (0.002, 0.01)
+    coarse = dataclasses.replace(scenario, simulation=dataclasses.replace(scenario.simulation, monitor_period_s=0.02))
+    r = execute(coarse, task1_plan)
+    assert r.succeeded and task1_result.succeeded, (r.failure, task1_result.failure)
+    for name in task1_plan.start_state.names:
+        np.testing.assert_allclose(r.final_state.pose(name).GetAsMatrix4(),
+                                   task1_result.final_state.pose(name).GetAsMatrix4(), rtol=0, atol=1e-12)
+    assert r.sim_time == pytest.approx(task1_result.sim_time, abs=1e-9)
