@@ -92,12 +92,18 @@ def test_meshcat_without_a_terminal_does_not_wait(saved_plan, tmp_path):
     assert time.perf_counter() - t < 120
 
 
+def _ctrl_c_as_a_terminal() -> None:
+    """SIGINT as a shell leaves it: a pytest-xdist worker ignores SIGINT, its children inherit that, and a
+    Python started with SIGINT ignored installs no KeyboardInterrupt handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_meshcat_keeps_serving_the_scene_until_interrupted(saved_plan, tmp_path):
     """``--meshcat-wait 60``: while it waits the URL serves Meshcat's page; Ctrl-C ends the wait, exit 0."""
     proc = subprocess.Popen([sys.executable, "-m", "tai_drake.run",
                              *run_args(saved_plan, tmp_path / "out", "--meshcat", "--meshcat-wait", "60")],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
-                            cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"}, preexec_fn=_ctrl_c_as_a_terminal)
     try:
         url, lines = None, []
         for line in proc.stdout:
