@@ -17,7 +17,7 @@
 # The outcome is read from the simulated plant only: final object poses against the plan, unplanned robot
 # contacts, objects knocked over, tracking errors.
 #
-# `visualization.replay.record_execution` records the run into Meshcat; `write_html` saves it as one
+# `visualization.replay.record_execution` records the run into Meshcat; `write_replay` saves it as one
 # self-contained HTML page with the animation (play it with the controls at the top right).
 #
 # We execute the plan of tutorial 4 (`04_plan.json` in the output directory) if it is there; otherwise we
@@ -38,8 +38,8 @@ from tai_drake.execution.trajectory import ExecutionPlan, JointTrajectory
 from tai_drake.planning.motion_plan import StepMotion
 from tai_drake.planning.plan import Plan
 from tai_drake.success import check_success
-from tai_drake.visualization.plan_drawing import draw_plan, kinematic_playback
-from tai_drake.visualization.replay import html_has_animation, record_execution, write_html
+from tai_drake.visualization.plan_drawing import draw_plan, kinematic_playback, write_replay
+from tai_drake.visualization.replay import html_has_animation, record_execution
 
 T0 = time.perf_counter()
 OUT = Path(os.environ.get("TAI_DRAKE_TUTORIAL_OUT", "out/tutorials"))
@@ -102,7 +102,7 @@ print(f"simulation took {time.perf_counter() - t:.1f} s")
 # ## Save the replay
 
 # %%
-html = write_html(meshcat, OUT / "05_replay.html")
+html = write_replay(meshcat, OUT / "05_replay.html")  # compacted animation, legend, controls open
 print(f"wrote {html} ({html.stat().st_size / 1024:.0f} kB, animation: {html_has_animation(html.read_text())})")
 print(f"tutorial 05 done in {time.perf_counter() - T0:.1f} s")
 
