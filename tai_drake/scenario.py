@@ -186,11 +186,14 @@ class PlannerSpec:
 
 @dc.dataclass
 class SimulationSpec:
-    """Drake's plant configuration for execution and how long objects settle after the plan."""
+    """Drake's plant configuration for execution, how often the run is checked, how long objects settle."""
     plant_config: MultibodyPlantConfig = dc.field(
         default_factory=lambda: MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap")
     )
     settle_time_s: float = 0.5
+    # how often the run is checked for tracking error and contacts (a contact shorter than this can be missed);
+    # it does not change the physics: the plant steps at its time step regardless
+    monitor_period_s: float = 0.01
 
 
 @dc.dataclass
@@ -611,6 +614,9 @@ def validate_simulation(sim: SimulationSpec, f: str) -> None:
         raise ScenarioError(f, "simulation.plant_config.discrete_contact_approximation",
                             f"{cfg.discrete_contact_approximation!r}: expected one of "
                             f"{', '.join(repr(a) for a in CONTACT_APPROXIMATIONS[1:])}")
+    if not (math.isfinite(sim.monitor_period_s) and cfg.time_step <= sim.monitor_period_s <= 1.0):
+        raise ScenarioError(f, "simulation.monitor_period_s",
+                            f"must be between the time step ({cfg.time_step} s) and 1 s, got {sim.monitor_period_s}")
     if not (math.isfinite(sim.settle_time_s) and sim.settle_time_s >= 0):
         raise ScenarioError(f, "simulation.settle_time_s", f"must be >= 0 s, got {sim.settle_time_s}")
 

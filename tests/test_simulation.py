@@ -264,3 +264,21 @@ def test_demonstrations_drawn_into_the_replay(scenarios):
             assert meshcat.HasPath(f"/demos/{name}/{part}"), part
         assert not meshcat.HasPath(f"/demos/{name}/table") and not meshcat.HasPath(f"/demos/{name}/box")
         assert np.ptp(demo.objects["lid"][:, :3, 3], axis=0).max() > 0.1  # the lid is taken off in each
+
+
+@pytest.mark.slow
+def test_the_monitor_period_changes_what_is_watched_not_the_physics(scenarios, task1_plan, task1_result):
+    """Checking every 20 ms instead of the scenario's 10 ms: the plant still steps at its time step and the
+    grasps switch at their own times, so the run ends in the same state to the last digit; only the checks
+    are fewer."""
+    import dataclasses
+
+    scenario = scenarios["task1_box_lid"]
+    assert (scenario.simulation.plant_config.time_step, scenario.simulation.monitor_period_s) == (0.002, 0.01)
+    coarse = dataclasses.replace(scenario, simulation=dataclasses.replace(scenario.simulation, monitor_period_s=0.02))
+    r = execute(coarse, task1_plan)
+    assert r.succeeded and task1_result.succeeded, (r.failure, task1_result.failure)
+    for name in task1_plan.start_state.names:
+        np.testing.assert_allclose(r.final_state.pose(name).GetAsMatrix4(),
+                                   task1_result.final_state.pose(name).GetAsMatrix4(), rtol=0, atol=1e-12)
+    assert r.sim_time == pytest.approx(task1_result.sim_time, abs=1e-9)
