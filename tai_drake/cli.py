@@ -136,22 +136,15 @@ def configure_logging(quiet: bool = False, verbose: bool = False) -> logging.Han
 
 
 class Reporter:
-    """Progress of a long command as log records: ``stage`` lines (INFO), throttled ``progress`` lines, and
-    ``detail`` lines (DEBUG, shown with --verbose). Where they go is ``configure_logging``'s business."""
+    """Progress of a long command as log records: ``stage`` lines (INFO) and ``detail`` lines (DEBUG, shown
+    with --verbose); ``tai_drake.progress.Heartbeat`` paces the frequent ones. Where they go is
+    ``configure_logging``'s business."""
 
     def __init__(self, name: str = LOGGER):
         self.log = logging.getLogger(name)
-        self._last_progress = -math.inf
 
     def stage(self, msg: str) -> None:
         self.log.info(msg)
-
-    def progress(self, msg: str, every: float = 2.0) -> None:
-        """A stage line at most every ``every`` seconds (the search and the simulation call this often)."""
-        now = time.perf_counter()
-        if now - self._last_progress > every:
-            self._last_progress = now
-            self.stage(msg)
 
     def detail(self, msg: str) -> None:
         self.log.debug(msg)

@@ -20,6 +20,20 @@ if TYPE_CHECKING:
     from tai_drake.world.planning_world import PlanningWorld
 
 
+def search_line(planner, iterations: int, time_budget: float | None) -> str:
+    """The line that starts the search: its budgets (``planner`` is the scenario's planner section)."""
+    return (f"searching ({iterations} iterations, up to {planner.retrieve_attempts_max} retrieval attempts"
+            + ("" if time_budget is None else f", capped at {time_budget:g} s") + ")")
+
+
+def iteration_line(iteration: int, iterations: int, planner, best: float) -> str:
+    return f"  iteration {iteration} (of up to {iterations * (1 + planner.regrow_rounds)}), best value {best:.3f}"
+
+
+def simulated_line(t: float, t_end: float) -> str:
+    return f"  simulated {t:.1f} of {t_end:.1f} s"
+
+
 def plan_lines(plan: Plan, problem) -> list[str]:
     """The plan as the progress lines announce it: its size and intention match, then one line per step."""
     kind = "complete" if plan.complete else "partial" if plan.partial else "no improvement"

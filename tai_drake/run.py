@@ -164,7 +164,15 @@ def run(scenario: Scenario, start: State, args, *, saved=None) -> int:
 def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved):
     """The run; returns its exit code and the live Meshcat to keep serving (None without --meshcat)."""
     from tai_drake.episode_inputs import check_start_state
-    from tai_drake.episode_report import plan_lines, result_document, save_replay, summary_text
+    from tai_drake.episode_report import (
+        iteration_line,
+        plan_lines,
+        result_document,
+        save_replay,
+        search_line,
+        simulated_line,
+        summary_text,
+    )
     from tai_drake.learning.pipeline import learn_or_load
     from tai_drake.visualization.live_view import open_meshcat
 
@@ -201,9 +209,9 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved):
 
     iterations = args.iterations or scenario.planner.iterations
     budget = args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s
-    rounds = 1 + scenario.planner.regrow_rounds
+
     def simulation_progress(t: float, t_end: float) -> None:
-        beat.status(f"  simulated {t:.1f} of {t_end:.1f} s")
+        beat.status(simulated_line(t, t_end))
 
     problem = make_problem(scenario, learned, world, start) if saved is None else None
 
@@ -222,10 +230,10 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved):
         outcome = execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat,
                                 simulation_progress=simulation_progress, realtime=args.meshcat)
     else:
-        beat.say(f"searching ({iterations} iterations, up to {scenario.planner.retrieve_attempts_max} retrieval "
-                  "attempts" + ("" if budget is None else f", capped at {budget:g} s") + ")")
+        beat.say(search_line(scenario.planner, iterations, budget))
+
         def progress(it: int, best: float) -> None:
-            beat.status(f"  iteration {it} (of up to {iterations * rounds}), best value {best:.3f}")
+            beat.status(iteration_line(it, iterations, scenario.planner, best))
 
         outcome = improvise(scenario, world, learned, start, seed=seed, iterations=iterations, problem=problem,
                             time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,

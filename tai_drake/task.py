@@ -23,12 +23,21 @@ import numpy as np
 
 from tai_drake.cli import Reporter, build_world, check_positive, check_seed, configure_logging
 from tai_drake.episode_inputs import check_start_state, load_saved_plan
-from tai_drake.episode_report import plan_lines, result_document, save_replay, summary_text
+from tai_drake.episode_report import (
+    iteration_line,
+    plan_lines,
+    result_document,
+    save_replay,
+    search_line,
+    simulated_line,
+    summary_text,
+)
 from tai_drake.execution.simulate import ExecutionResult
 from tai_drake.improvise import Outcome, execute_outcome, execute_saved, improvise, make_problem
 from tai_drake.learning.learned import LearnedTask
 from tai_drake.learning.pipeline import learn_or_load
 from tai_drake.planning.plan import Plan
+from tai_drake.progress import Heartbeat
 from tai_drake.scenario import Scenario, ScenarioError, load_initial_state, load_scenario
 from tai_drake.state import State
 from tai_drake.world.planning_world import PlanningWorld
@@ -116,18 +125,18 @@ class Task:
         seed = p.seed if seed is None else seed
         iterations = iterations or p.iterations
         budget = time_budget if time_budget is not None else p.time_budget_s
-        rounds = 1 + p.regrow_rounds
-        _rep.stage(f"searching ({iterations} iterations, up to {p.retrieve_attempts_max} retrieval attempts"
-                   + ("" if budget is None else f", capped at {budget:g} s") + ")")
-
-        def progress(it: int, best: float) -> None:
-            _rep.progress(f"  iteration {it} (of up to {iterations * rounds}), best value {best:.3f}")
-
         problem = make_problem(self.scenario, self.learned, self.world, start)
-        outcome = improvise(self.scenario, self.world, self.learned, start, seed=seed, iterations=iterations,
-                            time_budget=budget, progress=progress, problem=problem,
-                            on_plan=lambda plan: _announce(plan, problem),
-                            status=lambda message: _rep.progress(f"  {message}"))
+        with Heartbeat(_rep.stage) as beat:
+            def announce(plan: Plan) -> None:
+                for line in plan_lines(plan, problem):
+                    beat.say(line)
+
+            beat.say(search_line(p, iterations, budget))
+            outcome = improvise(self.scenario, self.world, self.learned, start, seed=seed, iterations=iterations,
+                                time_budget=budget, problem=problem,
+                                progress=lambda it, best: beat.status(iteration_line(it, iterations, p, best)),
+                                on_plan=announce,
+                                status=lambda message: beat.status(f"  {message}"))
         episode = Episode(self, outcome, seed, budget)
         if simulate:
             episode.simulate()
@@ -163,11 +172,6 @@ class Task:
             raise ScenarioError(where, "start", f"objects {sorted(got)} are not the scenario's {sorted(expected)}")
         check_start_state(self.world, start, source)
         return start
-
-
-def _announce(plan: Plan, problem) -> None:
-    for line in plan_lines(plan, problem):
-        _rep.stage(line)
 
 
 @dataclass(repr=False)
@@ -225,13 +229,10 @@ class Episode:
         """Execute the plan in Drake's simulator (once; later calls return the same result), recorded into
         ``meshcat``, and measure the final state; None when the plan has no steps to execute."""
         if self.outcome.execution is None and self.plan.steps:
-            _rep.stage("executing the plan in Drake's simulator")
-
-            def progress(t: float, t_end: float) -> None:
-                _rep.progress(f"  simulated {t:.1f} of {t_end:.1f} s")
-
-            execute_outcome(self.outcome, self.task.scenario, self.task.world, meshcat=self.meshcat,
-                            simulation_progress=progress)
+            with Heartbeat(_rep.stage) as beat:
+                beat.say("executing the plan in Drake's simulator")
+                execute_outcome(self.outcome, self.task.scenario, self.task.world, meshcat=self.meshcat,
+                                simulation_progress=lambda t, t_end: beat.status(simulated_line(t, t_end)))
             _rep.detail(self.outcome.execution.summary())
         return self.outcome.execution
 
