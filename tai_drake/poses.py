@@ -42,6 +42,27 @@ def planar(x: float, y: float, yaw: float, z: float = 0.0) -> RigidTransform:
     return RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, z])
 
 
+def planar_rotation(yaw: float) -> np.ndarray:
+    """The 2x2 rotation by ``yaw``: planar base offsets turned into or out of an object's frame."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
+def planar_matrix(x: float, y: float, yaw: float) -> np.ndarray:
+    """The 4x4 transform of a planar pose (x, y, yaw): how robot bases are stored relative to objects."""
+    T = np.eye(4)
+    T[:2, :2] = planar_rotation(yaw)
+    T[:2, 3] = [x, y]
+    return T
+
+
+def min_jerk(tau):
+    """Minimum-jerk progress in [0, 1] for ``tau`` clipped to [0, 1]: zero velocity and acceleration at both
+    ends, as a human point-to-point motion from rest to rest (Flash & Hogan); peak rate 1.875."""
+    t = np.clip(np.asarray(tau, float), 0.0, 1.0)
+    return t**3 * (10.0 - 15.0 * t + 6.0 * t * t)
+
+
 def yaw_of(X: RigidTransform) -> float:
     """Heading of the pose's x axis projected on the ground plane."""
     R = X.rotation().matrix()

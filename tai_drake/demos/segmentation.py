@@ -39,7 +39,14 @@ from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation
 
 from tai_drake.demos.format import Demonstration
-from tai_drake.poses import invert, mean_pose, quat_wxyz_from_matrices, rotation_angle, to_rigid_transform
+from tai_drake.poses import (
+    invert,
+    mean_pose,
+    min_jerk,
+    quat_wxyz_from_matrices,
+    rotation_angle,
+    to_rigid_transform,
+)
 from tai_drake.state import State
 
 PHASE_NAMES = ("reach", "manipulate", "release")
@@ -256,12 +263,6 @@ def noise_sigma(x: np.ndarray) -> np.ndarray:
         return np.full(d3.shape[1], 1e-3)
     mad = np.median(np.abs(d3 - np.median(d3, axis=0)), axis=0)
     return np.maximum(1.4826 * mad / np.sqrt(20.0), 1e-4)
-
-
-def min_jerk(tau: np.ndarray) -> np.ndarray:
-    """Minimum-jerk progress in [0, 1]: a human point-to-point motion from rest to rest (Flash & Hogan)."""
-    t = np.clip(tau, 0.0, 1.0)
-    return t**3 * (10.0 - 15.0 * t + 6.0 * t**2)
 
 
 def _stroke_sse(times: np.ndarray, evidence: Sequence[_Evidence], anchors: np.ndarray, durations: np.ndarray,

@@ -31,7 +31,7 @@ from tai_drake.demos.format import (
     write_demonstration,
     write_json_atomic,
 )
-from tai_drake.poses import planar, slerp_matrices, wrap_angle, yaw_of
+from tai_drake.poses import min_jerk, planar, slerp_matrices, wrap_angle, yaw_of
 from tai_drake.scenario import Scenario, TeacherActionSpec
 from tai_drake.state import State
 from tai_drake.success import check_relations, world_bounds
@@ -110,18 +110,8 @@ def _pose_list(X: RigidTransform) -> list[float]:
 # ------------------------------------------------------------------------------ small pose helpers
 
 
-def min_jerk(tau):
-    """Minimum-jerk progress in [0, 1] (zero velocity and acceleration at both ends); peak rate 1.875."""
-    t = np.clip(np.asarray(tau, float), 0.0, 1.0)
-    return t**3 * (10.0 - 15.0 * t + 6.0 * t**2)
-
-
 def _duration(distance: float, peak_speed: float, minimum: float) -> float:
     return max(minimum, 1.875 * distance / peak_speed)
-
-
-def _rz(yaw: float) -> np.ndarray:
-    return planar(0.0, 0.0, yaw).GetAsMatrix4()
 
 
 def _planar_T(x: float, y: float, z: float, yaw: float) -> np.ndarray:
@@ -436,9 +426,9 @@ def _demonstrate_action(tl: _Timeline, scenario: Scenario, scene: SceneKnowledge
 
         def manipulate(tloc):
             th = theta * min_jerk(tloc / T_man)
-            door = np.stack([X_hinge @ _rz(a) for a in th])
+            door = np.stack([X_hinge @ _planar_T(0.0, 0.0, 0.0, a) for a in th])
             hand = door @ X_OH
-            torso = np.stack([X_hinge @ _rz(follow * a) @ stand_rel for a in th])
+            torso = np.stack([X_hinge @ _planar_T(0.0, 0.0, 0.0, follow * a) @ stand_rel for a in th])
             for k in range(len(th)):  # keep facing the hand
                 d = hand[k, :2, 3] - torso[k, :2, 3]
                 torso[k] = _planar_T(*torso[k, :3, 3], float(np.arctan2(d[1], d[0])))

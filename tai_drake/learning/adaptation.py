@@ -91,7 +91,15 @@ from tai_drake.learning.grasps import (
     rank_grasps,
 )
 from tai_drake.learning.trajectory import PHASES, PhaseTrajectory
-from tai_drake.poses import invert, rotation_distance, slerp_matrices, to_rigid_transform, wrap_angle
+from tai_drake.poses import (
+    invert,
+    min_jerk,
+    planar_rotation,
+    rotation_distance,
+    slerp_matrices,
+    to_rigid_transform,
+    wrap_angle,
+)
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried, Kinematics
 from tai_drake.world.shapes import object_primitives
@@ -445,12 +453,6 @@ def _toward_line(p: np.ndarray, g: np.ndarray, a: np.ndarray, beta: float) -> np
     return p + beta * (g + s * a - p)
 
 
-def _smooth_step(x: np.ndarray | float) -> np.ndarray:
-    """Quintic 0 -> 1 on [0, 1] (zero slope and curvature at both ends: blends start and end at rest)."""
-    x = np.clip(np.asarray(x, float), 0.0, 1.0)
-    return x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
-
-
 def _pose_blend(A: np.ndarray, B: np.ndarray, w: float) -> np.ndarray:
     out = np.eye(4)
     out[:3, 3] = (1.0 - w) * A[:3, 3] + w * B[:3, 3]
@@ -486,13 +488,13 @@ def _robot_path_targets(G_human: np.ndarray, u: np.ndarray, G_end: np.ndarray, r
     for i, ui in enumerate(u):
         T = G_human[i]
         if ready is not None and cfg.ready_start:
-            T = _pose_blend(ready[i], T, float(_smooth_step(ui / cfg.ready_blend)))
+            T = _pose_blend(ready[i], T, float(min_jerk(ui / cfg.ready_blend)))
         if ui >= 1.0 - a:
-            w = float(_smooth_step((ui - (1.0 - a)) / a))
+            w = float(min_jerk((ui - (1.0 - a)) / a))
             T = pre.copy()
             T[:3, 3] = (1.0 - w) * pre[:3, 3] + w * G_end[:3, 3]
         else:
-            T = _pose_blend(T, pre, float(_smooth_step((ui - (1.0 - 2.0 * a)) / a)))
+            T = _pose_blend(T, pre, float(min_jerk((ui - (1.0 - 2.0 * a)) / a)))
         out[i] = T
     return out
 
@@ -523,7 +525,7 @@ def _behind_the_gripper(base_nom: np.ndarray, G: np.ndarray, head: np.ndarray, r
     the nominal reach straight ahead of the shoulder, facing the approach.
     """
     gap = np.abs(wrap_angle(base_nom[:, 2] - head))
-    w = np.where(np.isfinite(head), _smooth_step((np.nan_to_num(gap) - (ring.heading_max - ease)) / ease), 0.0)
+    w = np.where(np.isfinite(head), min_jerk((np.nan_to_num(gap) - (ring.heading_max - ease)) / ease), 0.0)
     if not np.any(w > 0.0):
         return base_nom
     _, _, r_nom = ring.bands(G[:, :3, 0])
@@ -585,7 +587,7 @@ def _targets(nodes: _Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: _Tig
         X_G = G_grasp if i <= i_grasp else G_release
         if cfg.approach_blend and not fixed[i]:  # near the grasp / release the gripper keeps to its approach line
             near = 1.0 - float(np.linalg.norm(G[i, :3, 3] - X_G[:3, 3])) / _APPROACH_ZONE
-            beta = max(beta, float(_smooth_step(near)))
+            beta = max(beta, float(min_jerk(near)))
         if beta > 0.0 and not fixed[i]:
             G[i, :3, :3] = slerp_matrices(G[i, :3, :3], X_G[:3, :3], beta)
             G[i, :3, 3] = _toward_line(G[i, :3, 3], X_G[:3, 3], X_G[:3, 0], beta)
@@ -697,7 +699,7 @@ def solve_program(nodes: _Nodes, tg: _Targets, cfg: AdaptationConfig,
         # boxes as infeasible although the program is feasible (any two of the three alone solve)
         xy, z_off = tg.ready_start
         y0 = float(tg.base_nom[0, 2])
-        off = _rot2(y0) @ xy
+        off = planar_rotation(y0) @ xy
         W = cfg.w_ready
         prog.AddQuadraticCost(W * (B[0, 2] - y0) ** 2, is_convex=True)
         for k in range(2):
@@ -795,11 +797,6 @@ def _add_ring_nonlinear(prog, P, B, tg: _Targets, cfg: AdaptationConfig) -> None
         else:
             prog.AddConstraint(ring_fn, [tg.r_min[i] ** 2, -np.inf, -np.inf], [tg.r_max[i] ** 2, 0.0, 0.0],
                                np.array([P[i, 0], P[i, 1], B[i, 0], B[i, 1], B[i, 2]]))
-
-
-def _rot2(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s], [s, c]])
 
 
 def _footprint_rows(tg: _Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[tuple]:

@@ -16,16 +16,7 @@ import numpy as np
 
 from tai_drake.learning.motion import ActionMotionModel
 from tai_drake.learning.task_model import TaskModel
-from tai_drake.poses import invert, wrap_angle
-
-
-def planar_matrix(x: float, y: float, yaw: float) -> np.ndarray:
-    """The 4x4 transform of a planar pose (x, y, yaw): how robot bases are stored relative to objects."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    T = np.eye(4)
-    T[:2, :2] = [[c, -s], [s, c]]
-    T[:2, 3] = [x, y]
-    return T
+from tai_drake.poses import invert, planar_matrix, wrap_angle
 
 
 def planar_of(T_WO: np.ndarray) -> np.ndarray:

@@ -58,7 +58,7 @@ from threadpoolctl import threadpool_limits
 
 from tai_drake.learning.articulation import Articulation
 from tai_drake.learning.trajectory import PHASES, Phase, PhaseTrajectory
-from tai_drake.poses import invert, mean_pose, wrap_angle
+from tai_drake.poses import invert, mean_pose, min_jerk, planar_rotation, wrap_angle
 
 N_FEATURES = 10
 TIME, POS, ROT, BXY, BYAW = slice(0, 1), slice(1, 4), slice(4, 7), slice(7, 9), slice(9, 10)
@@ -145,11 +145,6 @@ def left_jacobian_inv(v: np.ndarray) -> np.ndarray:
     ths = np.where(small, 1.0, th)
     c = np.where(small, 1.0 / 12.0, 1.0 / ths**2 - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths)))
     return np.eye(3) - 0.5 * K + c * (K @ K)
-
-
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s], [s, c]])
 
 
 # ----------------------------------------------------------------------------- Gaussian mixture
@@ -268,7 +263,7 @@ def express_in_frame(gripper_W: np.ndarray, base_W: np.ndarray, T_WF: np.ndarray
     g = invert(np.asarray(T_WF, float)) @ np.asarray(gripper_W, float)
     x, y, yaw = planar_frame(T_WF)
     b = np.asarray(base_W, float).reshape(-1, 3)
-    xy = (b[:, :2] - [x, y]) @ _rot_z(yaw)  # = Rz(-yaw) (p - o) row-wise
+    xy = (b[:, :2] - [x, y]) @ planar_rotation(yaw)  # = Rz(-yaw) (p - o) row-wise
     return g, np.column_stack([xy, b[:, 2] - yaw])
 
 
@@ -277,7 +272,7 @@ def express_in_world(gripper_F: np.ndarray, base_F: np.ndarray, T_WF: np.ndarray
     g = np.asarray(T_WF, float) @ np.asarray(gripper_F, float)
     x, y, yaw = planar_frame(T_WF)
     b = np.asarray(base_F, float).reshape(-1, 3)
-    xy = b[:, :2] @ _rot_z(yaw).T + [x, y]
+    xy = b[:, :2] @ planar_rotation(yaw).T + [x, y]
     return g, np.column_stack([xy, b[:, 2] + yaw])
 
 
@@ -323,7 +318,7 @@ def frame_affine(T_WF: np.ndarray, yaw_ref: float = 0.0) -> tuple[np.ndarray, np
     A = np.eye(N_FEATURES)
     A[POS, POS] = T[:3, :3]
     A[ROT, ROT] = T[:3, :3]
-    A[BXY, BXY] = _rot_z(yaw)
+    A[BXY, BXY] = planar_rotation(yaw)
     b = np.zeros(N_FEATURES)
     b[POS] = T[:3, 3]
     b[BXY] = [x, y]
@@ -442,11 +437,6 @@ class GenerationSettings:
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> GenerationSettings:
         return GenerationSettings(**dict(d))
-
-
-def _quintic(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
 
 
 @dataclass(frozen=True, eq=False)
@@ -602,8 +592,8 @@ class PhaseMotionModel:
         """
         cfg = self.settings
         a = self.attractor(frames, s)
-        w_in = _quintic(s / cfg.blend_in)[:, None]
-        w_out = _quintic((s - (1.0 - cfg.blend_out)) / cfg.blend_out)[:, None]
+        w_in = min_jerk(s / cfg.blend_in)[:, None]
+        w_out = min_jerk((s - (1.0 - cfg.blend_out)) / cfg.blend_out)[:, None]
         pos = start_g[:3, 3] + w_in * (a.position - start_g[:3, 3])
         rot = so3_exp(w_in * continuous_log(a.rotation @ start_g[:3, :3].T)) @ start_g[:3, :3]
         base = a.base.copy()
@@ -672,7 +662,7 @@ class PhaseMotionModel:
             elif orientation == "slerp":
                 R_end = gg[:3, :3] if gg is not None else rot[-1]
                 v = so3_log(R_end @ g0[:3, :3].T)
-                w = _quintic(np.clip(np.asarray(s, float), 0.0, 1.0))[:, None]
+                w = min_jerk(np.clip(np.asarray(s, float), 0.0, 1.0))[:, None]
                 rot = so3_exp(w * v) @ g0[:3, :3]
             return pos, rot, base
 

@@ -39,7 +39,7 @@ from pydrake.geometry import Box, Cylinder
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from tai_drake.poses import planar, wrap_angle
+from tai_drake.poses import min_jerk, planar, wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried
 from tai_drake.world.planning_world import ROBOT, Contact, PlanningWorld
@@ -109,7 +109,7 @@ class BasePath:
         i = min(i, len(self.poses) - 2)
         span = self.times[i + 1] - self.times[i]
         tau = (t - self.times[i]) / span if span > 0 else 1.0
-        return _lerp(self.poses[i], self.poses[i + 1], tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2))
+        return _lerp(self.poses[i], self.poses[i + 1], float(min_jerk(tau)))
 
     def sample(self, dt: float) -> list[BasePose]:
         """Poses every ``dt`` seconds from 0 to the end (the last pose always included)."""

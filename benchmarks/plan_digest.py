@@ -1,0 +1,63 @@
+"""Digests of the plans ``run --no-simulate`` writes for a few tasks and seeds.
+
+A behaviour-neutral change (a refactor) must leave every digest unchanged: run this before and after
+and compare the two outputs. Plans are deterministic for a seed (budgets count iterations), so any
+difference is a change in behaviour.
+
+    python benchmarks/plan_digest.py --out /tmp/before.json
+    python benchmarks/plan_digest.py --out /tmp/after.json --compare /tmp/before.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ("task1_box_lid", "task2_cabinet_cereal", "task3_door_cabinet")
+
+
+def digest(task: str, seed: int, workdir: Path) -> dict:
+    out = workdir / f"{task}_{seed}"
+    proc = subprocess.run([sys.executable, "-m", "tai_drake.run", str(ROOT / "scenarios" / f"{task}.yaml"),
+                           "--no-simulate", "--quiet", "--seed", str(seed), "--out", str(out)],
+                          capture_output=True, text=True, cwd=ROOT)
+    if proc.returncode != 0:
+        return {"task": task, "seed": seed, "error": proc.stderr[-500:]}
+    plan = (out / "plan.json").read_bytes()
+    result = json.loads((out / "result.json").read_text())
+    return {"task": task, "seed": seed, "plan_sha256": hashlib.sha256(plan).hexdigest(),
+            "steps": len(result.get("steps", [])), "outcome": result.get("outcome")}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tasks", nargs="+", default=list(TASKS))
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    ap.add_argument("--out", type=Path, required=True, help="JSON file of the digests")
+    ap.add_argument("--compare", type=Path, help="an earlier output: report every digest that differs")
+    args = ap.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for task in args.tasks:
+            for seed in args.seeds:
+                rows.append(digest(task, seed, Path(tmp)))
+                print(json.dumps(rows[-1]), flush=True)
+    args.out.write_text(json.dumps(rows, indent=1) + "\n")
+    if args.compare is None:
+        return 0
+    before = {(r["task"], r["seed"]): r for r in json.loads(args.compare.read_text())}
+    changed = [r for r in rows if before.get((r["task"], r["seed"])) != r]
+    for r in changed:
+        print(f"CHANGED {r['task']} seed {r['seed']}: {before.get((r['task'], r['seed']))} -> {r}")
+    print(f"{len(rows) - len(changed)} of {len(rows)} plans identical")
+    return 1 if changed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
