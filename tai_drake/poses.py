@@ -3,6 +3,8 @@
 Poses are Drake ``RigidTransform`` objects where one pose crosses an API, and stacks of 4x4 homogeneous
 matrices (shape ``(N, 4, 4)``) where many poses are processed at once (scoring thousands of states,
 clustering goal samples). Quaternions are always ``(w, x, y, z)``, as Drake and the demonstration format use.
+Rotations as rotation vectors (``so3_exp`` / ``so3_log``, the SO(3) left Jacobians) serve the learned motion
+models, whose orientations are small left perturbations of a reference.
 """
 
 from __future__ import annotations
@@ -222,3 +224,86 @@ def slerp_matrices(R_a: np.ndarray, R_b: np.ndarray, s: float) -> np.ndarray:
     """Rotation ``s`` of the way from ``R_a`` to ``R_b`` along the geodesic."""
     d = Rotation.from_matrix(R_a.T @ R_b).as_rotvec()
     return R_a @ Rotation.from_rotvec(s * d).as_matrix()
+
+
+# ------------------------------------------------------------------------------------------ SO(3)
+
+
+def _hat(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, float)
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def so3_exp(v: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)``."""
+    v = np.asarray(v, float)
+    return Rotation.from_rotvec(v.reshape(-1, 3)).as_matrix().reshape(v.shape[:-1] + (3, 3))
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``(..., 3)`` of rotation matrices ``(..., 3, 3)``."""
+    R = np.asarray(R, float)
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Rotation vector of one matrix; exact away from pi, falls back to scipy near it (cheaper than
+    ``so3_log`` for a single matrix in a loop)."""
+    c = np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)
+    th = float(np.arccos(c))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-7:
+        return 0.5 * w
+    if th > np.pi - 1e-3:
+        return Rotation.from_matrix(R).as_rotvec()
+    return (th / (2.0 * np.sin(th))) * w
+
+
+def continuous_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors of a sequence of rotations, continuous along the sequence.
+
+    Near a half turn ``so3_log`` flips between ``v`` and the equivalent ``v (1 - 2 pi / |v|)``; a blend
+    ``exp(w log R)`` then jumps from one way round to the other. Keeping the branch closest to the previous
+    sample makes the blended path continuous (it may then turn more than half a turn, as the regression did).
+    """
+    v = so3_log(R).reshape(-1, 3)
+    n = np.linalg.norm(v, axis=1)
+    alt = v * (1.0 - 2.0 * np.pi / np.where(n < 1e-9, 1.0, n))[:, None]
+    rows, alts, small = v.tolist(), alt.tolist(), (n < 1e-9).tolist()
+    px, py, pz = rows[0]
+    for i in range(1, len(rows)):  # plain floats: the branch of each sample depends on the one before
+        x, y, z = rows[i]
+        if not small[i]:
+            ax, ay, az = alts[i]
+            if (ax - px) ** 2 + (ay - py) ** 2 + (az - pz) ** 2 < (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2:
+                x, y, z = ax, ay, az
+                v[i] = alt[i]
+        px, py, pz = x, y, z
+    return v.reshape(np.shape(R)[:-2] + (3,))
+
+
+def left_jacobian(v: np.ndarray) -> np.ndarray:
+    """SO(3) left Jacobian: ``exp(v + d) ~= exp(J_l(v) d) exp(v)``."""
+    v = np.asarray(v, float)
+    th = np.linalg.norm(v, axis=-1)[..., None, None]
+    K = _hat(v)
+    small = th < 1e-6
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5, (1.0 - np.cos(ths)) / ths**2)
+    b = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths**3)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def left_jacobian_inv(v: np.ndarray) -> np.ndarray:
+    """Inverse of ``left_jacobian``: ``log(exp(a) exp(v)) ~= v + J_l^-1(v) a``."""
+    v = np.asarray(v, float)
+    th = np.linalg.norm(v, axis=-1)[..., None, None]
+    K = _hat(v)
+    small = th < 1e-6
+    ths = np.where(small, 1.0, th)
+    c = np.where(small, 1.0 / 12.0, 1.0 / ths**2 - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths)))
+    return np.eye(3) - 0.5 * K + c * (K @ K)

@@ -12,18 +12,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from tai_drake.learning.mixtures import Mixture, gmr
 from tai_drake.learning.motion import (
     ActionMotionModel,
-    Mixture,
     PhaseMotionModel,
     express_in_frame,
     express_in_world,
     frame_affine,
-    gmr,
-    so3_log,
 )
 from tai_drake.learning.trajectory import PHASES, PhaseTrajectory
-from tai_drake.poses import invert, rotation_distance, wrap_angle
+from tai_drake.poses import invert, rotation_distance, so3_log, wrap_angle
 
 BASE_OFFSET = 0.65  # base stands this far behind the tool point, facing along the tool x axis
 GRASP = np.eye(4)
