@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import re
 import sys
 import time
 from collections import Counter
@@ -26,7 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tai_drake.demos.format import load_demonstration  # noqa: E402
 from tai_drake.demos.segmentation import segment_demonstration  # noqa: E402
-from tai_drake.learning.adaptation import _interp_poses, adapt_action, adapted_follow_error  # noqa: E402
+from tai_drake.learning.adaptation import adapt_action, adapted_follow_error  # noqa: E402
+from tai_drake.learning.adaptation.graph import interp_poses  # noqa: E402
 from tai_drake.learning.grasps import grasp_candidates  # noqa: E402
 from tai_drake.learning.pipeline import learning_inputs  # noqa: E402
 from tai_drake.scenario import load_scenario  # noqa: E402
@@ -37,17 +37,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("task1_box_lid", "task2_cabinet_cereal", "task3_door_cabinet")
 
 
-def _reason_class(reason: str) -> str:
-    """A failure reason without its numbers (``collision pr2/r_forearm_link - cabinet (12.0 mm)`` ->
-    ``collision pr2/r_forearm_link - cabinet``)."""
-    r = re.sub(r"\s*\([^)]*\)", "", reason)
-    return r.strip()
-
-
 def _grasp_error(action, adapted) -> float:
     man = adapted.phases["manipulate"]
     ph = action.phases["manipulate"]
-    expected = _interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
+    expected = interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
     return float(np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)))
 
 
@@ -100,7 +93,7 @@ def main() -> None:
                 err = adapted_follow_error(action, res)
                 free = np.concatenate([err["reach"][:-1], err["release"][1:]])
                 bad = [r for r in res.node_reports if not r.feasible]
-                hist = Counter((r.phase, _reason_class(r.reason)) for r in bad)
+                hist = Counter((r.phase, r.failure.label if r.failure else r.reason) for r in bad)
                 print(f"  {obj:13s} {name:28s} share {res.feasible_share:.3f} ({len(bad):2d}/"
                       f"{len(res.node_reports)} fail)  {dt:5.1f} s  rounds {res.rounds}  torso {res.torso:.3f}  "
                       f"grasp approach {np.round(res.X_OG[:3, 0], 2)} at {np.round(res.X_OG[:3, 3], 3)} "

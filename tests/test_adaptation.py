@@ -262,9 +262,9 @@ def test_grasp_constraint_holds_to_1mm(case, request):
     action, adapted = request.getfixturevalue(case)
     man = adapted.phases["manipulate"]
     ph = action.phases["manipulate"]
-    from tai_drake.learning.adaptation import _interp_poses
+    from tai_drake.learning.adaptation.graph import interp_poses
 
-    X_WO = _interp_poses(ph.times, ph.object, man.times)
+    X_WO = interp_poses(ph.times, ph.object, man.times)
     expected = X_WO @ adapted.X_OG
     assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
     assert np.max(np.abs(man.gripper[:, :3, :3] - expected[:, :3, :3])) <= 1e-6
@@ -362,11 +362,12 @@ def test_footprint_rows_keep_the_side_the_base_is_on():
     footprints out of range give no rows."""
     from types import SimpleNamespace
 
-    from tai_drake.learning.adaptation import _Footprint, _footprint_rows
+    from tai_drake.learning.adaptation.program import _footprint_rows
+    from tai_drake.learning.adaptation.scene import Footprint
 
     cfg = AdaptationConfig()
-    leg = _Footprint(np.array([1.0, 0.0]), np.eye(2), np.array([0.025, 0.025]), "table", (0.0, 0.68))
-    top = _Footprint(np.array([1.4, 0.0]), np.eye(2), np.array([0.4, 0.7]), "table", (0.68, 0.72))
+    leg = Footprint(np.array([1.0, 0.0]), np.eye(2), np.array([0.025, 0.025]), "table", (0.0, 0.68))
+    top = Footprint(np.array([1.4, 0.0]), np.eye(2), np.array([0.4, 0.7]), "table", (0.68, 0.72))
     tg = SimpleNamespace(footprints=(leg,))
     base = (0.0, 0.0), (0.334, 0.334)
     body = next(p for p in cfg.robot_parts if p[:2] == base)
@@ -406,14 +407,14 @@ def _segmented(path: Path):
 ])
 def test_generated_demonstrations(worlds, task, file, obj, share):
     """Segmented teacher demonstrations (tai_drake.demos): door opening and lid removal adapt to the PR2."""
-    from tai_drake.learning.adaptation import _interp_poses
+    from tai_drake.learning.adaptation.graph import interp_poses
 
     action = next(a for a in _segmented(DEMOS / file) if a.object == obj)
     adapted = adapt_action(worlds[task], action)
     assert adapted.feasible_share >= share, [r for r in adapted.node_reports if not r.feasible]
     man = adapted.phases["manipulate"]
     ph = action.phases["manipulate"]
-    expected = _interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
+    expected = interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
     assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
 
 
@@ -424,7 +425,7 @@ def test_weakest_cereal_demonstration_adapts_as_the_shipped_model_records(scenar
     its last 0.6 s into the shelf; 0.91 of nodes before the clamped second attempt) adapts with the learner's
     shared grasp (the shipped model's) at >= 95 % of nodes, the grasp constraint within 1 mm while carrying,
     and to exactly the share the shipped model records for it."""
-    from tai_drake.learning.adaptation import _interp_poses
+    from tai_drake.learning.adaptation.graph import interp_poses
     from tai_drake.learning.grasps import grasp_candidates
     from tai_drake.learning.learned import LearnedTask
     from tai_drake.learning.pipeline import learning_inputs, shipped_models_dir
@@ -443,7 +444,7 @@ def test_weakest_cereal_demonstration_adapts_as_the_shipped_model_records(scenar
     assert adapted.feasible_share == pytest.approx(model.report["adaptation"]["cereal"]["shares"][k], abs=1e-12)
     man = adapted.phases["manipulate"]
     ph = action.phases["manipulate"]
-    expected = _interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
+    expected = interp_poses(ph.times, ph.object, man.times) @ adapted.X_OG
     assert np.max(np.linalg.norm(man.positions - expected[:, :3, 3], axis=1)) <= 1e-3
 
 
@@ -475,7 +476,7 @@ def test_repair_deviates_a_free_node_out_of_the_table(worlds):
     top-down approach, tool point 5 mm above it): the exact chained IK finds nothing; allowed to deviate, the
     repair finds a collision-free pose within the 0.10 m box and 30 deg of the target, and no farther from it
     than it must be (it lifts the hand by less than the box allows)."""
-    from tai_drake.learning.adaptation import _ik_step
+    from tai_drake.learning.adaptation.repair import _ik_step
     from tai_drake.state import BasePose
     from tai_drake.world.kinematics import Kinematics
 
@@ -512,7 +513,8 @@ def test_base_nominal_moves_behind_a_gripper_the_teacher_faced_away_from():
     approach the nominal base stays; 90 deg off (a box carried by its end, the teacher turned to walk on) it
     becomes the base facing the approach with the gripper at the nominal reach straight ahead of the
     shoulder; in between it blends (and never leaves the segment between the two)."""
-    from tai_drake.learning.adaptation import RingModel, _behind_the_gripper
+    from tai_drake.learning.adaptation import RingModel
+    from tai_drake.learning.adaptation.targets import _behind_the_gripper
 
     ring = RingModel()
     G = np.tile(np.eye(4), (3, 1, 1))

@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from tai_drake.poses import wrap_angle
 from tai_drake.state import BasePose
+from tai_drake.world.failures import Failure, FailureKind
 from tai_drake.world.ik_results import ANGLE_TOL, POSITION_TOL, Carried, IkResult
 
 if TYPE_CHECKING:
@@ -64,7 +65,7 @@ class DrakeIK:
             if base is None:
                 q[w.base_indices] += rng.normal(0, [0.1, 0.1, 0.3])
             seeds.append(q)
-        last = "no solution"
+        last = Failure(FailureKind.NO_SOLUTION)
         back_offs = 0
         for attempt, seed in enumerate(seeds):
             # cheap first: Gauss-Newton on the arm alone from this seed
@@ -72,10 +73,10 @@ class DrakeIK:
             if converged and kin.in_limits(qn):
                 dp, da = kin.pose_error(qn, X_WG)
                 if dp <= position_tol and da <= angle_tol:
-                    reason = kin.collision_reason(qn, carried) if collision_free else ""
-                    if not reason:
-                        return IkResult(True, qn, "", dp, da, time.perf_counter() - t0)
-                    if base is None and back_offs < 3 and kin.body_collision(reason):
+                    hit = kin.collision_failure(qn, carried) if collision_free else None
+                    if hit is None:
+                        return IkResult(True, qn, None, dp, da, time.perf_counter() - t0)
+                    if base is None and back_offs < 3 and kin.body_collision(hit):
                         # the base (or the other arm) touches furniture: step back along the heading
                         back_offs += 1
                         q_back = qn.copy()
@@ -88,22 +89,22 @@ class DrakeIK:
                 q, ok = self.solve_program(X_WG, seed, base is not None, torso, with_distance, min_distance,
                                            carried)
                 if not ok:
-                    last = "IK did not converge"
+                    last = Failure(FailureKind.NOT_CONVERGED)
                     continue
                 dp, da = kin.pose_error(q, X_WG)
                 if dp > position_tol or da > angle_tol:
-                    last = f"IK off target by {dp * 1000:.1f} mm / {np.degrees(da):.1f} deg"
+                    last = Failure(FailureKind.OFF_TARGET, offset=(dp, da))
                     continue
                 if not kin.in_limits(q):
-                    last = "joint limits"
+                    last = Failure(FailureKind.JOINT_LIMITS)
                     continue
                 if collision_free:
-                    reason = kin.collision_reason(q, carried)
-                    if reason:
-                        last = reason
+                    hit = kin.collision_failure(q, carried)
+                    if hit is not None:
+                        last = hit
                         seed = q
                         continue
-                return IkResult(True, q, "", dp, da, time.perf_counter() - t0)
+                return IkResult(True, q, None, dp, da, time.perf_counter() - t0)
         return IkResult(False, q0, last, solve_time=time.perf_counter() - t0)
 
     def solve_program(self, X_WG, seed, base_fixed, torso, with_distance, min_distance, carried):
@@ -219,7 +220,7 @@ class DrakeIK:
         """Seeds: the base that puts the nominal tool pose on the target, turned by ``yaw_offsets`` and backed
         off along its heading by ``back_offs`` (a seed inside furniture rarely converges out of it)."""
         kin, w = self.kin, self.world
-        last = IkResult(False, w.robot_positions(), "unreachable")
+        last = IkResult(False, w.robot_positions(), Failure(FailureKind.UNREACHABLE))
         b = kin.base_seed(X_WG, facing_from)
         X_c = unturned(X_WG, b.yaw)
         if X_c is not None:

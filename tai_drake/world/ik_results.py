@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from tai_drake.state import BasePose
+from tai_drake.world.failures import Failure, describe
 
 POSITION_TOL = 1e-3  # m: "reached" means within 1 mm ...
 ANGLE_TOL = np.deg2rad(1.0)  # ... and 1 degree
@@ -26,10 +27,15 @@ class IkResult:
     """An IK answer: the joint positions, or why none was found, with the residual errors and the solve time."""
     success: bool
     q: np.ndarray  # robot-instance position vector
-    reason: str = ""
+    failure: Failure | None = None
     position_error: float = np.inf
     angle_error: float = np.inf
     solve_time: float = 0.0
+
+    @property
+    def reason(self) -> str:
+        """Why it failed, as text (empty on success)."""
+        return describe(self.failure)
 
     def base(self, world) -> BasePose:
         return BasePose.from_array(self.q[world.base_indices])
@@ -37,11 +43,18 @@ class IkResult:
 
 @dataclass
 class TrackResult:
-    """Joint path of a tracked tool trajectory with a verdict per waypoint."""
+    """Joint path of a tracked tool trajectory with a verdict per waypoint: ``failures`` typed (None where
+    feasible), ``reasons`` their text (a plain list: callers that judge a path further rewrite it)."""
 
     q: np.ndarray  # (N, n_robot)
     feasible: np.ndarray  # (N,) bool
     reasons: list[str] = field(default_factory=list)
+    failures: list[Failure | None] = field(default_factory=list)
+
+    @staticmethod
+    def of(q: np.ndarray, feasible: np.ndarray, failures: list[Failure | None]) -> TrackResult:
+        """A result whose reasons are the text of its failures."""
+        return TrackResult(q, feasible, [describe(f) for f in failures], failures)
 
     @property
     def all_feasible(self) -> bool:

@@ -24,9 +24,11 @@ from scipy.spatial.transform import Rotation, Slerp
 from tai_drake.poses import planar, rotation_distance, wrap_angle, yaw_of
 from tai_drake.state import BasePose
 from tai_drake.world.closed_form_ik import Candidates, ClosedFormIK
+from tai_drake.world.contacts import Contact, Interrupted
 from tai_drake.world.drake_ik import DrakeIK, hand_heading, newton, points_down
+from tai_drake.world.failures import Failure, FailureKind, describe
 from tai_drake.world.ik_results import ANGLE_TOL, POSITION_TOL, Carried, IkResult, TrackResult
-from tai_drake.world.planning_world import Contact, Interrupted, PlanningWorld
+from tai_drake.world.planning_world import PlanningWorld
 
 __all__ = ["ANGLE_TOL", "POSITION_TOL", "SOLVERS", "Carried", "IkResult", "Interrupted", "Kinematics", "TrackResult"]
 
@@ -86,8 +88,13 @@ class Kinematics:
 
     def collision_reason(self, q: np.ndarray, carried: Carried | None = None, ignore: Sequence[str] = ()) -> str:
         """Empty when the robot (and what it carries) touches nothing but ``ignore``; else who touches whom."""
+        return describe(self.collision_failure(q, carried, ignore))
+
+    def collision_failure(self, q: np.ndarray, carried: Carried | None = None, ignore: Sequence[str] = ()
+                          ) -> Failure | None:
+        """``collision_reason`` as a typed value: the deepest contact's two bodies and depth, or None."""
         c = self.deepest_collision(q, carried, ignore)
-        return "" if c is None else f"collision {c.a} - {c.b} ({c.depth * 1000:.1f} mm)"
+        return None if c is None else Failure.collision(c.a, c.b, c.depth)
 
     def deepest_collision(self, q: np.ndarray, carried: Carried | None = None, ignore: Sequence[str] = ()
                           ) -> Contact | None:
@@ -104,9 +111,9 @@ class Kinematics:
             bad = w.robot_contacts(ignore_objects=ignore)
         return max(bad, key=lambda c: c.depth) if bad else None
 
-    def body_collision(self, reason: str) -> bool:
-        """Does a collision reason name a robot link outside the active arm's reaching chain?"""
-        links = [part.split("/", 1)[1] for part in reason.replace(" - ", " ").split() if part.startswith("pr2/")]
+    def body_collision(self, failure: Failure | None) -> bool:
+        """Does a collision involve a robot link outside the active arm's reaching chain?"""
+        links = () if failure is None else failure.robot_links
         arm = (f"{self.side}_upper", f"{self.side}_elbow", f"{self.side}_forearm", f"{self.side}_wrist",
                f"{self.side}_gripper")
         return any(not link.startswith(arm) for link in links)
@@ -199,17 +206,17 @@ class Kinematics:
         forearm in the table, the free ones lie further down the list)."""
         w = self.world
         if not len(cands):
-            return IkResult(False, seed, "unreachable (no arm configuration within the joint limits)")
+            return IkResult(False, seed, Failure(FailureKind.UNREACHABLE, detail="no arm configuration within the joint limits"))
         Q = _representatives(cands, self.arm_indices, w.base_indices)
         if not collision_free:
             for q in Q[:MAX_CHECKS]:
                 dp, da = self.pose_error(q, X_WG)
                 if dp <= position_tol and da <= angle_tol and self.in_limits(q):
-                    return IkResult(True, q, "", dp, da)
-            return IkResult(False, seed, "unreachable (the plant disagrees with the closed form)")
+                    return IkResult(True, q, None, dp, da)
+            return IkResult(False, seed, Failure(FailureKind.UNREACHABLE, detail="the plant disagrees with the closed form"))
         points = None  # the candidates' keypoints, computed at the first deep collision (most queries have none)
         pruned = np.zeros(len(Q), bool)
-        first_reason, checks, free = "", 0, None
+        first_failure, checks, free = None, 0, None
         for i, q in enumerate(Q):
             if pruned[i]:
                 continue
@@ -222,10 +229,10 @@ class Kinematics:
             hit = self.deepest_collision(q, carried)
             if hit is None:
                 if clearance <= 0.0 or self._clearance(q, carried, clearance) >= clearance:
-                    return IkResult(True, q, "", dp, da)
-                free = free or (checks, IkResult(True, q, "", dp, da))
+                    return IkResult(True, q, None, dp, da)
+                free = free or (checks, IkResult(True, q, None, dp, da))
                 continue
-            first_reason = first_reason or f"collision {hit.a} - {hit.b} ({hit.depth * 1000:.1f} mm)"
+            first_failure = first_failure or Failure.collision(hit.a, hit.b, hit.depth)
             if hit.depth > 0.005:
                 if points is None:
                     points = self.closed_form.keypoints(Q)
@@ -234,7 +241,7 @@ class Kinematics:
                 pruned |= moved < 0.5 * hit.depth
         if free is not None:
             return free[1]
-        return IkResult(False, seed, first_reason or "unreachable")
+        return IkResult(False, seed, first_failure or Failure(FailureKind.UNREACHABLE))
 
     def _clearance(self, q: np.ndarray, carried: Carried | None, cap: float) -> float:
         """The distance of the robot's body and upper arm (not the hand, which works where the task is) to
@@ -314,7 +321,7 @@ class Kinematics:
         q = np.asarray(q_start, float).copy()
         out = np.zeros((len(X_WG), len(q)))
         ok = np.zeros(len(X_WG), bool)
-        reasons: list[str] = []
+        failures: list[Failure | None] = []
         X_prev = self.world.tool_pose(self.side, q) if len(X_WG) else None
         planned = None
         if self.tracking == "closed_form" and len(X_WG) > 1:
@@ -328,21 +335,21 @@ class Kinematics:
                 step = self._next_waypoint(q, q_prev, X_prev, X, b, torso, position_tol, angle_tol, fallback)
             q, dp, da = step
             X_prev = X
-            reason = ""
+            failure = None
             if dp > position_tol or da > angle_tol:
-                reason = f"unreachable ({dp * 1000:.0f} mm, {np.degrees(da):.0f} deg off)"
+                failure = Failure(FailureKind.UNREACHABLE, offset=(dp, da))
             elif not self.in_limits(q):
-                reason = "joint limits"
+                failure = Failure(FailureKind.JOINT_LIMITS)
             elif check_collisions:
-                reason = self.collision_reason(q, carried, ignore_collisions_with)
+                failure = self.collision_failure(q, carried, ignore_collisions_with)
             out[i] = q
-            ok[i] = not reason
-            reasons.append(reason)
-            if reason and stop_at_failure:
+            ok[i] = failure is None
+            failures.append(failure)
+            if failure is not None and stop_at_failure:
                 out[i + 1:] = q
-                reasons.extend(["not reached"] * (len(X_WG) - i - 1))
+                failures.extend([Failure(FailureKind.NOT_REACHED)] * (len(X_WG) - i - 1))
                 break
-        return TrackResult(out, ok, reasons)
+        return TrackResult.of(out, ok, failures)
 
     def _planned(self, planned, i: int, q: np.ndarray, q_prev: np.ndarray, X: RigidTransform):
         """Waypoint ``i`` of a path solved whole, when it has a solution within a joint step of the one before
