@@ -10,7 +10,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Role, SceneGraph
@@ -23,70 +22,8 @@ from tai_drake.scenario import Scenario
 from tai_drake.state import BasePose, State
 from tai_drake.world import pr2
 from tai_drake.world.assembly import ScenarioModels, add_scenario_models
-
-ROBOT = "robot"
-OBJECT = "object"
-SCENE = "scene"
-# The PR2's primitive links are slightly fatter than the real ones where they nest (upper arm beside the
-# torso, shoulder housings): self-contact shallower than this is the approximation, not a collision.
-SELF_TOLERANCE = 5e-3
-
-
-@dataclass(frozen=True)
-class Contact:
-    """A penetrating pair of geometries, named by owner (an object name, ``pr2/<link>`` or ``scene/<model>``)."""
-
-    a: str
-    b: str
-    depth: float
-    kind_a: str
-    kind_b: str
-
-
-@dataclass
-class QueryCounts:
-    """How many queries of each kind were asked, and the time spent in them (the planner reports them).
-
-    SceneGraph: penetration queries (``collision``) and signed-distance queries (``distance``). IK in three
-    kinds: closed-form batches (numpy, no Drake), damped Gauss-Newton runs on Drake's Jacobians, and
-    ``InverseKinematics`` programs solved by SNOPT; each has its count and its time (a Newton run's or a
-    program's own collision checks are counted as collision queries, not in its time).
-    """
-
-    collision: int = 0
-    distance: int = 0
-    ik_closed_form: int = 0
-    ik_newton: int = 0
-    ik_drake: int = 0
-    collision_s: float = 0.0
-    distance_s: float = 0.0
-    ik_closed_form_s: float = 0.0
-    ik_newton_s: float = 0.0
-    ik_drake_s: float = 0.0
-
-    @property
-    def ik(self) -> int:
-        return self.ik_closed_form + self.ik_newton + self.ik_drake
-
-    @property
-    def ik_s(self) -> float:
-        return self.ik_closed_form_s + self.ik_newton_s + self.ik_drake_s
-
-    @property
-    def query_s(self) -> float:
-        """Time inside SceneGraph queries."""
-        return self.collision_s + self.distance_s
-
-    def as_dict(self) -> dict[str, float]:
-        counts = {k: getattr(self, k) for k in ("collision", "distance", "ik", "ik_closed_form", "ik_newton",
-                                                 "ik_drake")}
-        times = {k: round(getattr(self, k), 4) for k in ("query_s", "collision_s", "distance_s", "ik_s",
-                                                          "ik_closed_form_s", "ik_newton_s", "ik_drake_s")}
-        return counts | times
-
-
-class Interrupted(Exception):
-    """Raised by a query asked after the caller's ``interrupt`` said stop (a planning time cap)."""
+from tai_drake.world.collision_filters import filter_hinged_pairs
+from tai_drake.world.contacts import OBJECT, ROBOT, SCENE, SELF_TOLERANCE, Contact, Interrupted, QueryCounts
 
 
 class PlanningWorld:
@@ -100,7 +37,7 @@ class PlanningWorld:
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
         self.models: ScenarioModels = add_scenario_models(plant, scenario, hinged=False)
         plant.Finalize()
-        self.hinged = _filter_hinged_pairs(plant, scene_graph, scenario, self.models)
+        self.hinged = filter_hinged_pairs(plant, scene_graph, scenario, self.models)
         self.plant: MultibodyPlant = plant
         self.scene_graph: SceneGraph = scene_graph
         self.diagram = builder.Build()
@@ -533,24 +470,6 @@ class PlanningWorld:
         b = state.base
         lines.append(f"robot base at ({b.x:+.3f}, {b.y:+.3f}, yaw {np.degrees(b.yaw):+.1f} deg), torso {state.torso:.3f} m")
         return "\n".join(lines)
-
-
-def _filter_hinged_pairs(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario,
-                         models: ScenarioModels) -> frozenset[str]:
-    """Doors never collide with the furniture they hang on, as in the simulator, where Drake filters the
-    pair a joint connects (the hinge knuckle gives that clearance: a free slab turned about its edge would
-    sweep its inner corner ~1 cm through the carcass). The planner still learns nothing of the hinge."""
-    hinged = []
-    for o in scenario.objects:
-        if o.hinge is None or o.name not in models.object_bodies:
-            continue
-        parent = plant.GetModelInstanceByName(o.hinge.parent)
-        door = GeometrySet(plant.GetCollisionGeometriesForBody(models.object_bodies[o.name]))
-        carrier = GeometrySet([g for b in plant.GetBodyIndices(parent)
-                               for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))])
-        scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(door, carrier))
-        hinged.append(o.name)
-    return frozenset(hinged)
 
 
 def _within_hull(p: np.ndarray, points: np.ndarray) -> bool:
