@@ -15,8 +15,7 @@ at the end of the demonstrations::
   ``H = H_SI - log(s_t^3 s_r^3)``; ``entropies_`` keeps ``H_SI`` in nats of metres and radians). Differential
   entropy depends on the units. In metres and radians our tight relations have H ~ -11 nats, and the
   ``eps_H`` shift then gives the single most consistent relation weight 100 and one 0.8 nats less consistent
-  weight 1.2 (in Task 2, cabinet door|cabinet vs cereal|bowl: placing the cereal changed Psi by 0.01, less
-  than an action's cost). In noise units every entropy is positive (no relation can be observed tighter than
+  weight 1.2 (a relation that decides the task would then move Psi by less than an action's cost). In noise units every entropy is positive (no relation can be observed tighter than
   the noise), ``eps_H`` is the small safeguard the paper meant, and weights fall ~1/H: a tight relation weighs
   2-3x a free one. Entropy noise: see :func:`mixture_entropy`.
 

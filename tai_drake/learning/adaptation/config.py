@@ -85,10 +85,9 @@ class AdaptationConfig:
     w_smooth_base: float = 0.5  # per (m/s^2)^2 s (yaw: rad/s^2)
     w_torso: float = 1.0  # per m^2 from torso_nominal
     # The torso is held at one lift per action: 0.28 m raises the shoulder (1.07 m) so the upper arm clears
-    # table tops when the gripper works just above them (Task 2's cereal placing: r_upper_arm - table), and a
-    # fixed lift keeps the SCP from stalling at its initial torso guess (free, a demo kept 0.15 and 0.60 share).
-    # Task 2 cereal mean/min 0.81/0.60 -> 0.87/0.72, Task 1 lid 0.96/0.85 -> 0.97/0.90, small_box 0.88/0.78 ->
-    # 0.87/0.80. torso_nominal None: the world's start torso (the planner keeps it during actions)
+    # table tops when the gripper works just above them (placing on a shelf next to a table), and a fixed
+    # lift keeps the SCP from stalling at its initial torso guess. None: the world's start torso (the
+    # planner keeps it during actions)
     torso_nominal: float | None = 0.28
     fix_torso: bool = True  # hold it there (False: free in [torso_min, torso_max], w_torso toward the nominal)
     shape_paths: bool = False  # reach/release targets from _robot_path_targets (ready start, approach line)
@@ -105,9 +104,8 @@ class AdaptationConfig:
     # spine lets it. Parts above the floor meet only what starts above their bottom (table tops): tall
     # furniture is the base body's. The arms are not parts: the working arm is the ring's and the repair's
     # business; the idle LEFT arm parked beside its shoulder (``pr2.PARKED_ARM``: x -0.18..0.28 m, y 0.06..0.47
-    # m, from 0.45 m up at the nominal torso) as a part ((0.05, 0.265), (0.23, 0.205), (0.45, 1.2)) removed
-    # Task 2's cereal left-forearm hits (mean/min share 0.71/0.57 -> 0.77/0.55) but kept the base so far from
-    # the table that the lid's top grasp lost to a rim pinch.
+    # m, from 0.45 m up at the nominal torso) is not a part either: as one it kept the base so far from the
+    # table that top grasps near a rim failed.
     robot_parts: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = (
         ((0.0, 0.0), (0.334, 0.334), (0.0, 0.312)), ((-0.197, 0.0), (0.137, 0.13), (0.312, 0.70)))
     footprint_margin: float = 0.03  # m kept between the robot parts and furniture footprints
@@ -146,19 +144,17 @@ class AdaptationConfig:
     heading_min_horizontal: float = 0.5  # heading constraint only where |approach_xy| >= this
     heading_nominal: bool = True  # base nominal behind the gripper where the teacher faced away (_behind_the_gripper)
     # release nodes turn at most ``max_turn`` from the release orientation: the teacher's hand turns as it lets
-    # go and leaves (80-170 deg for Task 2's cereal), which a retreating gripper need not copy (it drags the
-    # base round with it). ``max_turn_reach``: reach nodes of a side grasp (approach as horizontal as
+    # go and leaves (by up to ~170 deg), which a retreating gripper need not copy (it drags the base round
+    # with it). ``max_turn_reach``: reach nodes of a side grasp (approach as horizontal as
     # ``heading_min_horizontal``, where the heading constraint ties the base yaw to the tool's) likewise from
-    # the grasp orientation -- off: at 45 deg Task 2's cereal rose 0.77 -> 0.82 mean share, but Task 1's lid
-    # lost its rim grasp (0.97 -> 0.94); a top grasp's reach is never clamped (the wrist roll turns it freely).
-    # None: as mapped
+    # the grasp orientation -- off by default: the clamp helps some side grasps but costs rim grasps their
+    # feasibility; a top grasp's reach is never clamped (the wrist roll turns it freely). None: as mapped
     max_turn: float | None = np.deg2rad(45.0)
     max_turn_reach: float | None = None
     # ... but a side grasp's reach still short of full share after its rounds is adapted once more with the
-    # clamp at ``fallback_turn_reach`` (same grasp, fresh tightening) and the better attempt kept: Task 2's
-    # cereal demonstration 3 turns the teacher's hand ~90 deg in its last 0.6 s into the shelf (share 0.91 ->
-    # 0.98; in Task 3's world 0.88 -> 0.965), while Task 1's lid keeps its unclamped 1.00 (clamped: 0.94).
-    # None: no second attempt
+    # clamp at ``fallback_turn_reach`` (same grasp, fresh tightening) and the better attempt kept: a teacher
+    # who turns the hand sharply in the last moments of a reach is followed less literally, while reaches
+    # that were fine unclamped keep their first attempt. None: no second attempt
     fallback_turn_reach: float | None = np.deg2rad(90.0)
     # free nodes within _APPROACH_ZONE (0.2 m) of the grasp / release pose start blended toward its orientation and
     # approach line by a quintic of their proximity (1 at the pose): fingers come in and leave along the approach
