@@ -91,7 +91,7 @@ def test_the_model_key_follows_everything_learning_reads(tmp_path, scenarios):
     files = {p.as_posix().split("tai_drake/", 1)[1] for p in _import_closure(("tai_drake.learning.pipeline",))}
     assert {"world/kinematics.py", "world/arm_ik.py", "world/closed_form_ik.py", "world/drake_ik.py",
             "world/shapes.py", "poses.py", "state.py", "learning/adaptation.py"} <= files
-    assert "planning/search.py" not in files and "run.py" not in files
+    assert not any(f.startswith("planning/search/") for f in files) and "run.py" not in files
 
     s = scenarios["task1_box_lid"]
     raw = yaml.safe_load(open(s.source))

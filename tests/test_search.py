@@ -602,15 +602,15 @@ def test_incremental_use_and_stats():
 
 
 def test_search_module_imports_no_drake_and_no_learning():
-    import tai_drake.planning.search as search_module
+    import tai_drake.planning.search as search_package
 
-    tree = ast.parse(Path(search_module.__file__).read_text())
     names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            names.add(node.module or "")
+    for module in Path(search_package.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(module.read_text())):
+            if isinstance(node, ast.Import):
+                names.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                names.add(node.module or "")
     assert not any(n.startswith(("pydrake", "tai_drake.learning", "tai_drake.world")) for n in names)
 
 

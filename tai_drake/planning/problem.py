@@ -39,11 +39,17 @@ class GoalOption:
 
 @dataclass(frozen=True)
 class FeasibilityVerdict:
-    """Outcome of the lazy goal check; ``counts`` are the problem's own diagnostics (IK calls, ...)."""
+    """Outcome of the lazy goal check; ``counts`` are the problem's own diagnostics (IK calls, ...).
+
+    ``reason`` says why a goal is infeasible in full (depths, distances included: it is kept on the pruned
+    node); ``label``, set by the problem, is that reason without its numbers, so that the search's prune
+    counts add up equal causes. Empty: the search counts by the reason.
+    """
 
     feasible: bool
     reason: str = ""
     counts: Mapping[str, int] = field(default_factory=dict)
+    label: str = ""
 
 
 @dataclass(frozen=True)
