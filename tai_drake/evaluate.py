@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m tai_drake.evaluat
     except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
         return int(e.code or 0)
     configure_logging(args.quiet, args.verbose)
-    from tai_drake.demos.teacher import GenerationError
+    from tai_drake.demos.teacher_settings import GenerationError
     from tai_drake.evaluation import BackendError, OutputDirError, ResumeError
     from tai_drake.scenario import ScenarioError, load_scenario
 

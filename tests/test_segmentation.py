@@ -14,7 +14,8 @@ os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
 
 from tai_drake.demos.format import load_demonstration  # noqa: E402
 from tai_drake.demos.segmentation import PHASE_NAMES, segment_demonstration  # noqa: E402
-from tai_drake.demos.teacher import TeacherSettings, generate_demonstration  # noqa: E402
+from tai_drake.demos.teacher import generate_demonstration  # noqa: E402
+from tai_drake.demos.teacher_settings import TeacherSettings  # noqa: E402
 from tai_drake.scenario import load_scenario  # noqa: E402
 from tai_drake.world.planning_world import PlanningWorld  # noqa: E402
 

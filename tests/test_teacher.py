@@ -109,7 +109,7 @@ def test_goal_beside_a_round_reference_ignores_its_yaw():
     deg, the teacher's jitter), so a demonstration never turns the box round while carrying it."""
     from pydrake.math import RigidTransform, RotationMatrix
 
-    from tai_drake.demos.teacher import sample_goal
+    from tai_drake.demos.teacher_scene import sample_goal
     from tai_drake.poses import yaw_of
 
     scenario = load_scenario(SCEN / "task2_cabinet_cereal.yaml")

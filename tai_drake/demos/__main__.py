@@ -36,7 +36,8 @@ def _parser(prog: str = "python -m tai_drake.demos") -> ArgumentParser:
 def _run(args) -> int:
     from tai_drake.demos.format import load_demonstration
     from tai_drake.demos.segmentation import SegmentationError, segment_demonstration
-    from tai_drake.demos.teacher import GenerationError, generate_set
+    from tai_drake.demos.teacher import generate_set
+    from tai_drake.demos.teacher_settings import GenerationError
     from tai_drake.output_paths import output_path_problem
     from tai_drake.scenario import load_scenario
 
@@ -84,10 +85,10 @@ def _figure_path(out: Path, demo_file: Path) -> Path:
     elif not out.suffix:
         out = out.with_suffix(".png")
     elif out.suffix.lower() not in FIGURE_SUFFIXES:
-        from tai_drake.demos.teacher import GenerationError
+        from tai_drake.demos.teacher_settings import GenerationError
 
         raise GenerationError(f"--out {out}: a figure is written as {', '.join(FIGURE_SUFFIXES)}")
-    from tai_drake.demos.teacher import GenerationError
+    from tai_drake.demos.teacher_settings import GenerationError
     from tai_drake.output_paths import output_path_problem
 
     problem = output_path_problem(out, directory=False)
@@ -105,7 +106,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m tai_drake.demos")
     configure_logging()
     from tai_drake.demos.format import DemonstrationError
     from tai_drake.demos.segmentation import SegmentationError
-    from tai_drake.demos.teacher import GenerationError
+    from tai_drake.demos.teacher_settings import GenerationError
     from tai_drake.scenario import ScenarioError
 
     try:

@@ -13,7 +13,8 @@ import math
 
 import numpy as np
 
-from tai_drake.demos.teacher import GenerationError, sample_start_state
+from tai_drake.demos.teacher_scene import sample_start_state
+from tai_drake.demos.teacher_settings import GenerationError
 from tai_drake.scenario import Scenario
 from tai_drake.state import BasePose, State
 from tai_drake.world.planning_world import PlanningWorld
