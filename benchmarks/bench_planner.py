@@ -34,7 +34,8 @@ def plan_trial(scenario, world, learned, seed: int, index: int, ik: str, eager: 
     s = dataclasses.replace(scenario, planner=dataclasses.replace(scenario.planner, ik=ik))
     start = draw_trial_start(s, world, seed, index)
     problem = make_problem(s, learned, world, start)
-    problem.config = dataclasses.replace(problem.config, lazy_goals=not eager, tracking=tracking)
+    problem.config = dataclasses.replace(problem.config, tracking=tracking,
+                                         goals=dataclasses.replace(problem.config.goals, lazy_goals=not eager))
     problem.kin.tracking = tracking
     world.counts.__init__()
     out = improvise(s, world, learned, start, seed=planning_seed(seed, index), problem=problem)

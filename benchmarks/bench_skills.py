@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tai_drake.demos.format import load_demonstration  # noqa: E402
 from tai_drake.demos.segmentation import segment_demonstration  # noqa: E402
 from tai_drake.learning.pipeline import learn_or_load, learn_task  # noqa: E402
+from tai_drake.planning.drake_problem import DrakeTaskProblem  # noqa: E402
 from tai_drake.planning.plan import PlanStep  # noqa: E402
-from tai_drake.planning.task_problem import DrakeTaskProblem  # noqa: E402
 from tai_drake.poses import to_rigid_transform  # noqa: E402
 from tai_drake.scenario import load_scenario  # noqa: E402
 from tai_drake.state import State  # noqa: E402

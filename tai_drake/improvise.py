@@ -15,9 +15,9 @@ import numpy as np
 
 from tai_drake.execution.simulate import ExecutionResult
 from tai_drake.learning.learned import LearnedTask
+from tai_drake.planning.drake_problem import DrakeTaskProblem, GoalConfig, ProblemConfig
 from tai_drake.planning.plan import Plan
 from tai_drake.planning.search import SearchConfig, SearchResult, solve
-from tai_drake.planning.task_problem import DrakeTaskProblem, ProblemConfig
 from tai_drake.planning.time_cap import TimeCap
 from tai_drake.scenario import Scenario
 from tai_drake.state import State
@@ -83,7 +83,8 @@ def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld,
     """The Drake task problem the search solves from ``start``, configured by the scenario's planner section."""
     p = scenario.planner
     return DrakeTaskProblem(learned, world, start,
-                            config=ProblemConfig(goal_samples=p.goal_samples, action_cost=p.action_cost, ik=p.ik),
+                            config=ProblemConfig(action_cost=p.action_cost, ik=p.ik,
+                                                 goals=GoalConfig(goal_samples=p.goal_samples)),
                             side=p.arm)
 
 

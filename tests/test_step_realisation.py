@@ -78,7 +78,7 @@ def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_m
     a, b = m.segments["manipulate"]
     n = b - a
     X_GO = RigidTransform(m.X_GO)
-    margin = problem.config.transit_clearance
+    margin = problem.config.carry.transit_clearance
 
     def lid_at(i, state):
         w.set_state(state, robot_base=False)
@@ -100,7 +100,7 @@ def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_m
     for state, cut in ((before.with_object("small_box", box), True), (before, False)):
         w.set_state(state, robot_base=False)
         res = TrackResult(m.q[a:b].copy(), np.ones(n, bool), [""] * n)
-        out = problem._clear_in_transit(res, Carried("lid", X_GO))
+        out = problem.tracker.clear_in_transit(res, Carried("lid", X_GO))
         assert (not out.all_feasible) == cut, out.reasons[out.first_failure] if not out.all_feasible else ""
         if cut:
             assert "grazes small_box" in out.reasons[out.first_failure]
@@ -119,7 +119,7 @@ def test_learned_base_path_is_kept_off_the_table_edge(scenarios, worlds, learned
     # leg's face is at x = 0.475 m, y = 0.65 m
     xs = np.linspace(-0.3, 0.20, 51)
     bases = [BasePose(float(x), 0.65, 0.0) for x in xs]
-    cleared = problem._clear_bases(bases, q)
+    cleared = problem.stands.clear_bases(bases, q)
     moved = np.array([b.x - c.x for b, c in zip(bases, cleared, strict=True)])
     assert moved.max() > 0.04
     assert np.all(moved >= -1e-12) and np.all(moved <= 0.1 + 1e-9)
@@ -133,11 +133,11 @@ def test_learned_base_path_is_kept_off_the_table_edge(scenarios, worlds, learned
 def test_placing_path_comes_straight_down_onto_the_place():
     """Up, across, then down: over the last 30 % of the path the hand only descends (no sideways drag over
     a bowl's rim at the final height), and it ends exactly at the place."""
-    from tai_drake.planning.task_problem import _placing_path
+    from tai_drake.planning.drake_problem.paths import placing_path
 
     X_from = RigidTransform(RotationMatrix.MakeZRotation(0.4), [0.3, -0.2, 0.95])
     X_to = RigidTransform(RotationMatrix.MakeZRotation(-0.3), [0.8, 0.4, 0.80])
-    path = _placing_path(X_from, X_to, dt=0.05, arc=0.08)
+    path = placing_path(X_from, X_to, dt=0.05, arc=0.08)
     p = np.array([X.translation() for X in path])
     np.testing.assert_allclose(p[-1], X_to.translation(), atol=1e-9)
     np.testing.assert_allclose(path[-1].rotation().matrix(), X_to.rotation().matrix(), atol=1e-9)
@@ -181,7 +181,7 @@ def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenario
     else:  # the next step's retract (straight, backed off, or sampled) gets the arm folded, touching nothing
         q_fold = m.q[-1].copy()
         q_fold[arm] = w.q_nominal[arm]
-        retract, why = problem._retract(m.q[-1], q_fold)
+        retract, why = problem.posture.retract(m.q[-1], q_fold)
         assert why == "", why
         np.testing.assert_allclose(retract[-1][arm], w.q_nominal[arm], atol=1e-9)
         for qi in retract:
@@ -191,14 +191,14 @@ def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenario
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.floats(-0.3, 0.3), min_size=6, max_size=40), st.floats(0.5, 4.0))
 def test_accel_limited_times_only_stretch_and_bound_the_speed_change(steps, a):
-    """``_accel_limited_times``: times never shrink (speed limits met before still hold), and between
+    """``accel_limited_times``: times never shrink (speed limits met before still hold), and between
     consecutive pieces each joint's speed changes by at most a x the piece's duration (1e-6 slack)."""
-    from tai_drake.planning.task_problem import _accel_limited_times
+    from tai_drake.planning.drake_problem.paths import accel_limited_times
 
     dq = np.array(steps)
     q = np.column_stack([np.concatenate([[0.0], np.cumsum(dq)]), np.concatenate([[0.0], np.cumsum(-0.5 * dq)])])
     times = np.arange(len(q)) * 0.05
-    out = _accel_limited_times(q, times, np.array([a, 2 * a]), passes=6)
+    out = accel_limited_times(q, times, np.array([a, 2 * a]), passes=6)
     assert out[0] == times[0]
     assert np.all(np.diff(out) >= np.diff(times) - 1e-12)
     v = np.diff(q, axis=0) / np.diff(out)[:, None]
@@ -300,11 +300,11 @@ def test_task3_robot_tucks_its_idle_arm_through_the_doorway_and_steps_back_from_
 @given(st.lists(st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(-3, 3)), min_size=2, max_size=30),
        st.floats(0.0, 0.3))
 def test_bases_stepping_back_from_a_hinge_move_radially_and_start_in_place(poses, distance):
-    from tai_drake.planning.task_problem import _away_from
+    from tai_drake.planning.drake_problem.paths import away_from
 
     pivot = np.array([3.0, 3.0])  # outside the sampled square: every base has a direction away from it
     bases = [BasePose(x, y, yaw) for x, y, yaw in poses]
-    moved = _away_from(bases, pivot, distance)
+    moved = away_from(bases, pivot, distance)
     assert len(moved) == len(bases)
     shifts = []
     for b, m in zip(bases, moved, strict=True):
@@ -321,14 +321,14 @@ def test_bases_stepping_back_from_a_hinge_move_radially_and_start_in_place(poses
 @given(st.integers(8, 60), st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(0.02, 0.15),
        st.lists(st.floats(-0.02, 0.02), min_size=3, max_size=3))
 def test_release_backs_straight_out_then_keeps_the_learned_retreats_own_motion(n, yaw, pitch, back, step):
-    from tai_drake.planning.task_problem import _straight_initial_retreat
+    from tai_drake.planning.drake_problem.paths import straight_initial_retreat
 
     R = RotationMatrix.MakeZRotation(yaw) @ RotationMatrix.MakeYRotation(pitch)
     X0 = RigidTransform(R, [0.5, -0.1, 0.8])
     # a learned retreat sliding sideways from the release pose while turning about z
     X = [RigidTransform(RotationMatrix.MakeZRotation(0.01 * (i + 1)) @ R,
                         X0.translation() + (i + 1) * np.asarray(step)) for i in range(n)]
-    out = _straight_initial_retreat(X, X0, back)
+    out = straight_initial_retreat(X, X0, back)
     assert len(out) == n
     i_out = int(0.25 * n)
     x = R.matrix()[:, 0]
