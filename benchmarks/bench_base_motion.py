@@ -19,7 +19,8 @@ os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
 
 from pydrake.math import RigidTransform, RotationMatrix  # noqa: E402
 
-from tai_drake.planning.base_motion import BaseMotionConfig, plan_base_path  # noqa: E402
+from tai_drake.planning.base_motion import plan_base_path  # noqa: E402
+from tai_drake.planning.base_path import BaseMotionConfig  # noqa: E402
 from tai_drake.scenario import load_scenario  # noqa: E402
 from tai_drake.state import BasePose  # noqa: E402
 from tai_drake.world.kinematics import Carried  # noqa: E402

@@ -8,15 +8,10 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
-from tai_drake.planning.base_motion import (
-    BaseMotionConfig,
-    BasePath,
-    Lattice,
-    base_footprint,
-    blocked_cells,
-    plan_base_path,
-    straight_line_clear,
-)
+from tai_drake.planning.base_checker import straight_line_clear
+from tai_drake.planning.base_lattice import Lattice, base_footprint, blocked_cells
+from tai_drake.planning.base_motion import plan_base_path
+from tai_drake.planning.base_path import BaseMotionConfig, BasePath
 from tai_drake.state import BasePose
 from tai_drake.world.kinematics import Carried
 
@@ -246,7 +241,6 @@ def test_a_carried_box_keeps_its_clearance(worlds, restore):
     path (signed distances, 1 mm tolerance)."""
     from dataclasses import replace
 
-    from tai_drake.planning.base_motion import BaseMotionConfig
 
     w = worlds["task2_cabinet_cereal"]
     state = _opened(w.scenario.initial(), "cabinet_door", 95.0)
@@ -259,7 +253,7 @@ def test_a_carried_box_keeps_its_clearance(worlds, restore):
     carried = Carried("cereal", X_WG.inverse() @ X_WO)
     cfg = replace(BaseMotionConfig(), carried_clearance=0.04)
     # the margin is what decides: a pose where the box is 4.1 cm from the cabinet passes a 3 cm margin, not 5
-    from tai_drake.planning.base_motion import BaseChecker
+    from tai_drake.planning.base_checker import BaseChecker
 
     near = BasePose(0.1, -0.4, -0.3)
     qn = q.copy()

@@ -256,7 +256,7 @@ def test_task3_robot_tucks_its_idle_arm_through_the_doorway_and_steps_back_from_
     the hinge while the hand pulls. Every drive waypoint is checked here again with the room door where the
     first step left it, every manipulate waypoint with the cabinet door where the hand holds it (base 1 mm
     clear of it, at least)."""
-    from tai_drake.planning.base_motion import BASE_LINK
+    from tai_drake.planning.base_checker import BASE_LINK
     from tai_drake.world import pr2
     from tai_drake.world.kinematics import Carried
 

@@ -16,14 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tai_drake.planning.base_motion import (
-    BaseChecker,
-    BaseMotionConfig,
-    BasePath,
-    min_jerk_times,
-    path_length,
-    plan_base_path,
-)
+from tai_drake.planning.base_checker import BaseChecker
+from tai_drake.planning.base_motion import plan_base_path
+from tai_drake.planning.base_path import BaseMotionConfig, BasePath, min_jerk_times, path_length
 from tai_drake.poses import wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tai_drake.planning.base_motion import BaseMotionConfig
+from tai_drake.planning.base_path import BaseMotionConfig
 from tai_drake.planning.goal_refinement import GoalRefinement
 from tai_drake.planning.joint_rrt import RrtConfig
 

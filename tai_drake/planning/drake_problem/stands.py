@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from tai_drake.learning.motion import phase_frames
-from tai_drake.planning.base_motion import BASE_LINK
+from tai_drake.planning.base_checker import BASE_LINK
 from tai_drake.planning.drake_problem.context import ContextPart
 from tai_drake.planning.drake_problem.paths import following_bases, smoothstep
 from tai_drake.poses import invert, to_rigid_transform, wrap_angle

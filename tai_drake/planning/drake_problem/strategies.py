@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 from pydrake.math import RigidTransform
 
-from tai_drake.planning.base_motion import BaseMotionConfig
+from tai_drake.planning.base_path import BaseMotionConfig
 from tai_drake.planning.drake_problem.arm_posture import ArmPosture
 from tai_drake.planning.drake_problem.carry import Carry
 from tai_drake.planning.drake_problem.context import ContextPart, ProblemContext
