@@ -24,7 +24,7 @@ class BaseMotionConfig:
     yaw_bins: int = 16  # headings, 22.5 deg apart, anchored at the start yaw
     turn_weight: float = 0.3  # m of path that one radian of in-place turn costs
     margin: float = 1.0  # m, the search box is the start/goal bounding box grown by this
-    max_expansions: int = 20000  # A* gives up after this many expanded vertices (~2-4 s)
+    max_expansions: int = 20000  # A* gives up after this many expanded vertices
     max_replans: int = 10  # times a densely-refuted path edge may send A* back to search
     check_step: float = 0.02  # m, dense check spacing along segments
     check_angle: float = math.radians(3.0)  # rad, dense check spacing in yaw
@@ -38,11 +38,11 @@ class BaseMotionConfig:
     max_accel: float = 0.5  # m/s^2
     max_yaw_accel: float = 1.0  # rad/s^2
     # m a carried object keeps from the scene (0: not touching is enough): the arm lags the base in a turn,
-    # and a box swept 2 mm past a cabinet's corner in the plan hit it in the simulator
+    # and a box swept millimetres past a cabinet's corner in the plan hits it in the simulator
     carried_clearance: float = 0.0  # (held to the clearance the path's ends have, if less)
     # m the base keeps from the scene and the objects, except within ``end_radius`` m of the path's ends
     # (where a grasp may need the base right by a table leg): the simulated base runs a few cm off its path
-    # when it turns, and a plan that turned 2 cm from a doorway's jamb hit the wall with 5 kN
+    # when it turns, and a plan that turns close to a doorway's jamb hits the wall hard
     base_clearance: float = 0.04
     end_radius: float = 0.3
 

@@ -25,7 +25,7 @@ class ArmPosture(ContextPart):
         checked (with ``carried`` in the hand): the waypoints (up to the first collision) and that collision
         ("" when free). ``eased``
         spaces them by a smoothstep, so a path timed at uniform steps starts and stops gently (a fold that
-        sets off at full joint speed leaves the simulated arm 0.1 rad behind)."""
+        sets off at full joint speed leaves the simulated arm behind)."""
         s = np.linspace(0, 1, steps + 1)[1:]
         if eased:
             s = smoothstep(s)
@@ -78,7 +78,7 @@ class ArmPosture(ContextPart):
 
     def tucked_idle(self, q: np.ndarray, state: State) -> tuple[np.ndarray, np.ndarray, str]:
         """The idle arm tucked (ROS's tuck, over the base: |y| < 0.33 m) for driving where the parked arm,
-        turned out 0.49 m to the side, does not pass (a doorway with its door at 85 deg leaves 0.81 m): the
+        turned out to the side, does not pass (a doorway with its door open wide): the
         tucked configuration, the collision-checked joint path to it and "" -- or ``q`` itself, no path and
         why not ("" when it is tucked already)."""
         idle = self.world.arm_indices[self.ctx.idle_side]
@@ -93,7 +93,7 @@ class ArmPosture(ContextPart):
         """Joint path of the idle arm from ``qa`` to ``qb`` (nothing else moves), collision checked in
         ``state``: straight, else the elbow first or last (straight from parked to tucked, the idle hand
         passes through the working arm's upper arm), at most ``idle_arm_step`` rad per 0.15 s waypoint
-        (the tuck turns the forearm 1.7 rad; in 1.5 s its coupling threw the simulated wrist 0.11 rad off)."""
+        (the tuck turns the forearm far; done fast, its coupling throws the simulated wrist off its path)."""
         w = self.world
         idle = np.asarray(w.arm_indices[self.ctx.idle_side])
         w.set_state(state, robot_base=False)

@@ -36,7 +36,7 @@ class CarryFallbacks(ContextPart):
         """Slide the object out the way the hand came in, then carry it as learned from there.
 
         A box taken from a shelf must leave along the shelf before it may turn toward its goal; the learned
-        carry bends toward the goal from the start (the goal frame pulls) and a cabinet with 5 cm of
+        carry bends toward the goal from the start (the goal frame pulls) and a cabinet with little
         headroom leaves no room to lift over its edge. The hand first rises ``withdraw_rise`` and backs out
         along its approach axis, base still; then the manipulation model is regenerated with the object's
         start frame where the withdrawal left it.
@@ -128,7 +128,7 @@ class CarryFallbacks(ContextPart):
         cannot be tracked: the arm moves in joint space, base still behind the place, into the posture that
         holds the object ``place_above`` over the place from ``place``; the base eases in with the arm so
         held; the hand comes straight down. The tracking IK follows the stowed arm's branch: turning a
-        side-grasped box 70 deg on the way, it dropped the elbow onto the table's edge.
+        side-grasped box far on the way, it dropped the elbow onto the table's edge.
         Returns (hand poses, joint path), else why not."""
         w, kin, cfg = self.world, self.kin, self.config
         X_above = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, cfg.carry.place_above])

@@ -23,8 +23,8 @@ def same_place(X_a: RigidTransform, X_b: RigidTransform, tol: float = 0.005, ang
 def accel_limited_times(q: np.ndarray, times: np.ndarray, a_max: np.ndarray, passes: int = 3) -> np.ndarray:
     """Waypoint times stretched so no joint's velocity changes between consecutive pieces by more than
     ``a_max`` x the piece's duration: a forward pass stretches a piece faster than the one before it, a
-    backward pass one faster than the one after. The speed limits alone let an arm at its elbow stop go
-    from 0.5 to 1.6 rad/s in one 50 ms piece, and the simulated arm fell 0.1 rad behind. Times only grow,
+    backward pass one faster than the one after. The speed limits alone let an arm at its elbow stop triple
+    its speed within one piece, and the simulated arm fell behind. Times only grow,
     so every speed limit still holds."""
     dq = np.diff(q, axis=0)
     dt = np.diff(times)
@@ -181,7 +181,7 @@ def straight_initial_retreat(X: list[RigidTransform], X_release: RigidTransform,
     release orientation; the rest is the learned retreat's own motion from there (its positions moved to
     start where the straight part ends, its orientation blended in by half-way). Open fingers still round
     a lid's handle drag it along with any sideways part of the learned retreat: in the simulator a lid so
-    released slid 16 mm and turned 5 deg, and the next grasp of it pulled the arm 0.12 rad off its path."""
+    released slid and turned, and the next grasp of it pulled the arm off its path."""
     n = len(X)
     if n < 8:
         return X

@@ -66,8 +66,8 @@ class Stands(ContextPart):
         ``place_ring_headings`` headings around it (``place_ring_tries`` of these at most).
 
         The base IK finds first may lie where a drive with the object gets to only the long way round, or not
-        at all: in Task 2 a side-grasped box to be set down turned toward the table's far end was reached first
-        from beyond that end, past the 0.8 m gap between table and cabinet, though it is reached from the
+        at all: a side-grasped box to be set down turned toward a table's far end may be reached first
+        from beyond that end, past a narrow gap between table and cabinet, though it is reached from the
         table's near end as well."""
         w, cfg = self.world, self.config
         first = self.stand_base(after, X_place, carried, hold_torso=True, facing_from=here.as_array())

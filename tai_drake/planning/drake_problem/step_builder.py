@@ -83,7 +83,7 @@ class StepBuilder(ContextPart):
         """A jump between two waypoints (the wrist turned over, an IK branch switch) as eased pieces at most
         ``jump_piece`` apart, each brought back onto the hand path (the pose interpolated between the two
         ends' hand poses, from the joint-space interpolation as seed): a straight joint line through a
-        turn-over swings a held door's hinge 2-7 cm off its axis. Pieces the arm cannot bring onto the path
+        turn-over swings a held door's hinge off its axis. Pieces the arm cannot bring onto the path
         stay on the joint line. Ends with ``q_to``."""
         w, kin = self.world, self.kin
         n = joint_steps(q_from, q_to, self.config.timing.jump_piece)
