@@ -58,12 +58,14 @@ class StepRealization:
 
     ``payload`` is opaque to the search (the joint trajectory, later) and ends up in ``PlanStep.payload``;
     ``end_context`` (e.g. the robot configuration where the step ended) is handed to the next step.
+    ``label``: the reason without its numbers, as for :class:`FeasibilityVerdict`.
     """
 
     feasible: bool
     reason: str = ""
     payload: Any = None
     end_context: Any = None
+    label: str = ""
 
 
 @runtime_checkable

@@ -177,6 +177,6 @@ class DrakeTaskProblem:
             self.kin.set_interrupt(None)
             self.counts.time_realize_s += time.perf_counter() - t0
         if not ok:
-            self.counts.note(self.counts.realize_failed, reason)
-            return StepRealization(False, reason)
+            label = self.counts.note(self.counts.realize_failed, reason)
+            return StepRealization(False, reason, label=label)
         return StepRealization(True, "", motion, RobotContext(motion.q[-1].copy()))

@@ -139,7 +139,7 @@ class TreeSearch(TreeGrowth):
             if not real.feasible:
                 if time_cap is not None and time_cap.expired():
                     return steps, node  # the cap cut the realisation: no verdict on the node
-                self.prune(node, "realize_step", real.reason or "infeasible trajectory")
+                self.prune(node, "realize_step", real.reason or "infeasible trajectory", real.label)
                 return steps, node
             steps.append(replace(step, payload=real.payload))
             context = real.end_context
