@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 from tai_drake.scenario import Scenario, ScenarioError
 from tai_drake.state import State
+from tai_drake.text_input import not_utf8
 
 if TYPE_CHECKING:
     from tai_drake.planning.plan import Plan
@@ -44,8 +45,7 @@ def load_saved_plan(path: str | Path, scenario: Scenario, option: str = "--plan"
     except PlanFormatError as e:
         raise ScenarioError(path, e.field, e.problem) from None
     except UnicodeDecodeError as e:
-        raise ScenarioError(path, option, f"not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset "
-                            f"{e.start}): not a plan file") from None
+        raise ScenarioError(path, option, f"{not_utf8(e)}: not a plan file") from None
     except (OSError, ValueError, KeyError, TypeError, IndexError, RecursionError) as e:
         what = f"not JSON: {e.msg}, line {e.lineno}" if isinstance(e, json.JSONDecodeError) else (
             f"{type(e).__name__}: {e}")

@@ -30,6 +30,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from tai_drake.atomic_files import write_json_atomic as _write_json_atomic
 from tai_drake.poses import matrices_from_pq, quat_wxyz_from_matrices
+from tai_drake.text_input import not_utf8
 
 FORMAT = "tai_drake.demonstration/1"
 UNITS = "m, s, quaternion wxyz"
@@ -255,6 +256,28 @@ def _yaw_only(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def _parse_confidence(conf: Any, names: list[str], n: int, file: str) -> dict[str, np.ndarray] | None:
+    """The optional per-stream confidences: one finite number per frame of a named stream."""
+    if conf is None:
+        return None
+    if not isinstance(conf, dict):
+        raise DemonstrationError(file, "confidence", "expected a mapping stream -> list of numbers")
+    confidence = {}
+    for key, values in conf.items():
+        if key not in names and key not in (HAND, TORSO):
+            raise DemonstrationError(file, f"confidence.{key}", "unknown stream")
+        if not isinstance(values, list) or len(values) != n:
+            got = len(values) if isinstance(values, list) else 0
+            raise DemonstrationError(file, f"confidence.{key}",
+                                     f"has {got} frames but 'times' has {n} (streams of unequal length)",
+                                     frame=min(got, n))
+        for i, v in enumerate(values):
+            if not _finite_number(v):
+                raise DemonstrationError(file, f"confidence.{key}", f"{v!r} is not a finite number", frame=i)
+        confidence[key] = np.asarray(values, float)
+    return confidence
+
+
 def demonstration_from_json(doc: Any, file: str = "<memory>") -> tuple[Demonstration, LoadReport]:
     """Validate a parsed JSON document and build the Demonstration (see :func:`load_demonstration`)."""
     if not isinstance(doc, dict):
@@ -301,24 +324,7 @@ def demonstration_from_json(doc: Any, file: str = "<memory>") -> tuple[Demonstra
         parsed[key], d, k = _parse_stream(streams[key], f"streams.{key}", n, file)
         dropouts += d
         normalised += k
-    confidence = None
-    if doc.get("confidence") is not None:
-        conf = doc["confidence"]
-        if not isinstance(conf, dict):
-            raise DemonstrationError(file, "confidence", "expected a mapping stream -> list of numbers")
-        confidence = {}
-        for key, values in conf.items():
-            if key not in names and key not in (HAND, TORSO):
-                raise DemonstrationError(file, f"confidence.{key}", "unknown stream")
-            if not isinstance(values, list) or len(values) != n:
-                got = len(values) if isinstance(values, list) else 0
-                raise DemonstrationError(file, f"confidence.{key}",
-                                         f"has {got} frames but 'times' has {n} (streams of unequal length)",
-                                         frame=min(got, n))
-            for i, v in enumerate(values):
-                if not _finite_number(v):
-                    raise DemonstrationError(file, f"confidence.{key}", f"{v!r} is not a finite number", frame=i)
-            confidence[key] = np.asarray(values, float)
+    confidence = _parse_confidence(doc.get("confidence"), names, n, file)
     models = doc.get("models") or {}
     if not isinstance(models, dict) or not all(isinstance(v, str) for v in models.values()):
         raise DemonstrationError(file, "models", "expected a mapping object name -> model URL")
@@ -349,8 +355,7 @@ def load_demonstration(path: str | Path) -> tuple[Demonstration, LoadReport]:
     except IsADirectoryError:
         raise DemonstrationError(path, "", "is a directory, not a demonstration file") from None
     except UnicodeDecodeError as e:
-        raise DemonstrationError(path, "", f"not UTF-8 text (byte 0x{e.object[e.start]:02x} at offset {e.start}): "
-                                 "JSON files are UTF-8") from None
+        raise DemonstrationError(path, "", f"{not_utf8(e)}: JSON files are UTF-8") from None
     except OSError as e:
         raise DemonstrationError(path, "", f"cannot read the file ({e.strerror})") from None
     try:
