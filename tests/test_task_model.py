@@ -139,6 +139,29 @@ def test_save_overwrites_atomically_and_refuses_foreign_documents(tmp_path):
         TaskModel.from_dict(bad)
 
 
+def test_a_failing_save_leaves_the_old_file_whole(tmp_path, monkeypatch):
+    """TaskModel.save goes through atomic_files: a write that fails half-way (here fsync) leaves the
+    previous model readable, byte for byte, and no temporary file behind."""
+    import tai_drake.atomic_files as atomic_files
+
+    path = fitted().save(tmp_path / "task.json")
+    before = path.read_bytes()
+    starts, finals, examples = data()
+    other = TaskModel().fit(finals, examples, starts, rng=np.random.default_rng(7))
+    assert json.dumps(other.to_dict()) != json.dumps(fitted().to_dict())  # the failed save would change it
+
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(atomic_files.os, "fsync", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        other.save(path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["task.json"]
+    monkeypatch.undo()
+    assert TaskModel.load(path).reference_score() == fitted().reference_score()
+
+
 def test_same_seed_same_fit():
     starts, finals, examples = data()
     a = TaskModel().fit(finals, examples, starts, rng=np.random.default_rng(3))

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from tai_drake.atomic_files import write_json_atomic
 from tai_drake.learning.intention import (
     DEFAULT_BANDWIDTH_RULE,
     DEFAULT_ENTROPY_SAMPLES,
@@ -209,21 +209,8 @@ class TaskModel:
         return m
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write JSON atomically (temp file in the same directory, then ``os.replace``)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(self.to_dict(), allow_nan=False)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        """Write JSON atomically (``atomic_files``: temp file in the same directory, then ``os.replace``)."""
+        return write_json_atomic(path, self.to_dict(), allow_nan=False)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> TaskModel:
