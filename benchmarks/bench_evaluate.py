@@ -37,7 +37,7 @@ def main() -> int:
 
     import json
 
-    from tai_drake.evaluate import main as evaluate_main
+    from tai_drake.cli.evaluate import main as evaluate_main
 
     out = Path(a.out or tempfile.mkdtemp(prefix="bench_evaluate_"))
     argv = [a.scenario, "--trials", str(a.trials), "--seed", str(a.seed), "--out", str(out),

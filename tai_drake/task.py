@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from tai_drake.cli import Reporter, build_world, check_positive, check_seed, configure_logging
+from tai_drake.cli.common import Reporter, build_world, check_positive, check_seed, configure_logging
 from tai_drake.episode_inputs import check_start_state, load_saved_plan
 from tai_drake.episode_report import (
     iteration_line,

@@ -13,8 +13,8 @@ import pytest
 import yaml
 from conftest import TASK1_DEMO, one_step_plan, scenario_path, task1_with_one_demo
 
-from tai_drake import evaluate, run
-from tai_drake.demos.__main__ import main as demos_main
+from tai_drake.cli import evaluate, run
+from tai_drake.cli.demos import main as demos_main
 from tai_drake.scenario import load_scenario
 
 DEMO = TASK1_DEMO

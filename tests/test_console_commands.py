@@ -59,7 +59,7 @@ def test_help_names_the_command_it_was_called_as(capsys):
 def test_entry_points_in_pyproject_resolve_to_the_cli_functions():
     tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
-    assert scripts == {"tai-drake": "tai_drake.cli:main", "tai-drake-run": "tai_drake.run:main"}
+    assert scripts == {"tai-drake": "tai_drake.cli:main", "tai-drake-run": "tai_drake.cli.run:main"}
     for target in scripts.values():
         module, _, name = target.partition(":")
         assert callable(getattr(importlib.import_module(module), name))
@@ -99,7 +99,7 @@ def restore_logging():
 
 
 def test_log_lines_look_like_the_progress_lines(restore_logging, capsys):
-    from tai_drake.cli import Reporter, configure_logging
+    from tai_drake.cli.common import Reporter, configure_logging
 
     configure_logging()
     rep = Reporter("tai_drake.run")
@@ -126,7 +126,7 @@ def test_log_lines_look_like_the_progress_lines(restore_logging, capsys):
 
 
 def _planning_run(tmp_path, *flags):
-    from tai_drake.run import main
+    from tai_drake.cli.run import main
 
     return main([str(scenario_path("task1_box_lid")), "--no-simulate", "--iterations", "5", "--out",
                  str(tmp_path), *flags])

@@ -245,7 +245,7 @@ def test_trial_log_ignores_torn_lines(tmp_path):
 
 
 def test_cli_bad_input_exits_2(tmp_path, capsys):
-    from tai_drake.evaluate import main
+    from tai_drake.cli.evaluate import main
 
     assert main([str(tmp_path / "missing.yaml"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
@@ -258,7 +258,7 @@ def test_cli_bad_input_exits_2(tmp_path, capsys):
 
 def test_cli_refuses_output_it_cannot_use_before_any_work(tmp_path, capsys):
     """Each refused in well under the time learning would take, one line naming the option, nothing changed."""
-    from tai_drake.evaluate import main
+    from tai_drake.cli.evaluate import main
 
     a_file = tmp_path / "a_file"
     a_file.write_text("keep")

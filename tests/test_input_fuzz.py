@@ -16,7 +16,7 @@ from conftest import TASK1_DEMO, one_step_plan, task1_with_one_demo
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tai_drake import run
+from tai_drake.cli import run
 from tai_drake.scenario import load_scenario
 
 DEMO = TASK1_DEMO

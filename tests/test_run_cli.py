@@ -112,7 +112,7 @@ def test_output_paths_are_checked_before_any_work(tmp_path, capsys):
     time a search takes (5 s), one line naming the option, nothing written."""
     import time
 
-    from tai_drake.run import main
+    from tai_drake.cli.run import main
 
     a_file = tmp_path / "a_file"
     a_file.write_text("keep")

@@ -58,7 +58,7 @@ def test_run_without_meshcat_prints_no_url_and_no_listening_line(saved_plan, tmp
 def test_run_without_meshcat_binds_localhost_only_and_stops_the_server(saved_plan, tmp_path, monkeypatch):
     """The replay needs a Meshcat (Drake has none without a server): the run's one is bound to localhost,
     and its port is closed once the run has returned."""
-    from tai_drake import run
+    from tai_drake.cli import run
     from tai_drake.visualization import live_view
 
     made = []

@@ -1,6 +1,6 @@
-"""What the command lines share: bad usage is one line on stderr and exit code 2, like every other bad input;
-progress goes through Python's ``logging`` (configured here, once per command); one ``tai-drake`` command
-dispatches to the run, evaluate and demos CLIs.
+"""What the run, evaluate and demos commands share: their parser (bad usage is one line on stderr and exit
+code 2, like every other bad input), the option checks, the exit codes (``command_main``), and progress
+through Python's ``logging`` (configured here, once per command) with the ``Reporter``.
 
 Nothing here imports Drake: ``--help`` of every command stays fast.
 """
@@ -8,12 +8,13 @@ Nothing here imports Drake: ``--help`` of every command stays fast.
 from __future__ import annotations
 
 import argparse
-import importlib
 import logging
 import math
 import re
 import sys
 import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
 
 LOGGER = "tai_drake"  # the package's loggers are its module names, children of this one
 
@@ -43,7 +44,51 @@ def doc_parser(doc: str, prog: str) -> ArgumentParser:
 def fail(msg: str) -> int:
     """Report bad input on one line; the exit code for it."""
     print(f"error: {msg}", file=sys.stderr)
-    return 2
+    return EXIT_BAD_INPUT
+
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+def command_main(parser: ArgumentParser, argv: list[str] | None, body: Callable[[argparse.Namespace], int],
+                 errors: Callable[[], tuple[type[Exception], ...]], interrupted: str | None = "interrupted") -> int:
+    """A command's exit code: bad usage and the ``errors`` (a function, as they live in Drake-bound modules
+    imported only once the arguments parse) are one line on stderr and exit code 2; Ctrl-C prints
+    ``interrupted`` and exits 130 (not caught when None). Logging follows --quiet / --verbose."""
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # argparse printed its one-line message; bad usage is exit code 2
+        return int(e.code or 0)
+    configure_logging(getattr(args, "quiet", False), getattr(args, "verbose", False))
+    caught = errors()
+    try:
+        return body(args)
+    except caught as e:
+        return fail(f"{e.filename or ''}: {e.strerror}" if isinstance(e, OSError) else str(e))
+    except KeyboardInterrupt:
+        if interrupted is None:
+            raise
+        print(interrupted, file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def check_positive_options(args: argparse.Namespace, names: Iterable[str]) -> None:
+    """``check_positive`` of each option ``names`` (attribute names; the option is ``--`` + dashes)."""
+    for name in names:
+        check_positive(getattr(args, name), "--" + name.replace("_", "-"))
+
+
+def check_output_paths(paths: Iterable[tuple[str, str | Path | None, bool]]) -> None:
+    """Each (option, path, is a directory) writable, checked before the work rather than found unwritable
+    after it; a ScenarioError naming the first option that is not."""
+    from tai_drake.output_paths import output_path_problem
+    from tai_drake.scenario import ScenarioError
+
+    for option, path, directory in paths:
+        problem = output_path_problem(path, directory=directory) if path else None
+        if problem:
+            raise ScenarioError("<command line>", option, f"{path}: {problem}")
 
 
 def check_positive(value, option: str, source: str = "<command line>") -> None:
@@ -148,34 +193,3 @@ class Reporter:
 
     def detail(self, msg: str) -> None:
         self.log.debug(msg)
-
-
-# ------------------------------------------------------------------------------------------ tai-drake CMD
-
-COMMANDS = {  # command -> (module with main(argv, prog=...), one-line summary)
-    "run": ("tai_drake.run", "learn from the demonstrations, improvise a plan, execute it"),
-    "evaluate": ("tai_drake.evaluate", "the paper's evaluation protocol: many trials from sampled start states"),
-    "demos": ("tai_drake.demos.__main__", "generate, segment and plot demonstrations"),
-}
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``tai-drake run|evaluate|demos ...``: the module CLIs under one command; returns the exit code."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    p = ArgumentParser(prog="tai-drake", description="Teach and improvise mobile manipulation on a PR2 "
-                       "(Drake). Each command takes --help.", formatter_class=argparse.RawDescriptionHelpFormatter,
-                       epilog="commands:\n" + "\n".join(f"  {k:10s}{v[1]}" for k, v in COMMANDS.items())
-                       + "\n\nThe same as python -m tai_drake.run / tai_drake.evaluate / tai_drake.demos.")
-    from tai_drake import __version__
-
-    p.add_argument("--version", action="version", version=f"tai-drake {__version__}")
-    p.add_argument("command", choices=tuple(COMMANDS), help="what to do")
-    p.add_argument("args", nargs=argparse.REMAINDER, help="the command's own arguments")
-    try:
-        if not argv:
-            p.error(f"a command is required: {', '.join(COMMANDS)}")
-        args = p.parse_args(argv[:1])
-    except SystemExit as e:
-        return int(e.code or 0)
-    module = importlib.import_module(COMMANDS[args.command][0])
-    return module.main(argv[1:], prog=f"tai-drake {args.command}")
