@@ -197,9 +197,7 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
         check_interval = scenario.simulation.monitor_period_s
     if world is None:
         world = build_simulation(scenario, plan.start_state, plan.grasps, meshcat=meshcat)
-    if len(world.welds) != len(plan.grasps) or any(
-            (w.object, w.side) != (g.object, g.side) for w, g in zip(world.welds, plan.grasps, strict=True)):
-        raise ValueError("the simulation world was built for other grasps than the plan's")
+    _check_world_fits(world, plan)
     expected = expected_final if expected_final is not None else plan.expected_final
     traj = plan.trajectory
     if traj.num_positions != len(world.layout.q_global):
@@ -250,6 +248,22 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
     wall = time.perf_counter() - wall0
 
     final = world.state(context)
+    errors = _object_errors(final, expected)
+    knocked = tuple(n for n in sorted(start_upright) if _tilt_deg(final.pose(n)) > KNOCKED_OVER_DEG)
+    pc = world.plant_context(context)
+    hinges = {n: float(j.get_angle(pc)) for n, j in world.models.hinges.items()}
+    return ExecutionResult(final, errors, monitor.contact_events(), knocked, monitor.tracking_max(), diverged,
+                           reason, float(t - t0), wall, position_tol, angle_tol_deg, hinges)
+
+
+def _check_world_fits(world: SimulationWorld, plan: ExecutionPlan) -> None:
+    if len(world.welds) != len(plan.grasps) or any(
+            (w.object, w.side) != (g.object, g.side) for w, g in zip(world.welds, plan.grasps, strict=True)):
+        raise ValueError("the simulation world was built for other grasps than the plan's")
+
+
+def _object_errors(final: State, expected: State | None) -> dict[str, ObjectError]:
+    """Each expected object's position (m) and orientation (deg) error in the simulated final state."""
     errors: dict[str, ObjectError] = {}
     if expected is not None:
         for name in expected.names:
@@ -257,11 +271,7 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
             errors[name] = ObjectError(
                 name, float(np.linalg.norm(a.translation() - b.translation())),
                 float(np.degrees(rotation_distance(a.rotation().matrix(), b.rotation().matrix()))))
-    knocked = tuple(n for n in sorted(start_upright) if _tilt_deg(final.pose(n)) > KNOCKED_OVER_DEG)
-    pc = world.plant_context(context)
-    hinges = {n: float(j.get_angle(pc)) for n, j in world.models.hinges.items()}
-    return ExecutionResult(final, errors, monitor.contact_events(), knocked, monitor.tracking_max(), diverged,
-                           reason, float(t - t0), wall, position_tol, angle_tol_deg, hinges)
+    return errors
 
 
 def _tilt_deg(X) -> float:
