@@ -294,7 +294,10 @@ def test_real_trial_with_a_tiny_budget(scenarios, worlds):
     spec = TrialSpec(0, seed=1, iterations=3, time_budget=5.0)
     a = run_trial(ctx, spec)
     assert a.error is None, a.error
-    assert a.outcome in ("success", "partial", "failure", "no_plan")
+    relations = a.success_relations.values()
+    expected = ("no_plan" if not (a.feasible and a.plan) else "success" if all(relations) else
+                "partial" if any(relations) and a.psi_final > a.psi_start else "failure")
+    assert a.outcome == expected, (a.outcome, a.plan, a.success_relations, a.psi_start, a.psi_final)
     assert set(a.success_relations) == set(RELS)
     assert a.plan_time_s is not None and a.queries["collision"] > 0 and a.start_state is not None
     assert a.start_state == rounded_state(draw_trial_start(s, w, 1, 0))

@@ -37,7 +37,8 @@ def test_import_is_cheap_and_the_api_loads_on_first_use():
 def test_task_loads_the_scenario_world_and_shipped_model(task):
     assert task.name == "task1_box_lid" and task.model_cached
     assert sorted(task.learned.skills) == ["lid", "small_box"]
-    assert set(task.timings) == {"world_s", "learn_s"} and all(v >= 0 for v in task.timings.values())
+    assert set(task.timings) == {"world_s", "learn_s"}
+    assert task.timings["world_s"] > 0.01 and task.timings["learn_s"] > 1e-4  # a Drake world, a model file read
     assert "task1_box_lid" in repr(task) and len(repr(task)) < 200
 
 

@@ -225,8 +225,18 @@ def run(world: PointWorld, seed: int = 0, iterations: int = 400, max_depth: int 
 # ---------------------------------------------------------------------- tests
 
 
-def test_point_world_satisfies_the_protocol():
-    assert isinstance(stack_world(), TaskProblem)
+def test_point_world_offers_what_the_search_consumes():
+    """Every member of the TaskProblem protocol is there, and answers as the stacking world says."""
+    w = stack_world()
+    members = set(TaskProblem.__annotations__) | {n for n, v in vars(TaskProblem).items()
+                                                  if callable(v) and not n.startswith("_")}
+    assert {m for m in members if not hasattr(w, m)} == set()
+    s = w.initial_state
+    assert w.actions(s) == ("A", "B") and w.templates("B") == ("A", "T1", "B")
+    assert w.noop == "noop" and w.action_cost == COST
+    assert w.score(s) < 1e-40 and not w.is_complete(s)  # both far from their targets at the start
+    goals = w.sample_goals(s, "A", "T1", np.random.default_rng(0))
+    assert [g.probability for g in goals] == pytest.approx([0.6, 0.4])
 
 
 def test_finds_the_intention_optimum_and_stops_through_the_noop():
