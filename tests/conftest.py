@@ -73,3 +73,12 @@ def one_step_plan(scenario):
     motion = StepMotion("lid", "r", np.array([0.0, 1.0]), np.zeros((2, 24)), 0.25, 0.75, np.eye(4),
                         {"reach": (0, 1)}, np.zeros((2, 3)), np.zeros((2, 3)), {})
     return Plan((PlanStep("lid", "table", start.pose("lid"), start, start, motion),), 0.0, 0.5, 0.02, True, False)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items):
+    """The evaluations are slow too: the fast lane's ``-m "not slow"`` replaces addopts' ``-m 'not evaluation'``
+    and must still leave them out."""
+    for item in items:
+        if item.get_closest_marker("evaluation"):
+            item.add_marker(pytest.mark.slow)
