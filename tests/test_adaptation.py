@@ -231,6 +231,8 @@ def door_adapted(scenarios, worlds):
 
 
 CASES = ["small_box_adapted", "door_adapted"]
+# the small box's case adapts it first (its fixture): over ~10 s, so out of the fast lane
+FEASIBILITY_CASES = [pytest.param("small_box_adapted", marks=pytest.mark.slow), "door_adapted"]
 
 
 # ---------------------------------------------------------------------------------------------- tests
@@ -249,7 +251,7 @@ def test_nodes_respect_spacing_and_share_boundaries(scenarios):
     assert nodes.times[sl["reach"].stop - 1] == pytest.approx(action.grasp)
 
 
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("case", FEASIBILITY_CASES)
 def test_feasible_at_95_percent_of_nodes(case, request):
     _, adapted = request.getfixturevalue(case)
     bad = [r for r in adapted.node_reports if not r.feasible]

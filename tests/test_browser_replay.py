@@ -176,6 +176,7 @@ def changed_pixels(a: Path, b: Path) -> int:
     return int((diff > 0.1).sum())
 
 
+@pytest.mark.slow
 def test_replay_of_the_task1_plan_plays_the_robot_to_its_planned_place(planned_replay, tmp_path):
     """Paused at the middle of the animation, the page's robot base is where the plan puts it at that time
     (within 5 cm), has left its start (so the check means something), and the picture differs from the

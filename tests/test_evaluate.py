@@ -199,6 +199,7 @@ def test_process_backend_matches_inline(tmp_path, inline_run):
     assert len({r.worker for r in res.rows}) == 2  # really two worker processes
 
 
+@pytest.mark.slow
 def test_ray_backend_matches_inline(tmp_path, inline_run):
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[ray]')")
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # Ray workers cannot import the tests

@@ -72,6 +72,7 @@ def test_saved_task1_plan_executed_in_simulation_meets_the_success_relations(pla
     assert doc["psi_final_simulated"] > doc["psi_start"]
 
 
+@pytest.mark.slow
 def test_bad_inputs_exit_2_with_a_message(tmp_path):
     out = _run(tmp_path / "missing.yaml")
     assert out.returncode == 2 and "not found" in out.stderr and "Traceback" not in out.stderr
