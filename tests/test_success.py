@@ -82,3 +82,37 @@ def test_a_round_bowl_is_its_disc_whatever_its_spin():
     into_rim = State({"bowl": from_xyz_rpy_deg([0.0, 0.0, 0.72], [0, 0, 0]),
                       "cereal": from_xyz_rpy_deg([0.112, 0.0, 0.72], [0, 0, 0])})
     assert not check_relations(near, into_rim, into_rim, bounds, round_objects={"bowl"})[key]
+
+
+def test_a_registered_relation_is_validated_and_judged_through_the_registry(monkeypatch):
+    """Adding a relation is one registry entry: the scenario validation checks its fields and the judge
+    evaluates its predicate on real poses, under its key."""
+    import pytest
+
+    from tai_drake.relations import RELATIONS, Relation
+    from tai_drake.scenario import ScenarioError, validate_scenario
+
+    def above(rel, scene):  # the object's origin at least min_distance higher than the reference's
+        z = scene.state.pose(rel.object).translation()[2] - scene.state.pose(rel.reference).translation()[2]
+        return bool(z >= rel.min_distance)
+
+    monkeypatch.setitem(RELATIONS, "above", Relation("above", above, reads=("min_distance",)))
+    rel = RelationSpec(kind="above", object="lid", reference="table", min_distance=0.1)
+    start = _state([0.72, 0.08, 0.87], [0.68, -0.42, 0.72])  # the lid on the box, 0.87 m over the table's 0
+    on_floor = _state([0.72, 0.45, 0.05], [0.72, 0.08, 0.73])
+    assert check_relations([rel], start, start, BOUNDS) == {"above(lid, table)": True}
+    assert check_relations([rel], on_floor, start, BOUNDS) == {"above(lid, table)": False}
+    assert check_relations([RelationSpec(kind="above", object="lid", reference="table", min_distance=0.9)],
+                           start, start, BOUNDS) == {"above(lid, table)": False}
+
+    s = load_scenario(ROOT / "scenarios" / "task1_box_lid.yaml")
+    s.success = [*s.success, rel]
+    validate_scenario(s)  # a registered kind with known objects passes
+    s.success[-1] = RelationSpec(kind="above", object="lid", reference="shelf")
+    with pytest.raises(ScenarioError, match=r"success\[3\]\.reference: unknown object 'shelf'"):
+        validate_scenario(s)
+    s.success[-1] = RelationSpec(kind="below", object="lid", reference="table")
+    with pytest.raises(ScenarioError, match=r"success\[3\]\.kind: unknown relation 'below' \(known: inside, "
+                                            r"beside, near, resting_on, rotated, above\)"):
+        validate_scenario(s)
+    assert RELATIONS["rotated"].key(RelationSpec(kind="rotated", object="box")) == "rotated(box)"
