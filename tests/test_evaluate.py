@@ -199,6 +199,7 @@ def test_process_backend_matches_inline(tmp_path, inline_run):
     assert len({r.worker for r in res.rows}) == 2  # really two worker processes
 
 
+@pytest.mark.slow
 def test_ray_backend_matches_inline(tmp_path, inline_run):
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install -e '.[ray]')")
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # Ray workers cannot import the tests
@@ -245,7 +246,7 @@ def test_trial_log_ignores_torn_lines(tmp_path):
 
 
 def test_cli_bad_input_exits_2(tmp_path, capsys):
-    from tai_drake.evaluate import main
+    from tai_drake.cli.evaluate import main
 
     assert main([str(tmp_path / "missing.yaml"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
@@ -258,7 +259,7 @@ def test_cli_bad_input_exits_2(tmp_path, capsys):
 
 def test_cli_refuses_output_it_cannot_use_before_any_work(tmp_path, capsys):
     """Each refused in well under the time learning would take, one line naming the option, nothing changed."""
-    from tai_drake.evaluate import main
+    from tai_drake.cli.evaluate import main
 
     a_file = tmp_path / "a_file"
     a_file.write_text("keep")
@@ -294,7 +295,10 @@ def test_real_trial_with_a_tiny_budget(scenarios, worlds):
     spec = TrialSpec(0, seed=1, iterations=3, time_budget=5.0)
     a = run_trial(ctx, spec)
     assert a.error is None, a.error
-    assert a.outcome in ("success", "partial", "failure", "no_plan")
+    relations = a.success_relations.values()
+    expected = ("no_plan" if not (a.feasible and a.plan) else "success" if all(relations) else
+                "partial" if any(relations) and a.psi_final > a.psi_start else "failure")
+    assert a.outcome == expected, (a.outcome, a.plan, a.success_relations, a.psi_start, a.psi_final)
     assert set(a.success_relations) == set(RELS)
     assert a.plan_time_s is not None and a.queries["collision"] > 0 and a.start_state is not None
     assert a.start_state == rounded_state(draw_trial_start(s, w, 1, 0))

@@ -72,6 +72,7 @@ def test_saved_task1_plan_executed_in_simulation_meets_the_success_relations(pla
     assert doc["psi_final_simulated"] > doc["psi_start"]
 
 
+@pytest.mark.slow
 def test_bad_inputs_exit_2_with_a_message(tmp_path):
     out = _run(tmp_path / "missing.yaml")
     assert out.returncode == 2 and "not found" in out.stderr and "Traceback" not in out.stderr
@@ -112,7 +113,7 @@ def test_output_paths_are_checked_before_any_work(tmp_path, capsys):
     time a search takes (5 s), one line naming the option, nothing written."""
     import time
 
-    from tai_drake.run import main
+    from tai_drake.cli.run import main
 
     a_file = tmp_path / "a_file"
     a_file.write_text("keep")
