@@ -104,7 +104,7 @@ def main() -> None:
     for task in args.tasks:
         scenario = load_scenario(f"scenarios/{task}.yaml")
         world = PlanningWorld(scenario)
-        learned, _ = learn_or_load(scenario, world, rng=np.random.default_rng(0))
+        learned, _ = learn_or_load(scenario, world)
         solvers = {ik: Kinematics(world, scenario.planner.arm, solver=ik) for ik in ("drake", "closed_form")}
         rows: dict[str, dict[str, int]] = {}
         times: dict[str, list[float]] = {"drake": [], "closed_form": []}

@@ -58,7 +58,7 @@ def main() -> None:
     for task in args.tasks:
         scenario = load_scenario(f"scenarios/{task}.yaml")
         world = PlanningWorld(scenario)
-        learned, _ = learn_or_load(scenario, world, rng=np.random.default_rng(0))
+        learned, _ = learn_or_load(scenario, world)
         runs: dict[str, list[dict]] = {label: [] for label in labels}
         for i in range(args.trials):
             line = []

@@ -91,7 +91,7 @@ def timing(tasks: list[str], repeats: int, step: float, monitor: float) -> None:
         scenario = load_scenario(ROOT / "scenarios" / f"{task}.yaml")
         world = PlanningWorld(scenario)
         seed = scenario.planner.seed
-        learned, _ = learn_or_load(scenario, world, rng=np.random.default_rng(seed))
+        learned, _ = learn_or_load(scenario, world)
         plan = improvise(scenario, world, learned, scenario.initial(), seed=seed).plan
         settings = {"before": scenario, "now": with_simulation(scenario, candidate(scenario.simulation, step, monitor))}
         runs: dict[str, list[dict]] = {k: [] for k in settings}

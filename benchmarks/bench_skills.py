@@ -105,7 +105,7 @@ def main() -> None:
         if args.no_cache:
             learned = learn_task(scenario, world, rng=np.random.default_rng(0), progress=lines.append)
         else:
-            learned, _ = learn_or_load(scenario, world, rng=np.random.default_rng(0), progress=lines.append)
+            learned, _ = learn_or_load(scenario, world, progress=lines.append)
         print(f"== {name}: learned in {time.perf_counter() - t0:.1f} s")
         for line in lines:
             if line.startswith("adapted"):

@@ -49,7 +49,7 @@ def main() -> int:
     for task in a.tasks:
         scenario = load_scenario(os.path.join(root, "scenarios", f"{task}.yaml"))
         world = PlanningWorld(scenario)
-        learned, _ = learn_or_load(scenario, world, rng=np.random.default_rng(a.seed))
+        learned, _ = learn_or_load(scenario, world)
         rows = {c: [] for c in a.caps}
         free_times = []
         for i in range(a.trials):

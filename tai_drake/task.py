@@ -19,8 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from tai_drake.cli.common import Reporter, build_world, check_positive, check_seed, configure_logging
 from tai_drake.episode_inputs import check_start_state, load_saved_plan
 from tai_drake.episode_report import (
@@ -53,11 +51,11 @@ def show_progress(verbose: bool = False) -> None:
     configure_logging(verbose=verbose)
 
 
-def load_task(path: str | Path, *, seed: int | None = None, cache: bool = True) -> Task:
+def load_task(path: str | Path, *, cache: bool = True) -> Task:
     """The scenario at ``path`` with its Drake world and its learned models: loaded from the cache (or the
-    shipped models) when the demonstrations and the learner are unchanged, else learned (minutes) with
-    ``default_rng(seed)`` (default: the scenario's ``planner.seed``) and cached unless ``cache=False``."""
-    check_seed(seed, "seed", "load_task()")
+    shipped models) when the demonstrations and the learner are unchanged, else learned (minutes, always
+    from the same seed, so a model is a function of the demonstrations and the code) and cached unless
+    ``cache=False``. Planning seeds are ``Task.improvise``'s."""
     scenario = load_scenario(path)
     t = time.perf_counter()
     _rep.stage(f"building the Drake world of {scenario.name}")
@@ -65,8 +63,7 @@ def load_task(path: str | Path, *, seed: int | None = None, cache: bool = True) 
     timings = {"world_s": time.perf_counter() - t}
     t = time.perf_counter()
     _rep.stage("learning the task and action models")
-    rng = np.random.default_rng(scenario.planner.seed if seed is None else seed)
-    learned, cached = learn_or_load(scenario, world, rng=rng, progress=_rep.detail, cache=cache)
+    learned, cached = learn_or_load(scenario, world, progress=_rep.detail, cache=cache)
     timings["learn_s"] = time.perf_counter() - t
     _rep.stage(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}")
     return Task(scenario, world, learned, cached, timings)

@@ -34,7 +34,6 @@ def worlds(scenarios):
 @pytest.fixture(scope="session")
 def learned_models(scenarios, worlds):
     """Learned task + skills per task, learned once (or loaded from the content-keyed cache)."""
-    import numpy as np
 
     from tai_drake.learning.pipeline import learn_or_load
 
@@ -42,7 +41,7 @@ def learned_models(scenarios, worlds):
 
     def get(task: str):
         if task not in cache:
-            cache[task] = learn_or_load(scenarios[task], worlds[task], rng=np.random.default_rng(0))[0]
+            cache[task] = learn_or_load(scenarios[task], worlds[task])[0]
         return cache[task]
 
     return get

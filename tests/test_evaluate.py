@@ -290,7 +290,7 @@ def test_real_trial_with_a_tiny_budget(scenarios, worlds):
     from tai_drake.learning.pipeline import learn_or_load
 
     s, w = scenarios[TASK], worlds[TASK]
-    learned, _ = learn_or_load(s, w, rng=np.random.default_rng(0))
+    learned, _ = learn_or_load(s, w)
     ctx = WorkerContext(s, w, learned)
     spec = TrialSpec(0, seed=1, iterations=3, time_budget=5.0)
     a = run_trial(ctx, spec)

@@ -150,3 +150,24 @@ def test_demonstrations_naming_an_object_the_scenario_lacks_are_refused(tmp_path
         learn_task(renamed, worlds["task1_box_lid"], rng=np.random.default_rng(0))
     assert e.value.field == "objects" and e.value.file.endswith(".json")
     assert "lid not among the objects of scenario" in e.value.problem
+
+
+def test_a_cache_miss_learns_from_the_learning_seed_whatever_the_run(monkeypatch, scenarios, worlds):
+    """The cache names a model by its inputs' digest, so the model must not depend on who learned it first:
+    every cache miss learns from ``default_rng(LEARNING_SEED)`` (a run's planning seed once leaked in)."""
+    import numpy as np
+
+    from tai_drake.learning import pipeline
+
+    seen = []
+
+    def fake_learn(scenario, world, *, rng, progress=None):
+        seen.append(rng.integers(2**62, size=4).tolist())
+        raise RuntimeError("stop after the draw")
+
+    monkeypatch.setattr(pipeline, "learn_task", fake_learn)
+    for _ in range(2):
+        with pytest.raises(RuntimeError, match="stop after the draw"):
+            pipeline.learn_or_load(scenarios["task1_box_lid"], worlds["task1_box_lid"], cache=False)
+    expected = np.random.default_rng(pipeline.LEARNING_SEED).integers(2**62, size=4).tolist()
+    assert seen == [expected, expected]

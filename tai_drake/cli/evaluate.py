@@ -13,8 +13,6 @@ import signal
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from tai_drake.cli.common import (
     Reporter,
     build_world,
@@ -130,7 +128,7 @@ def evaluate_cli(scenario, args) -> int:
                       "(the finished trials are kept)")
     if not resumed_model:
         rep.stage(f"learning the task and action models of {scenario.name} (once, for all trials)")
-        learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), progress=rep.detail,
+        learned, cached = learn_or_load(scenario, world, progress=rep.detail,
                                         cache=not args.no_cache)
         learned.save(model_path)
         rep.stage(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}"

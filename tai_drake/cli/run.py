@@ -181,7 +181,7 @@ def _run(scenario: Scenario, start: State, args, rep: Reporter, beat, saved):
         rep.detail(message)
         beat.status(f"  {message}")
 
-    learned, cached = learn_or_load(scenario, world, rng=np.random.default_rng(seed), progress=learning_progress,
+    learned, cached = learn_or_load(scenario, world, progress=learning_progress,
                                     cache=not args.no_cache)
     timings["learn_s"] = time.perf_counter() - t
     beat.say(f"model {'loaded from cache' if cached else 'learned'}: actions {', '.join(learned.skills)}")

@@ -42,6 +42,9 @@ LEARNER_VERSION = "tai_drake.learner/3"
 Progress = Callable[[str], None]
 
 
+LEARNING_SEED = 0  # every model is learned with this seed: the cache key (the digest) does not hold one
+
+
 def _import_closure(roots: tuple[str, ...]) -> tuple[Path, ...]:
     """The files of every ``tai_drake`` module the ``roots`` import, directly or not, anywhere in their code
     (function-level imports too): what the learner's result can depend on, found from the import graph."""
@@ -234,12 +237,14 @@ def shipped_models_dir(scenario: Scenario) -> Path:
     return scenario.directory / "models"
 
 
-def learn_or_load(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Generator,
-                  progress: Progress | None = None, cache: bool = True) -> tuple[LearnedTask, bool]:
+def learn_or_load(scenario: Scenario, world: PlanningWorld, *, progress: Progress | None = None,
+                  cache: bool = True) -> tuple[LearnedTask, bool]:
     """The learned task for a scenario, from the cache when the demonstrations are unchanged.
 
     Looked up by the digest of the demonstration files and of the learner's code: first in the user cache,
     then among the models shipped in ``scenarios/models/``; a digest that matches neither is relearned.
+    Learning always draws from ``default_rng(LEARNING_SEED)``, as the shipped models were learned: the digest
+    names the model, so it must not depend on which run (or which planning seed) happened to learn it first.
     """
     inputs = learning_inputs(scenario)
     name = f"{scenario.name}-{inputs.digest()}.json"
@@ -251,7 +256,7 @@ def learn_or_load(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Ge
                     return LearnedTask.load(candidate), True
                 except (ValueError, KeyError, OSError):
                     pass  # a stale or corrupt entry is relearned, never trusted
-    learned = learn_task(scenario, world, rng=rng, progress=progress)
+    learned = learn_task(scenario, world, rng=np.random.default_rng(LEARNING_SEED), progress=progress)
     if cache:
         path.parent.mkdir(parents=True, exist_ok=True)
         learned.save(path)
@@ -267,7 +272,7 @@ def ship(paths: list[str], log: Callable[[str], None] = print) -> list[Path]:
     for p in paths:
         scenario = load_scenario(p)
         t = time.perf_counter()
-        learned = learn_task(scenario, PlanningWorld(scenario), rng=np.random.default_rng(0))
+        learned = learn_task(scenario, PlanningWorld(scenario), rng=np.random.default_rng(LEARNING_SEED))
         out = shipped_models_dir(scenario) / f"{scenario.name}-{learning_inputs(scenario).digest()}.json"
         learned.save(out)
         for stale in shipped_models_dir(scenario).glob(f"{scenario.name}-*.json"):
