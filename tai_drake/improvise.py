@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from tai_drake.execution.simulate import ExecutionResult
 from tai_drake.learning.learned import LearnedTask
-from tai_drake.planning.drake_problem import DrakeTaskProblem, GoalConfig, ProblemConfig
+from tai_drake.planning.drake_problem import DrakeTaskProblem, ProblemConfig
 from tai_drake.planning.plan import Plan
 from tai_drake.planning.search import SearchConfig, SearchResult, solve
 from tai_drake.planning.time_cap import TimeCap
@@ -79,13 +79,33 @@ class Outcome:
                 "queries": {k: {"n": n, "s": s} for k, (n, s) in kinds.items()}}
 
 
+def _set(config, **values):
+    """``config`` with the values the scenario sets (None: keep the default)."""
+    return replace(config, **{k: v for k, v in values.items() if v is not None})
+
+
+def problem_config(scenario: Scenario) -> ProblemConfig:
+    """The Drake problem's configuration as the scenario's ``planner`` section (and its sub-sections) sets it."""
+    p, d = scenario.planner, ProblemConfig()
+    return _set(d, action_cost=p.action_cost, ik=p.ik, complete_fraction=p.goals.complete_fraction,
+                strategies=None if p.motion.strategies is None else tuple(p.motion.strategies),
+                goals=_set(d.goals, goal_samples=p.goal_samples, settle_range=p.goals.settle_range,
+                           lazy_goals=p.goals.lazy_goals),
+                timing=_set(d.timing, speed_fraction=p.motion.speed_fraction),
+                release=_set(d.release, release_dwell=p.motion.release_dwell))
+
+
+def search_config(scenario: Scenario) -> SearchConfig:
+    """The search's configuration as the scenario's ``planner`` section (and ``planner.search``) sets it."""
+    p, s = scenario.planner, scenario.planner.search
+    return _set(SearchConfig(), max_depth=p.max_depth, retrieve_attempts=p.retrieve_attempts,
+                retrieve_attempts_max=p.retrieve_attempts_max, regrow_rounds=p.regrow_rounds, tau0=s.tau0,
+                tau_decay=s.tau_decay, tau_min=s.tau_min, repeat_actions=s.repeat_actions)
+
+
 def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld, start: State) -> DrakeTaskProblem:
     """The Drake task problem the search solves from ``start``, configured by the scenario's planner section."""
-    p = scenario.planner
-    return DrakeTaskProblem(learned, world, start,
-                            config=ProblemConfig(action_cost=p.action_cost, ik=p.ik,
-                                                 goals=GoalConfig(goal_samples=p.goal_samples)),
-                            side=p.arm)
+    return DrakeTaskProblem(learned, world, start, config=problem_config(scenario), side=scenario.planner.arm)
 
 
 def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, start: State, *, seed: int,
@@ -115,9 +135,7 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     t = time.perf_counter()
     try:
         result = solve(problem, iterations=iterations or p.iterations, rng=np.random.default_rng(seed),
-                       config=SearchConfig(max_depth=p.max_depth, retrieve_attempts=p.retrieve_attempts,
-                                           retrieve_attempts_max=p.retrieve_attempts_max,
-                                           regrow_rounds=p.regrow_rounds),
+                       config=search_config(scenario),
                        progress=progress, time_cap=cap, status=status)
     finally:
         problem.limit_time(None)

@@ -159,3 +159,49 @@ def test_declared_symmetry_reaches_the_learner_and_its_cache_key():
     assert inputs.symmetric == ("bowl",)
     undeclared = dataclasses.replace(inputs, symmetric=())
     assert undeclared.digest() != inputs.digest()  # a model learned without it is not reused
+
+
+def test_planner_sub_sections_reach_the_search_and_the_problem(tmp_path):
+    """``planner.search``, ``planner.goals`` and ``planner.motion`` are typed YAML sections: what a scenario sets
+    reaches the configurations the planner runs with, and what it leaves unset keeps the planner's default."""
+    from tai_drake.improvise import problem_config, search_config
+    from tai_drake.planning.drake_problem import ProblemConfig
+    from tai_drake.planning.search import SearchConfig
+
+    def mutate(r):
+        r["planner"]["search"] = {"tau0": 0.5, "repeat_actions": True}
+        r["planner"]["goals"] = {"complete_fraction": 0.8}
+        r["planner"]["motion"] = {"speed_fraction": 0.25, "release_dwell": 0.2, "strategies": ["stand", "direct"]}
+
+    s = load_scenario(_write_variant(tmp_path, mutate))
+    pc, sc, default = problem_config(s), search_config(s), ProblemConfig()
+    assert (pc.timing.speed_fraction, pc.release.release_dwell, pc.strategies) == (0.25, 0.2, ("stand", "direct"))
+    assert pc.complete_fraction == 0.8 and pc.goals.goal_samples == s.planner.goal_samples == 30
+    assert pc.goals.settle_range == default.goals.settle_range and pc.timing.dt == default.timing.dt
+    assert (sc.tau0, sc.repeat_actions, sc.tau_decay) == (0.5, True, SearchConfig().tau_decay)
+    assert (sc.max_depth, sc.retrieve_attempts) == (s.planner.max_depth, s.planner.retrieve_attempts)
+    shipped = load_scenario(scenario_path("task1_box_lid"))  # sets none of them: the defaults, unchanged
+    assert problem_config(shipped).timing == default.timing and search_config(shipped).tau0 == SearchConfig().tau0
+
+
+@pytest.mark.parametrize("section, values, field, message", [
+    ("motion", {"speed_fraction": 1.5}, "planner.motion.speed_fraction", "must lie in (0, 1]"),
+    ("motion", {"strategies": ["learned", "teleport"]}, "planner.motion.strategies", "must be distinct entries"),
+    ("motion", {"strategies": []}, "planner.motion.strategies", "must be distinct entries"),
+    ("goals", {"complete_fraction": 0.0}, "planner.goals.complete_fraction", "must lie in (0, 1]"),
+    ("search", {"tau0": -1.0}, "planner.search.tau0", "must be positive"),
+    ("search", {"tau_decay": -0.1}, "planner.search.tau_decay", "must be at least 0"),
+    ("search", {"tua0": 1.0}, "planner.search", "tua0"),
+])
+def test_bad_planner_sub_section_values_name_their_field(tmp_path, section, values, field, message):
+    p = _write_variant(tmp_path, lambda r: r["planner"].update({section: values}))
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(p)
+    assert field in str(e.value) and message in str(e.value) and str(p) in str(e.value)
+
+
+def test_the_strategies_a_scenario_may_name_are_the_planners():
+    from tai_drake.planning.drake_problem import ProblemConfig
+    from tai_drake.scenario.schema import REALISATION_STRATEGIES
+
+    assert REALISATION_STRATEGIES == ProblemConfig().strategies

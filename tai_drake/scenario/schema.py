@@ -132,6 +132,39 @@ class TeacherSpec:
     start_robot_distance: float = 1.2
 
 
+REALISATION_STRATEGIES = ("learned", "stand", "direct")
+
+
+@dc.dataclass
+class SearchSpec:
+    """``planner.search``: how the tree search explores (``SearchConfig``). Unset (null): the search's default.
+    The Boltzmann temperature at a node visited N times is ``max(tau_min, tau0 / (1 + tau_decay N))``."""
+    tau0: float | None = None
+    tau_decay: float | None = None
+    tau_min: float | None = None
+    repeat_actions: bool | None = None  # may an action move the object the previous action moved?
+
+
+@dc.dataclass
+class GoalsSpec:
+    """``planner.goals``: when a plan counts as complete and how sampled goals are judged (``ProblemConfig``).
+    Unset (null): the planner's default."""
+    # complete: Psi at least this share of the demonstrations' own median Psi, for the whole and each object
+    complete_fraction: float | None = None
+    settle_range: float | None = None  # m: a sampled goal this near above a support is set down on it
+    lazy_goals: bool | None = None  # check goals when selected (the paper's lazy check) rather than when sampled
+
+
+@dc.dataclass
+class MotionSpec:
+    """``planner.motion``: how the robot's plan moves (``ProblemConfig``). Unset (null): the planner's default."""
+    speed_fraction: float | None = None  # share of each joint's URDF speed limit a plan may use
+    release_dwell: float | None = None  # s the hand holds still after letting go, before it retreats
+    # realisation strategies tried in turn: "learned" (the motion models), "stand" (a base stand for the
+    # whole step), "direct" (a straight reach and place)
+    strategies: list[str] | None = None
+
+
 @dc.dataclass
 class PlannerSpec:
     """The search's budgets and knobs for this task (``SearchConfig``, ``ProblemConfig``)."""
@@ -153,6 +186,9 @@ class PlannerSpec:
     # inverse kinematics: "closed_form" (the PR2 arm's closed form, inverse reachability for the base) or
     # "drake" (InverseKinematics programs solved by SNOPT from several seeds, the reference)
     ik: str = "closed_form"
+    search: SearchSpec = dc.field(default_factory=SearchSpec)
+    goals: GoalsSpec = dc.field(default_factory=GoalsSpec)
+    motion: MotionSpec = dc.field(default_factory=MotionSpec)
 
 
 @dc.dataclass

@@ -6,7 +6,14 @@ import math
 from tai_drake.relations import RELATIONS
 from tai_drake.scenario.error import ScenarioError
 from tai_drake.scenario.model_urls import resolve_model_url
-from tai_drake.scenario.schema import InitialStateSpec, PoseSpec, RobotStateSpec, Scenario, SimulationSpec
+from tai_drake.scenario.schema import (
+    REALISATION_STRATEGIES,
+    InitialStateSpec,
+    PoseSpec,
+    RobotStateSpec,
+    Scenario,
+    SimulationSpec,
+)
 
 TORSO_RANGE = (0.0, 0.31)
 MAX_DISTANCE_M = 100.0  # positions farther from the world origin than this are typos, not scenes
@@ -199,6 +206,32 @@ def _validate_planner(s: Scenario) -> None:
         raise ScenarioError(f, "planner.goal_samples", "must be at least 1")
     if not 0 <= p.action_cost <= 1:  # Psi lies in [0, 1]: a dearer action is never worth taking
         raise ScenarioError(f, "planner.action_cost", f"must lie in [0, 1] (Psi's range), got {p.action_cost:g}")
+    _validate_planner_sections(f, p)
+
+
+def _positive(f: str, field: str, value: float | None, *, zero: bool = False) -> None:
+    if value is not None and not (math.isfinite(value) and (value >= 0 if zero else value > 0)):
+        raise ScenarioError(f, field, f"must be {'at least 0' if zero else 'positive'}, got {value:g}")
+
+
+def _validate_planner_sections(f: str, p) -> None:
+    _positive(f, "planner.search.tau0", p.search.tau0)
+    _positive(f, "planner.search.tau_decay", p.search.tau_decay, zero=True)
+    _positive(f, "planner.search.tau_min", p.search.tau_min)
+    c = p.goals.complete_fraction
+    if c is not None and not (math.isfinite(c) and 0 < c <= 1):
+        raise ScenarioError(f, "planner.goals.complete_fraction", f"must lie in (0, 1], got {c:g}")
+    _positive(f, "planner.goals.settle_range", p.goals.settle_range, zero=True)
+    v = p.motion.speed_fraction
+    if v is not None and not (math.isfinite(v) and 0 < v <= 1):
+        raise ScenarioError(f, "planner.motion.speed_fraction", f"must lie in (0, 1] (of the URDF limits), got {v:g}")
+    _positive(f, "planner.motion.release_dwell", p.motion.release_dwell, zero=True)
+    st = p.motion.strategies
+    if st is not None:
+        unknown = [x for x in st if x not in REALISATION_STRATEGIES]
+        if not st or unknown or len(set(st)) != len(st):
+            raise ScenarioError(f, "planner.motion.strategies", f"must be distinct entries of "
+                                f"{', '.join(REALISATION_STRATEGIES)}, got {st}")
 
 
 CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
