@@ -34,7 +34,6 @@ def worlds(scenarios):
 @pytest.fixture(scope="session")
 def learned_models(scenarios, worlds):
     """Learned task + skills per task, learned once (or loaded from the content-keyed cache)."""
-    import numpy as np
 
     from tai_drake.learning.pipeline import learn_or_load
 
@@ -42,7 +41,7 @@ def learned_models(scenarios, worlds):
 
     def get(task: str):
         if task not in cache:
-            cache[task] = learn_or_load(scenarios[task], worlds[task], rng=np.random.default_rng(0))[0]
+            cache[task] = learn_or_load(scenarios[task], worlds[task])[0]
         return cache[task]
 
     return get
@@ -73,3 +72,12 @@ def one_step_plan(scenario):
     motion = StepMotion("lid", "r", np.array([0.0, 1.0]), np.zeros((2, 24)), 0.25, 0.75, np.eye(4),
                         {"reach": (0, 1)}, np.zeros((2, 3)), np.zeros((2, 3)), {})
     return Plan((PlanStep("lid", "table", start.pose("lid"), start, start, motion),), 0.0, 0.5, 0.02, True, False)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items):
+    """The evaluations are slow too: the fast lane's ``-m "not slow"`` replaces addopts' ``-m 'not evaluation'``
+    and must still leave them out."""
+    for item in items:
+        if item.get_closest_marker("evaluation"):
+            item.add_marker(pytest.mark.slow)

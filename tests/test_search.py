@@ -225,8 +225,18 @@ def run(world: PointWorld, seed: int = 0, iterations: int = 400, max_depth: int 
 # ---------------------------------------------------------------------- tests
 
 
-def test_point_world_satisfies_the_protocol():
-    assert isinstance(stack_world(), TaskProblem)
+def test_point_world_offers_what_the_search_consumes():
+    """Every member of the TaskProblem protocol is there, and answers as the stacking world says."""
+    w = stack_world()
+    members = set(TaskProblem.__annotations__) | {n for n, v in vars(TaskProblem).items()
+                                                  if callable(v) and not n.startswith("_")}
+    assert {m for m in members if not hasattr(w, m)} == set()
+    s = w.initial_state
+    assert w.actions(s) == ("A", "B") and w.templates("B") == ("A", "T1", "B")
+    assert w.noop == "noop" and w.action_cost == COST
+    assert w.score(s) < 1e-40 and not w.is_complete(s)  # both far from their targets at the start
+    goals = w.sample_goals(s, "A", "T1", np.random.default_rng(0))
+    assert [g.probability for g in goals] == pytest.approx([0.6, 0.4])
 
 
 def test_finds_the_intention_optimum_and_stops_through_the_noop():
@@ -602,15 +612,15 @@ def test_incremental_use_and_stats():
 
 
 def test_search_module_imports_no_drake_and_no_learning():
-    import tai_drake.planning.search as search_module
+    import tai_drake.planning.search as search_package
 
-    tree = ast.parse(Path(search_module.__file__).read_text())
     names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            names.add(node.module or "")
+    for module in Path(search_package.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(module.read_text())):
+            if isinstance(node, ast.Import):
+                names.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                names.add(node.module or "")
     assert not any(n.startswith(("pydrake", "tai_drake.learning", "tai_drake.world")) for n in names)
 
 
