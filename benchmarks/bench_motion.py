@@ -34,8 +34,8 @@ def main() -> None:
     rng = np.random.default_rng(0)
     objs = tm.demo_objects(rng, 5)
     reaches = [tm.reach_demo(X, rng) for X in objs]
-    man_demos, man_frames = tm._manipulate_demos(np.random.default_rng(5), 5)
-    action_demos, starts, goals = tm._action_demos(np.random.default_rng(11), 5)
+    man_demos, man_frames = tm.manipulate_demos(np.random.default_rng(5), 5)
+    action_demos, starts, goals = tm.action_demos(np.random.default_rng(11), 5)
 
     rows = []
     med, best = _time(lambda: PhaseMotionModel().fit(reaches, objs, rng=np.random.default_rng(1)), 3)

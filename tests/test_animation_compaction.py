@@ -40,9 +40,9 @@ def recorded_page(meshcat, frames: int = 640) -> str:
 
 
 def animation_of(page: str) -> dict:
-    from tai_drake.visualization.animation_compaction import BLOB, _decode
+    from tai_drake.visualization.animation_compaction import BLOB, decode_blob
 
-    commands = [_decode(m.group(1)) for m in BLOB.finditer(page)]
+    commands = [decode_blob(m.group(1)) for m in BLOB.finditer(page)]
     (animation,) = [c for c in commands if c.get("type") == "set_animation"]
     return {a["path"]: {t["name"]: t for t in a["clip"]["tracks"]} for a in animation["animations"]}
 

@@ -195,7 +195,7 @@ def test_replay_of_the_task1_plan_plays_the_robot_to_its_planned_place(planned_r
 def test_replay_page_has_legend_camera_and_open_controls(planned_replay):
     """The page carries the legend (every colour named), the task camera Drake wrote (a camera position and
     target), the script that opens the controls, and the compacted animation."""
-    from tai_drake.visualization.animation_compaction import BLOB, _decode
+    from tai_drake.visualization.animation_compaction import BLOB, decode_blob
     from tai_drake.visualization.plan_drawing import PLAN_LEGEND
     from tai_drake.visualization.replay import html_has_animation
     from tai_drake.visualization.replay_page import LEGEND_ID
@@ -204,7 +204,7 @@ def test_replay_page_has_legend_camera_and_open_controls(planned_replay):
     assert f'id="{LEGEND_ID}"' in page
     for entry in PLAN_LEGEND:
         assert html.escape(entry.label) in page
-    commands = [_decode(m.group(1)) for m in BLOB.finditer(page)]
+    commands = [decode_blob(m.group(1)) for m in BLOB.finditer(page)]
     assert any(c.get("type") == "set_target" for c in commands)
     assert any(c.get("path") == "/Cameras/default/rotated/<object>" and c.get("property") == "position"
                for c in commands)

@@ -31,7 +31,7 @@ from tai_drake.evaluation import (
 )
 from tai_drake.evaluation.report import TRIALS_FILE
 from tai_drake.evaluation.trials import TrialSpec
-from tai_drake.evaluation.trials import _rounded_state as rounded_state
+from tai_drake.evaluation.trials import rounded_state
 from tai_drake.poses import yaw_of
 
 TASK = "task1_box_lid"

@@ -287,7 +287,7 @@ def test_generation_is_equivariant_under_planar_moves(reach_model, yaw, dx, dy):
 # ------------------------------------------------------------------------------ manipulate, TP-GMM
 
 
-def _manipulate_demos(rng: np.random.Generator, n: int):
+def manipulate_demos(rng: np.random.Generator, n: int):
     demos, frames = [], []
     for _ in range(n):
         O_s = pose([1.0 + rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), 0.8], yaw=rng.uniform(-0.5, 0.5))
@@ -302,7 +302,7 @@ def _manipulate_demos(rng: np.random.Generator, n: int):
 
 def test_manipulate_tp_gmm_starts_at_start_and_ends_at_goal():
     rng = np.random.default_rng(5)
-    demos, frames = _manipulate_demos(rng, 6)
+    demos, frames = manipulate_demos(rng, 6)
     model = PhaseMotionModel().fit(demos, frames, rng=np.random.default_rng(6))
     assert model.n_frames == 2
     O_s = pose([0.2, -0.8, 0.75], yaw=np.deg2rad(-70))
@@ -357,7 +357,7 @@ def test_door_arc_stays_on_hinge_circle():
 # ----------------------------------------------------------------------------------- full action
 
 
-def _action_demos(rng: np.random.Generator, n: int):
+def action_demos(rng: np.random.Generator, n: int):
     demos, starts, goals = [], [], []
     retreat = GRASP @ pose([-0.15, 0.0, 0.08])
     for _ in range(n):
@@ -377,7 +377,7 @@ def _action_demos(rng: np.random.Generator, n: int):
 @pytest.fixture(scope="module")
 def action_model():
     rng = np.random.default_rng(11)
-    demos, starts, goals = _action_demos(rng, 5)
+    demos, starts, goals = action_demos(rng, 5)
     return ActionMotionModel().fit(demos, starts, goals, GRASP, rng=np.random.default_rng(12))
 
 

@@ -428,7 +428,7 @@ def test_retrieval_checks_the_whole_path_before_realising_any_step():
     assert two_step
     last = two_step[0]
     calls = sum(world.realize_calls.values())
-    steps, failed = search._realize_path((last.previous, last))
+    steps, failed = search.realize_path((last.previous, last))
     assert failed is last and steps == [] and last.value == -math.inf and last.checked
     assert sum(world.realize_calls.values()) == calls  # the first step was not realised for nothing
 

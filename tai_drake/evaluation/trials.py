@@ -164,7 +164,8 @@ def _finite(v: float | None) -> float | None:
     return None if v is None or not math.isfinite(v) else float(v)
 
 
-def _rounded_state(s: State) -> dict[str, Any]:
+def rounded_state(s: State) -> dict[str, Any]:
+    """A state as its JSON document with positions to the micrometre and quaternions to 1e-6 (the rows' form)."""
     d = state_to_json(s)
     for pose in d["objects"].values():
         pose["xyz"] = [round(v, 6) for v in pose["xyz"]]
@@ -192,8 +193,8 @@ def improvise_trial(ctx: WorkerContext, spec: TrialSpec, start: State) -> TrialR
         success_relations={k: bool(v) for k, v in out.success_relations.items()},
         execution=None if ex is None else {"succeeded": bool(ex.succeeded), "diverged": bool(ex.diverged),
                                            "reason": ex.failure},
-        queries=out.queries(ctx.world), start_state=_rounded_state(start),
-        final_state=_rounded_state(out.final_state), plan_time_s=out.timings.get("plan_s"),
+        queries=out.queries(ctx.world), start_state=rounded_state(start),
+        final_state=rounded_state(out.final_state), plan_time_s=out.timings.get("plan_s"),
         simulate_time_s=out.timings.get("simulate_s"), time_cap_cut=out.time_cap_cut,
         plan_doc=plan.to_dict() if plan.steps else None)
 
@@ -213,11 +214,11 @@ def run_trial(ctx: WorkerContext, spec: TrialSpec, trial_fn: TrialFn = improvise
         result = trial_fn(ctx, spec, start)
         kw = {"trial_time_s": time.perf_counter() - t0, "worker": _worker_name()}
         if result.start_state is None:
-            kw["start_state"] = _rounded_state(start)
+            kw["start_state"] = rounded_state(start)
         return replace(result, **kw)
     except Exception as e:  # noqa: BLE001 -- a trial's failure is data, not the end of the run
         return TrialResult(index=spec.index, outcome="error", planning_seed=spec.planning_seed,
-                           start_state=None if start is None else _rounded_state(start),
+                           start_state=None if start is None else rounded_state(start),
                            trial_time_s=time.perf_counter() - t0, error=f"{type(e).__name__}: {e}",
                            worker=_worker_name())
 

@@ -47,7 +47,7 @@ def compact_page(html: str, tolerance: Tolerance | None = None,
     """``html`` (a StaticHtml page) with its animation compacted; stats None when the page has none.
     ``progress(done, total)`` as it goes through the animated bodies."""
     tolerance = tolerance or Tolerance()
-    commands = [(m, _decode(m.group(1))) for m in BLOB.finditer(html)]
+    commands = [(m, decode_blob(m.group(1))) for m in BLOB.finditer(html)]
     placed = {c["path"]: c["matrix"] for _, c in commands if c.get("type") == "set_transform"}
     for match, command in commands:
         if command.get("type") != "set_animation":
@@ -62,7 +62,8 @@ def compact_page(html: str, tolerance: Tolerance | None = None,
     return html, None
 
 
-def _decode(blob: str) -> dict:
+def decode_blob(blob: str) -> dict:
+    """One base64 msgpack Meshcat command of a replay page (``BLOB`` finds them), or {} if it is none."""
     try:
         command = msgpack.unpackb(base64.b64decode(blob), strict_map_key=False)
     except (ValueError, msgpack.UnpackException):

@@ -79,7 +79,7 @@ class TreeSearch(TreeGrowth):
                 if status is not None:
                     status(f"retrieval attempt {attempts}" + (f" (of up to {hard})" if hard is not None else "")
                            + f": checking and realising a {len(path)}-step plan")
-                steps, failed = self._realize_path(path, time_cap)
+                steps, failed = self.realize_path(path, time_cap)
                 if failed is None:
                     chosen = (path, steps)
                     break
@@ -110,8 +110,11 @@ class TreeSearch(TreeGrowth):
             return best_prefix[1], best_prefix[2]
         return (), []
 
-    def _realize_path(self, path: tuple[Node, ...], time_cap: TimeCap | None = None
-                      ) -> tuple[list[PlanStep], Node | None]:
+    def realize_path(self, path: tuple[Node, ...], time_cap: TimeCap | None = None
+                     ) -> tuple[list[PlanStep], Node | None]:
+        """Check, then realise the steps of ``path`` in order: the steps realised and the node where it stopped
+        (None: the whole path realised). A node that fails its check or realisation is pruned; one the time
+        cap reached first is not."""
         # every lazy check of the path before any realisation: a path whose last goal fails its check then
         # costs no re-realisation of the steps before it (each retrieval would otherwise realise the same
         # first steps anew for every other goal of a later step)
