@@ -89,10 +89,9 @@ def problem_config(scenario: Scenario) -> ProblemConfig:
     p, d = scenario.planner, ProblemConfig()
     return _set(d, action_cost=p.action_cost, ik=p.ik, complete_fraction=p.goals.complete_fraction,
                 strategies=None if p.motion.strategies is None else tuple(p.motion.strategies),
+                speed_fraction=p.motion.speed_fraction, release_dwell=p.motion.release_dwell,
                 goals=_set(d.goals, goal_samples=p.goal_samples, settle_range=p.goals.settle_range,
-                           lazy_goals=p.goals.lazy_goals),
-                timing=_set(d.timing, speed_fraction=p.motion.speed_fraction),
-                release=_set(d.release, release_dwell=p.motion.release_dwell))
+                           lazy_goals=p.goals.lazy_goals))
 
 
 def search_config(scenario: Scenario) -> SearchConfig:

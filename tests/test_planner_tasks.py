@@ -83,7 +83,7 @@ def test_task2_door_step_keeps_the_door_on_its_hinge(scenarios, worlds, learned_
     from tai_drake.planning.drake_problem import position_speed_limits
 
     speed = np.abs(np.diff(m.q, axis=0)) / np.diff(m.times)[:, None]  # timed within the joints' limits
-    assert np.all(speed <= problem.config.timing.speed_fraction * position_speed_limits(w) + 1e-6)
+    assert np.all(speed <= problem.config.speed_fraction * position_speed_limits(w) + 1e-6)
 
 
 @pytest.mark.slow
@@ -145,7 +145,7 @@ def test_a_place_next_to_an_unreachable_one_is_judged_without_ik(scenarios, worl
         second = problem.check_goal(start, "lid", "table", near)
         assert second.reason == "place unreachable (near an unreachable place)" and second.counts["ik"] == 0
         alone = make_problem(scenario, learned, w, start)
-        alone.config = replace(alone.config, checks=replace(alone.config.checks, place_failure_radius=0.0))
+        alone.config = replace(alone.config, place_failure_radius=0.0)
         alone.check_goal(start, "lid", "table", lid_at(0.6, 0.366, 1.5))
         assert not alone.check_goal(start, "lid", "table", near).feasible
         assert alone.counts.goal_infeasible == {"place unreachable": 2}

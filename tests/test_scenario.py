@@ -175,13 +175,15 @@ def test_planner_sub_sections_reach_the_search_and_the_problem(tmp_path):
 
     s = load_scenario(_write_variant(tmp_path, mutate))
     pc, sc, default = problem_config(s), search_config(s), ProblemConfig()
-    assert (pc.timing.speed_fraction, pc.release.release_dwell, pc.strategies) == (0.25, 0.2, ("stand", "direct"))
+    assert (pc.speed_fraction, pc.release_dwell, pc.strategies) == (0.25, 0.2, ("stand", "direct"))
     assert pc.complete_fraction == 0.8 and pc.goals.goal_samples == s.planner.goal_samples == 30
-    assert pc.goals.settle_range == default.goals.settle_range and pc.timing.dt == default.timing.dt
+    assert pc.goals.settle_range == default.goals.settle_range and pc.tracking == default.tracking
     assert (sc.tau0, sc.repeat_actions, sc.tau_decay) == (0.5, True, SearchConfig().tau_decay)
     assert (sc.max_depth, sc.retrieve_attempts) == (s.planner.max_depth, s.planner.retrieve_attempts)
     shipped = load_scenario(scenario_path("task1_box_lid"))  # sets none of them: the defaults, unchanged
-    assert problem_config(shipped).timing == default.timing and search_config(shipped).tau0 == SearchConfig().tau0
+    shipped_pc = problem_config(shipped)
+    assert (shipped_pc.speed_fraction, shipped_pc.release_dwell) == (default.speed_fraction, default.release_dwell)
+    assert shipped_pc.goals == default.goals and search_config(shipped).tau0 == SearchConfig().tau0
 
 
 @pytest.mark.parametrize("section, values, field, message", [

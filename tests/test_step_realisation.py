@@ -59,10 +59,11 @@ def test_direct_reach_grasps_a_turned_small_box_without_touching_its_neighbours(
 @pytest.mark.slow
 def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_models):
     """Lid off the box onto the table (the goal Task 1's plan picked from the initial state). The realised
-    carry keeps ``transit_clearance`` (8 mm) from everything between lifting off and setting down (the
+    carry keeps ``TRANSIT_CLEARANCE`` (8 mm) from everything between lifting off and setting down (the
     middle 80 %), by an independent distance query on the planned joints. And the rule bites: with the
     small box moved to 3 mm under the lid at mid-carry the same joints are cut by then ("grazes"), with
     it where it stood they pass. (Planned to pass the box's rim at 0.04 mm, a lid was dragged across it in the simulator.)"""
+    from tai_drake.planning.drake_problem.tracking import TRANSIT_CLEARANCE
     from tai_drake.world.kinematics import Carried, TrackResult
     from tai_drake.world.shapes import geometry_bounds_in_body
 
@@ -78,7 +79,7 @@ def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_m
     a, b = m.segments["manipulate"]
     n = b - a
     X_GO = RigidTransform(m.X_GO)
-    margin = problem.config.carry.transit_clearance
+    margin = TRANSIT_CLEARANCE
 
     def lid_at(i, state):
         w.set_state(state, robot_base=False)

@@ -8,12 +8,26 @@ from dataclasses import replace
 import numpy as np
 from pydrake.math import RigidTransform
 
-from tai_drake.planning.drake_problem.context import ContextPart
+from tai_drake.planning.drake_problem.context import DT, ContextPart
 from tai_drake.planning.drake_problem.paths import joint_steps, retreat, smoothstep
-from tai_drake.planning.joint_rrt import densify, rrt_connect
+from tai_drake.planning.joint_rrt import RrtConfig, densify, rrt_connect
 from tai_drake.state import BasePose, State
 from tai_drake.world import pr2
 from tai_drake.world.kinematics import Carried
+
+# a door let go of: the hand slides past its edge (m), round toward the base (m), the base backs off (m)
+_CLEAR_OUT = 0.2
+_CLEAR_ROUND = (0.15, 0.0, 0.3)
+_CLEAR_BACK_OFFS = (0.0, 0.2, 0.3, 0.4)
+_RETRACT_STEPS = 10
+_IDLE_ARM_STEP = 0.05  # rad per 0.15 s waypoint when the idle arm tucks to pass a doorway, or parks
+# when no guided retract is free: RRT-Connect (``joint_rrt``) for the arm alone (this many tree steps),
+# then for arm and base within these ranges (m, rad) to the carry configuration this far behind (m)
+_RRT = RrtConfig(max_iterations=2000)
+_RRT_ARM_ITERATIONS = 500
+_RRT_BASE_RANGE = 0.4
+_RRT_YAW_RANGE = 0.6
+_RRT_BACK_OFF = 0.25
 
 
 class ArmPosture(ContextPart):
@@ -43,8 +57,8 @@ class ArmPosture(ContextPart):
         it just let go of swings toward the robot): the gripper backs out along its approach axis, or the
         base backs up, or both, and the arm folds from there. Returns the waypoints, or the first collision.
         """
-        w, kin, cfg = self.world, self.kin, self.config
-        qs, first = self.joint_path(q, q_ready, cfg.arm.retract_steps)
+        w, kin = self.world, self.kin
+        qs, first = self.joint_path(q, q_ready, _RETRACT_STEPS)
         if not first:
             return qs, ""
         X0 = w.tool_pose(self.side, q)
@@ -52,7 +66,7 @@ class ArmPosture(ContextPart):
         for back_hand, back_base in ((0.1, 0.0), (0.0, 0.25), (0.1, 0.25)):
             path, qa = [], q.copy()
             if back_hand > 0.0:
-                X = retreat(X0, cfg.timing.dt, back=back_hand, up=0.0, n=10)
+                X = retreat(X0, DT, back=back_hand, up=0.0, n=10)
                 res = kin.track(X, [here] * len(X), float(q[w.torso_index]), qa)
                 if not res.all_feasible:
                     continue
@@ -68,7 +82,7 @@ class ArmPosture(ContextPart):
                 qa = qb
             target = q_ready.copy()
             target[w.base_indices] = qa[w.base_indices]
-            seg, reason = self.joint_path(qa, target, cfg.arm.retract_steps)
+            seg, reason = self.joint_path(qa, target, _RETRACT_STEPS)
             if not reason:
                 return np.vstack(path + [seg]), ""
         sampled = self.sampled_retract(q, q_ready)
@@ -92,7 +106,7 @@ class ArmPosture(ContextPart):
     def idle_arm_path(self, qa: np.ndarray, qb: np.ndarray, state: State) -> tuple[np.ndarray, str]:
         """Joint path of the idle arm from ``qa`` to ``qb`` (nothing else moves), collision checked in
         ``state``: straight, else the elbow first or last (straight from parked to tucked, the idle hand
-        passes through the working arm's upper arm), at most ``idle_arm_step`` rad per 0.15 s waypoint
+        passes through the working arm's upper arm), at most ``_IDLE_ARM_STEP`` rad per 0.15 s waypoint
         (the tuck turns the forearm far; done fast, its coupling throws the simulated wrist off its path)."""
         w = self.world
         idle = np.asarray(w.arm_indices[self.ctx.idle_side])
@@ -106,7 +120,7 @@ class ArmPosture(ContextPart):
                 via = [mid, qb]
             parts, q_from, why = [], qa, ""
             for q_to in via:
-                steps = joint_steps(q_from, q_to, self.config.arm.idle_arm_step, at_least=self.config.arm.retract_steps)
+                steps = joint_steps(q_from, q_to, _IDLE_ARM_STEP, at_least=_RETRACT_STEPS)
                 part, why = self.joint_path(q_from, q_to, steps, eased=True)
                 if why:
                     break
@@ -130,12 +144,12 @@ class ArmPosture(ContextPart):
 
         A door pulled open toward the robot turns its handle away: the arm ends wrapped round the free edge
         and every fold swings it through the slab. As a person would, the hand slides out along the door,
-        past its edge (``clear_out`` m, radially from the hinge), comes round toward the base
-        (``clear_round`` m), the base backs off (``clear_back_offs``), and then the arm folds."""
-        w, kin, cfg = self.world, self.kin, self.config
+        past its edge (``_CLEAR_OUT`` m, radially from the hinge), comes round toward the base
+        (``_CLEAR_ROUND`` m), the base backs off (``_CLEAR_BACK_OFFS``), and then the arm folds."""
+        w, kin = self.world, self.kin
         q_fold = self.folded(q)
         w.set_state(after, robot_base=False)
-        if not self.joint_path(q, q_fold, cfg.arm.retract_steps)[1]:
+        if not self.joint_path(q, q_fold, _RETRACT_STEPS)[1]:
             return None
         X0 = w.tool_pose(self.side, q)
         p0 = X0.translation()
@@ -149,9 +163,9 @@ class ArmPosture(ContextPart):
         round_ = round_ if round_ @ toward > 0 else -round_
         here = BasePose.from_array(q[w.base_indices])
         heading = np.array([np.cos(here.yaw), np.sin(here.yaw)])
-        for side in cfg.release.clear_round:
+        for side in _CLEAR_ROUND:
             path, qa = [], q.copy()
-            for shift in (cfg.release.clear_out * radial, cfg.release.clear_out * radial + side * round_):
+            for shift in (_CLEAR_OUT * radial, _CLEAR_OUT * radial + side * round_):
                 X_via = RigidTransform(X0.rotation(), p0 + np.append(shift, 0.0))
                 # the configuration nearest the one before (the hand slides, the arm keeps its shape): a global
                 # answer on another branch would swing the arm through the slab on the way there
@@ -171,13 +185,13 @@ class ArmPosture(ContextPart):
                 path.append(seg)
                 qa = q_via
             else:
-                for back in cfg.release.clear_back_offs:
+                for back in _CLEAR_BACK_OFFS:
                     qb = qa.copy()
                     qb[w.base_indices[:2]] -= back * heading
                     moves = [self.joint_path(qa, qb, max(5, int(np.ceil(back / 0.01))), eased=True)] if back else []
                     target = q_fold.copy()
                     target[w.base_indices] = qb[w.base_indices]
-                    steps = joint_steps(qb, target, 0.02, at_least=cfg.arm.retract_steps)
+                    steps = joint_steps(qb, target, 0.02, at_least=_RETRACT_STEPS)
                     moves.append(self.joint_path(qb, target, steps, eased=True))
                     if not any(why for _, why in moves):
                         return np.vstack(path + [m for m, _ in moves])
@@ -186,24 +200,24 @@ class ArmPosture(ContextPart):
     def sampled_retract(self, q: np.ndarray, q_ready: np.ndarray) -> np.ndarray | None:
         """A sampled path (RRT-Connect) to the carry configuration: the way out for an arm wrapped round
         what it let go of (a door's free edge), when no guided retract is free. First the arm alone, then
-        arm and base together, to the carry configuration where the base stands or ``rrt_back_off``
+        arm and base together, to the carry configuration where the base stands or ``_RRT_BACK_OFF``
         behind it. None when none is found."""
-        w, cfg = self.world, self.config
+        w = self.world
         arm = w.arm_indices[self.side]
         base = w.base_indices
         # continuous joints have no limits: sample them within a turn of where they are
         lower = np.maximum(w.q_lower[arm], np.minimum(q[arm], q_ready[arm]) - np.pi)
         upper = np.minimum(w.q_upper[arm], np.maximum(q[arm], q_ready[arm]) + np.pi)
         yaw = float(q[base[2]])
-        reach = np.array([cfg.arm.rrt_base_range, cfg.arm.rrt_base_range, cfg.arm.rrt_yaw_range])
+        reach = np.array([_RRT_BASE_RANGE, _RRT_BASE_RANGE, _RRT_YAW_RANGE])
         both = np.concatenate([base, arm])
-        attempts = [(arm, q_ready, lower, upper, cfg.arm.rrt_arm_iterations)]
-        for back in (0.0, cfg.arm.rrt_back_off):  # the base may move on the way, and end where it was or behind
+        attempts = [(arm, q_ready, lower, upper, _RRT_ARM_ITERATIONS)]
+        for back in (0.0, _RRT_BACK_OFF):  # the base may move on the way, and end where it was or behind
             goal = q_ready.copy()
             goal[base] = q[base]
             goal[base[:2]] -= back * np.array([np.cos(yaw), np.sin(yaw)])
             attempts.append((both, goal, np.concatenate([q[base] - reach, lower]),
-                             np.concatenate([q[base] + reach, upper]), cfg.arm.rrt.max_iterations))
+                             np.concatenate([q[base] + reach, upper]), _RRT.max_iterations))
         for idx, goal, lo, hi, iterations in attempts:
             full = q.copy()
 
@@ -214,7 +228,7 @@ class ArmPosture(ContextPart):
             if not is_free(goal[idx]):
                 continue
             res = rrt_connect(is_free, q[idx], goal[idx], lo, hi, np.random.default_rng(0),
-                              replace(cfg.arm.rrt, max_iterations=iterations))
+                              replace(_RRT, max_iterations=iterations))
             self.ctx.counts.note(self.ctx.counts.sampled_retract, "found" if res.path is not None else "failed")
             if res.path is not None:
                 moves = densify(res.path, 0.05)

@@ -15,6 +15,10 @@ from tai_drake.planning.drake_problem.tracking import Tracker
 from tai_drake.state import BasePose
 from tai_drake.world.kinematics import TrackResult
 
+_CARRY_LIFTS = (0.0, 0.05, 0.10)  # m: extra height mid-carry tried when the path collides
+# m: a base the swinging door would hit backs off its hinge by one of these while the hand pulls
+_DOOR_STEP_BACKS = (0.04, 0.08, 0.12)
+
 
 class Carry(ContextPart):
     """The learned carry and its variants."""
@@ -26,7 +30,6 @@ class Carry(ContextPart):
     def carry(self, s: StepInProgress, traj, X: list, bases: list[BasePose], here: BasePose, q_here: np.ndarray
               ) -> tuple[list, TrackResult, str]:
         """The carry's hand poses, its tracking result and why the fall-backs failed too ("" if not tried)."""
-        cfg = self.config
         skill, torso, carried = s.skill, s.torso, s.carried
         also = ""
         # deviate as necessary: carry higher if the object scrapes by; stand still if the learned
@@ -35,14 +38,14 @@ class Carry(ContextPart):
         plans: list = [bases, "follow", [here] * len(X)]
         if articulated:  # the door swings into the base: step back from its hinge while pulling
             pivot = s.O_start @ np.append(skill.motion.articulation.pivot, 1.0)
-            plans += [away_from(plan, pivot[:2], d) for d in cfg.carry.door_step_backs
+            plans += [away_from(plan, pivot[:2], d) for d in _DOOR_STEP_BACKS
                       for plan in (bases, [here] * len(X))]
         for base_plan in plans:
             if isinstance(base_plan, str):
                 base_plan = self.stands.porter_bases(X, here, s.after, s.O_goal @ s.X_OG, s.obj)
                 if base_plan is None:
                     continue
-            for lift in (0.0,) if articulated else cfg.carry.carry_lifts:  # a door cannot be lifted
+            for lift in (0.0,) if articulated else _CARRY_LIFTS:  # a door cannot be lifted
                 X_lift = X if lift == 0.0 else lifted(X, lift)
                 res = self.tracker.track_carry(X_lift, base_plan, torso, q_here, carried, exact=articulated)
                 if res.all_feasible:

@@ -7,7 +7,15 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from tai_drake.learning.motion import phase_frames
-from tai_drake.planning.drake_problem.context import ContextPart, ProblemContext
+from tai_drake.planning.base_path import BaseMotionConfig
+from tai_drake.planning.drake_problem.context import (
+    DRIVE_DT,
+    DT,
+    MAX_STRETCH,
+    PRE_GRASP_BACKOFFS,
+    ContextPart,
+    ProblemContext,
+)
 from tai_drake.planning.drake_problem.paths import (
     backing_bases,
     ease_bases,
@@ -24,6 +32,18 @@ from tai_drake.poses import invert, to_rigid_transform, to_rigid_transforms, wra
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried, TrackResult
 
+_WITHDRAW_DISTANCES = (0.15, 0.25, 0.35)  # m the hand backs out with the object first
+_WITHDRAW_RISE = 0.012  # m lifted off the support before sliding out
+# before driving with a withdrawn object: hand raised by one of these (m) and drawn in to this far ahead
+_STOW_RISES = (0.15, 0.08, 0.25)
+_STOW_REACH = 0.45  # m ahead of the base centre
+# driving with a held object: slower turns and accelerations than a free drive (an arm holding an object
+# out front is thrown off its path by a fast turn), a clearance between the object and the furniture
+# (each check then costs a distance query, so the search gives up sooner) and a smaller one for the base
+_CARRY_DRIVE = BaseMotionConfig(max_speed=0.3, max_yaw_rate=0.5, max_accel=0.25, max_yaw_accel=0.5,
+                                carried_clearance=0.02, base_clearance=0.02, max_expansions=5000)
+_PLACE_ABOVE = 0.1  # m: a direct place comes straight down from this high over the place
+
 
 class CarryFallbacks(ContextPart):
     """Withdraw-then-carry and withdraw-drive-place."""
@@ -37,17 +57,17 @@ class CarryFallbacks(ContextPart):
 
         A box taken from a shelf must leave along the shelf before it may turn toward its goal; the learned
         carry bends toward the goal from the start (the goal frame pulls) and a cabinet with little
-        headroom leaves no room to lift over its edge. The hand first rises ``withdraw_rise`` and backs out
+        headroom leaves no room to lift over its edge. The hand first rises ``_WITHDRAW_RISE`` and backs out
         along its approach axis, base still; then the manipulation model is regenerated with the object's
         start frame where the withdrawal left it.
         Returns (waypoints, tracking result) of the first variant that is feasible, else why the last failed.
         """
-        w, cfg = self.world, self.config
+        w = self.world
         X0 = to_rigid_transform(G_grasp)
         here = BasePose.from_array(q0[w.base_indices])
         why = "no withdrawal distance"
-        for back in cfg.carry.withdraw_distances:
-            W = withdraw(X0, back, cfg.carry.withdraw_rise)
+        for back in _WITHDRAW_DISTANCES:
+            W = withdraw(X0, back, _WITHDRAW_RISE)
             first = self.track_withdrawal(W, here, torso, q0, carried)
             if not first.all_feasible:
                 why = f"withdraw {back:.2f} m: {first.reasons[first.first_failure]}"
@@ -58,9 +78,9 @@ class CarryFallbacks(ContextPart):
             model = skill.motion.phases["manipulate"]
             args = (W[-1].GetAsMatrix4(), q_mid[w.base_indices], phase_frames("manipulate", O_out, O_goal),
                     O_goal @ skill.grasp)
-            rest = model.generate(*args, dt=cfg.timing.dt)
-            if flipped(rest, model, cfg.carry.max_stretch):
-                rest = model.generate(*args, dt=cfg.timing.dt, orientation="slerp")
+            rest = model.generate(*args, dt=DT)
+            if flipped(rest, model, MAX_STRETCH):
+                rest = model.generate(*args, dt=DT, orientation="slerp")
             X_rest = to_rigid_transforms(rest.gripper[1:])
             porter = self.stands.porter_bases(X_rest, here_out, after, O_goal @ skill.grasp, carried.name)
             for bases in (reanchored_bases(rest.base, here_out), porter, [here_out] * len(X_rest)):
@@ -80,14 +100,14 @@ class CarryFallbacks(ContextPart):
         becomes transport plus a short placing motion. The goal itself is still the learned one; the bases
         tried are ``_place_stands``.
         Returns (waypoints, tracking result), else why the last variant failed."""
-        w, cfg = self.world, self.config
+        w = self.world
         X0 = to_rigid_transform(G_grasp)
         here = BasePose.from_array(q0[w.base_indices])
         X_place = O_goal @ skill.grasp
         why = "no base reaches the place"
         withdrawn: dict[float, tuple[list[RigidTransform], TrackResult] | str] = {}
         for place in self.stands.place_stands(after, to_rigid_transform(X_place), carried, here):
-            for back in cfg.carry.withdraw_distances:
+            for back in _WITHDRAW_DISTANCES:
                 if back not in withdrawn:
                     withdrawn[back] = self.withdraw_and_stow(X0, back, here, torso, q0, carried, before)
                 if isinstance(withdrawn[back], str):
@@ -97,16 +117,16 @@ class CarryFallbacks(ContextPart):
                 q_mid = first.q[-1].copy()
                 here_out = BasePose.from_array(q_mid[w.base_indices])
                 c, s_ = np.cos(place.yaw), np.sin(place.yaw)
-                for pre_back in cfg.stands.pre_grasp_backoffs:
+                for pre_back in PRE_GRASP_BACKOFFS:
                     pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
-                    bp = self.ctx.paths.plan(w, before, here_out, pre, q_mid, carried=carried, config=cfg.carry.carry_drive)
+                    bp = self.ctx.paths.plan(w, before, here_out, pre, q_mid, carried=carried, config=_CARRY_DRIVE)
                     if not bp.feasible:
                         why = f"drive: {bp.reason}"
                         continue
-                    drive = np.array([w.robot_q(b, torso, template=q_mid) for b in bp.sample(cfg.timing.drive_dt)[1:]])
+                    drive = np.array([w.robot_q(b, torso, template=q_mid) for b in bp.sample(DRIVE_DT)[1:]])
                     q_pre = drive[-1] if len(drive) else q_mid
                     G_pre = w.tool_pose(self.side, q_pre)
-                    X_rest = placing_path(G_pre, to_rigid_transform(X_place), cfg.timing.dt)
+                    X_rest = placing_path(G_pre, to_rigid_transform(X_place), DT)
                     w.set_state(after, robot_base=False)
                     second = self.tracker.track_carry(X_rest, ease_bases(pre, place, len(X_rest)), torso, q_pre,
                                                carried)
@@ -126,12 +146,12 @@ class CarryFallbacks(ContextPart):
                       carried: Carried) -> tuple[list[RigidTransform], TrackResult] | str:
         """Set the object down as a textbook would, when the arc from the stowed hand (``placing_path``)
         cannot be tracked: the arm moves in joint space, base still behind the place, into the posture that
-        holds the object ``place_above`` over the place from ``place``; the base eases in with the arm so
+        holds the object ``_PLACE_ABOVE`` over the place from ``place``; the base eases in with the arm so
         held; the hand comes straight down. The tracking IK follows the stowed arm's branch: turning a
         side-grasped box far on the way, it dropped the elbow onto the table's edge.
         Returns (hand poses, joint path), else why not."""
-        w, kin, cfg = self.world, self.kin, self.config
-        X_above = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, cfg.carry.place_above])
+        w, kin = self.world, self.kin
+        X_above = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, _PLACE_ABOVE])
         top = kin.solve(X_above, base=place, torso=torso, q_seed=q_pre, carried=carried, restarts=2,
                         rng=np.random.default_rng(0))
         if not top.success:
@@ -150,7 +170,7 @@ class CarryFallbacks(ContextPart):
             moves.append(qs)
         qs = np.vstack(moves)
         X_moves = [w.tool_pose(self.side, qi) for qi in qs]
-        n_down = max(2, int(np.ceil(cfg.carry.place_above / (0.1 * cfg.timing.dt))))
+        n_down = max(2, int(np.ceil(_PLACE_ABOVE / (0.1 * DT))))
         X_down = [interpolated(X_above, X_place, float(smoothstep((i + 1) / n_down))) for i in range(n_down)]
         down = self.tracker.track_relaxed(X_down, [place] * n_down, torso, q_top, carried, {})
         if not down.all_feasible:
@@ -163,7 +183,7 @@ class CarryFallbacks(ContextPart):
         """The object withdrawn ``back`` m along the approach and stowed for driving (hand poses, joint
         path), else why not."""
         w = self.world
-        W = withdraw(X0, back, self.config.carry.withdraw_rise)
+        W = withdraw(X0, back, _WITHDRAW_RISE)
         w.set_state(before, robot_base=False)
         first = self.track_withdrawal(W, here, torso, q0, carried)
         if not first.all_feasible:
@@ -181,18 +201,17 @@ class CarryFallbacks(ContextPart):
 
         Straight out of a shelf the hand is at arm's length and the object only a few centimetres above the
         shelf, which is about as high as the table it is carried to: the arm held so would sweep through the
-        table at the placing base (and the drive would need a wide corridor). The hand rises ``stow_rises``
-        and comes in to at most ``stow_reach`` ahead of the base centre, orientation held, base still; where
+        table at the placing base (and the drive would need a wide corridor). The hand rises ``_STOW_RISES``
+        and comes in to at most ``_STOW_REACH`` ahead of the base centre, orientation held, base still; where
         drawing it in swings the elbow into the open door beside it, the hand only rises.
         """
-        cfg = self.config
         X_BW = base.transform().inverse()
         p_B = (X_BW @ X_from).translation()
         why = "no stow height"
-        for reach, rise in [(cfg.carry.stow_reach, r) for r in cfg.carry.stow_rises] + [(np.inf, r) for r in cfg.carry.stow_rises]:
+        for reach, rise in [(_STOW_REACH, r) for r in _STOW_RISES] + [(np.inf, r) for r in _STOW_RISES]:
             target_B = np.array([min(p_B[0], reach), p_B[1], p_B[2] + rise])
             X_to = RigidTransform(X_from.rotation(), base.transform() @ target_B)
-            n = max(5, int(np.ceil(np.linalg.norm(X_to.translation() - X_from.translation()) / (0.1 * cfg.timing.dt))))
+            n = max(5, int(np.ceil(np.linalg.norm(X_to.translation() - X_from.translation()) / (0.1 * DT))))
             X = [interpolated(X_from, X_to, float(smoothstep(k / n))) for k in range(1, n + 1)]
             res = self.tracker.track_relaxed(X, [base] * n, torso, q0, carried, {})
             if res.all_feasible:

@@ -17,6 +17,12 @@ from tai_drake.state import State
 from tai_drake.world.kinematics import Kinematics
 from tai_drake.world.planning_world import PlanningWorld
 
+DT = 0.05  # s between generated waypoints
+DRIVE_DT = 0.1  # s between base-path waypoints
+APPROACH_DISTANCE = 0.08  # m: the last part of a reach comes straight in along the tool's x axis
+MAX_STRETCH = 4.0  # a generated carry longer than this x the demonstrated one has a flipped reference
+PRE_GRASP_BACKOFFS = (0.3, 0.15, 0.5, 0.0)  # m behind the grasp base the drive ends
+
 
 @dataclass
 class ProblemCounts:

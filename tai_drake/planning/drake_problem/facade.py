@@ -60,7 +60,7 @@ class DrakeTaskProblem:
         q_tucked = q_tucked[world.robot_position_slice].copy()
         q_tucked[world.torso_index] = q_start[world.torso_index]
         self.ctx = ProblemContext(learned, world, kin, side, config, start, q_start, q_tucked,
-                                  config.timing.speed_fraction * position_speed_limits(world),
+                                  config.speed_fraction * position_speed_limits(world),
                                   float(q_start[world.torso_index]), BasePathCache(), ProblemCounts())
         self.learned, self.world, self.side, self.kin, self.q_start = learned, world, side, kin, q_start
         self.counts, self.paths = self.ctx.counts, self.ctx.paths

@@ -16,6 +16,12 @@ from tai_drake.state import State
 from tai_drake.world.failures import Failure
 from tai_drake.world.kinematics import Carried
 
+_OBJECT_TOLERANCE = 3e-3  # m: object-object penetration still counted as resting contact
+_CHECK_DRIVE = True  # the grasp base can be driven to from the start (2-D A*)
+# a place within ``ProblemConfig.place_failure_radius`` and this angle (rad) of one found unreachable is
+# unreachable too
+_PLACE_FAILURE_ANGLE = float(np.deg2rad(10.0))
+
 
 @dataclass(frozen=True)
 class CheckFailure:
@@ -70,7 +76,7 @@ class GoalCheck(ContextPart):
         w = self.world
         w.set_robot_positions(self.ctx.q_start)
         w.set_state(child, robot_base=False)
-        hits = w.object_contacts([action], tolerance=self.config.checks.object_tolerance)
+        hits = w.object_contacts([action], tolerance=_OBJECT_TOLERANCE)
         if hits:
             c = hits[0]
             return CheckFailure("goal in collision", detail=f"{c.a} - {c.b}")
@@ -98,11 +104,11 @@ class GoalCheck(ContextPart):
 
     def near_place_failure(self, others: tuple[str, bytes], X_place: np.ndarray) -> bool:
         failed = self.place_failures.get(others)
-        if not failed or self.config.checks.place_failure_radius <= 0:
+        if not failed or self.config.place_failure_radius <= 0:
             return False
         F = np.asarray(failed)
-        near = np.linalg.norm(F[:, :3, 3] - X_place[:3, 3], axis=1) <= self.config.checks.place_failure_radius
-        turned = rotation_distance(F[:, :3, :3], X_place[:3, :3]) <= self.config.checks.place_failure_angle
+        near = np.linalg.norm(F[:, :3, 3] - X_place[:3, 3], axis=1) <= self.config.place_failure_radius
+        turned = rotation_distance(F[:, :3, :3], X_place[:3, :3]) <= _PLACE_FAILURE_ANGLE
         return bool(np.any(near & turned))
 
     def check_grasp(self, parent: State, action: str) -> tuple[np.ndarray | None, CheckFailure | None]:
@@ -115,7 +121,7 @@ class GoalCheck(ContextPart):
                                      facing_from=self.ctx.start.base.as_array())
         if not res.success:
             return None, CheckFailure("grasp unreachable", res.failure, res.reason)
-        if self.config.checks.check_drive:
+        if _CHECK_DRIVE:
             # the grasp base must be reachable by driving from where the robot started, in this state
             # (free space is what a closed room door takes away; IK alone would put the base behind it).
             # The drive ends behind it, as in the realisation: the arm held in front would be in the table.

@@ -11,10 +11,13 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from tai_drake.planning.drake_problem.context import ContextPart
 from tai_drake.planning.drake_problem.paths import same_place
-from tai_drake.planning.goal_refinement import refine_goals, refine_on_arcs
+from tai_drake.planning.goal_refinement import GoalRefinement, refine_goals, refine_on_arcs
 from tai_drake.planning.problem import GoalOption
 from tai_drake.poses import to_rigid_transform
 from tai_drake.state import State
+
+_REFINEMENT = GoalRefinement()  # sampled goals climb Psi (``goal_refinement``)
+_ARC_TURN = 0.2  # rad: a door's goal climbs Psi along its arc within ~11 deg of the sampled angle
 
 
 class Goals(ContextPart):
@@ -60,9 +63,9 @@ class Goals(ContextPart):
         if arc is not None:  # a door's goal is an angle on its arc
             refined = refine_on_arcs(state, action, O_now, arc.pivot, arc.axis,
                                      [arc.angle_of(O_now, X.GetAsMatrix4()) for X in poses], score,
-                                     self.config.goals.arc_turn)
+                                     _ARC_TURN)
         else:
-            refined = refine_goals(state, action, poses, score, rng, self.config.goals.refinement)
+            refined = refine_goals(state, action, poses, score, rng, _REFINEMENT)
         return [self.settle(state, action, X) for X, _ in refined]
 
     def settle(self, state: State, action: str, X_goal: RigidTransform) -> RigidTransform:

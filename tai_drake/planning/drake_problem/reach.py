@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.math import RigidTransform
 
-from tai_drake.planning.drake_problem.context import ContextPart, ProblemContext
+from tai_drake.planning.drake_problem.context import APPROACH_DISTANCE, ContextPart, ProblemContext
 from tai_drake.planning.drake_problem.paths import interpolated, joined, joint_steps
 from tai_drake.poses import wrap_angle
 from tai_drake.state import BasePose
@@ -23,15 +23,15 @@ class DirectReach(ContextPart):
     def direct_reach(self, q: np.ndarray, stand: BasePose, torso: float, X_grasp: RigidTransform, obj: str
                       ) -> tuple[list[RigidTransform], TrackResult, BasePose]:
         """The reach as a manipulation textbook does it, when the learned one scrapes past something: the
-        base moves in while the arm moves in joint space to a pre-grasp ``approach_distance`` behind the
+        base moves in while the arm moves in joint space to a pre-grasp ``APPROACH_DISTANCE`` behind the
         grasp (IK, collision free), then the hand comes straight in along its approach axis.
 
         Bases tried: squarely facing the grasp from where the robot is (the arm straight ahead sweeps
         least past the object's neighbours), backed off 0 / 10 / 20 cm, then ``stand``. Returns the hand
         poses, the joint path and the base it ends at."""
-        w, kin, cfg = self.world, self.kin, self.config
+        w, kin = self.world, self.kin
         X_pre = RigidTransform(X_grasp.rotation(), X_grasp.translation()
-                               - cfg.tolerances.approach_distance * X_grasp.rotation().matrix()[:, 0])
+                               - APPROACH_DISTANCE * X_grasp.rotation().matrix()[:, 0])
         here = q[w.base_indices]
         facing = kin.base_seed(X_grasp, facing_from=here)
         ux, uy = np.cos(facing.yaw), np.sin(facing.yaw)
@@ -53,7 +53,7 @@ class DirectReach(ContextPart):
                 fail = (X_moves, TrackResult(qs, ok, ["" if o else why for o in ok]), base)
                 continue
             moved = TrackResult(qs, np.ones(len(qs), bool), [""] * len(qs))
-            n_in = max(2, int(np.ceil(cfg.tolerances.approach_distance / 0.005)))
+            n_in = max(2, int(np.ceil(APPROACH_DISTANCE / 0.005)))
             X_in = [interpolated(X_pre, X_grasp, (i + 1) / n_in) for i in range(n_in)]
             w.set_robot_positions(q_pre)
             final = self.tracker.track_with_contact_window(X_in, [base] * n_in, torso, q_pre, obj, at_end=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tai_drake.planning.drake_problem.context import ContextPart, ProblemContext
+from tai_drake.planning.drake_problem.context import APPROACH_DISTANCE, DT, ContextPart, ProblemContext
 from tai_drake.planning.drake_problem.paths import backing_bases, retreat, straight_initial_retreat
 from tai_drake.planning.drake_problem.step_builder import StepInProgress
 from tai_drake.planning.drake_problem.tracking import Tracker
@@ -27,18 +27,18 @@ class Release(ContextPart):
         w, cfg = self.world, self.config
         # hold still while the fingers open (their URDF speed takes ~0.4 s): a retreat that starts at
         # once drags the still-closed fingers along a handle and pulls the released door with it
-        n_open = int(np.ceil(cfg.release.release_dwell / cfg.timing.dt))
+        n_open = int(np.ceil(cfg.release_dwell / DT))
         if n_open:
-            s.builder.append("open", np.repeat(q_here[None], n_open, axis=0), np.full(n_open, cfg.timing.dt))
+            s.builder.append("open", np.repeat(q_here[None], n_open, axis=0), np.full(n_open, DT))
         w.set_state(s.after, robot_base=False)
-        straight = retreat(to_rigid_transform(traj.gripper[0]), cfg.timing.dt)
+        straight = retreat(to_rigid_transform(traj.gripper[0]), DT)
         still = [BasePose.from_array(q_here[w.base_indices])] * len(straight)
         # fingers around a door's handle bar leave it only along the approach axis: a door, free on
         # its hinge once let go, would be dragged along by any sideways part of the learned retreat
         options = ([(straight, still), (X, bases), (straight, backing_bases(straight, still[0]))]
                    if s.skill.motion.articulation is not None
                    else [(straight_initial_retreat(X, to_rigid_transform(traj.gripper[0]),
-                                                   cfg.tolerances.approach_distance), bases),
+                                                   APPROACH_DISTANCE), bases),
                          (straight, still), (straight, backing_bases(straight, still[0]))])
         for X, bases in options:  # deviate as necessary: back straight out along the approach, then up
             res = self.tracker.track_with_contact_window(X, bases, s.torso, q_here, s.obj, at_end=False)

@@ -10,11 +10,21 @@ from pydrake.math import RigidTransform
 
 from tai_drake.learning.motion import phase_frames
 from tai_drake.planning.base_checker import BASE_LINK
-from tai_drake.planning.drake_problem.context import ContextPart
+from tai_drake.planning.drake_problem.context import PRE_GRASP_BACKOFFS, ContextPart
 from tai_drake.planning.drake_problem.paths import following_bases, smoothstep
 from tai_drake.poses import invert, to_rigid_transform, wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried
+
+# driving with the object to a base that reaches the place: besides the one IK finds first, bases that
+# face the place from this many headings around it, this far off (m), the nearest few (this many) tried
+_PLACE_RING_HEADINGS = 8
+_PLACE_RING_DISTANCE = 0.7
+_PLACE_RING_TRIES = 2
+# m the body and upper arm of a stand keep from everything, where one of the first so many collision-free
+# candidates does: the learned hand motion from a stand must not sweep the upper arm into an open door
+_STAND_CLEARANCE = 0.03
+_STAND_CLEARANCE_CHECKS = 24
 
 
 class Stands(ContextPart):
@@ -25,8 +35,8 @@ class Stands(ContextPart):
         self.world.set_state(state, robot_base=False)
         res = self.kin.reachable(X_WG, carried=carried, rng=np.random.default_rng(0),
                                  back_offs=(0.0, 0.1, 0.2), torso=self.ctx.torso if hold_torso else None,
-                                 facing_from=facing_from, clearance=self.config.stands.stand_clearance,
-                                 clearance_checks=self.config.stands.stand_clearance_checks)
+                                 facing_from=facing_from, clearance=_STAND_CLEARANCE,
+                                 clearance_checks=_STAND_CLEARANCE_CHECKS)
         return res.base(self.world) if res.success else None
 
     def shared_stand(self, before: State, after: State, G_grasp: np.ndarray, G_place: np.ndarray,
@@ -63,22 +73,22 @@ class Stands(ContextPart):
                       ) -> Iterator[BasePose]:
         """Bases from which IK reaches the place holding the object (torso held), to drive to, nearest to
         ``here`` first: the one ``_stand_base`` finds, and those found from seeds facing the place from
-        ``place_ring_headings`` headings around it (``place_ring_tries`` of these at most).
+        ``_PLACE_RING_HEADINGS`` headings around it (``_PLACE_RING_TRIES`` of these at most).
 
         The base IK finds first may lie where a drive with the object gets to only the long way round, or not
         at all: a side-grasped box to be set down turned toward a table's far end may be reached first
         from beyond that end, past a narrow gap between table and cabinet, though it is reached from the
         table's near end as well."""
-        w, cfg = self.world, self.config
+        w = self.world
         first = self.stand_base(after, X_place, carried, hold_torso=True, facing_from=here.as_array())
         p = X_place.translation()
         found: list[BasePose] = []
         w.set_state(after, robot_base=False)
-        for k in range(cfg.stands.place_ring_headings):
-            yaw = 2.0 * np.pi * k / cfg.stands.place_ring_headings
+        for k in range(_PLACE_RING_HEADINGS):
+            yaw = 2.0 * np.pi * k / _PLACE_RING_HEADINGS
             seed = self.ctx.q_start.copy()
-            seed[w.base_indices] = [p[0] - cfg.stands.place_ring_distance * np.cos(yaw),
-                                    p[1] - cfg.stands.place_ring_distance * np.sin(yaw), yaw]
+            seed[w.base_indices] = [p[0] - _PLACE_RING_DISTANCE * np.cos(yaw),
+                                    p[1] - _PLACE_RING_DISTANCE * np.sin(yaw), yaw]
             res = self.kin.solve(X_place, q_seed=seed, carried=carried, torso=self.ctx.torso, restarts=1,
                                  rng=np.random.default_rng(k))
             if not res.success:
@@ -88,7 +98,7 @@ class Stands(ContextPart):
                    for o in found + ([first] if first is not None else [])):
                 found.append(b)
         found.sort(key=lambda b: np.hypot(b.x - here.x, b.y - here.y))
-        stands = ([first] if first is not None else []) + found[:cfg.stands.place_ring_tries]
+        stands = ([first] if first is not None else []) + found[:_PLACE_RING_TRIES]
         yield from sorted(stands, key=lambda b: np.hypot(b.x - here.x, b.y - here.y))
 
     def porter_bases(self, X, here: BasePose, after: State, G_place: np.ndarray, obj: str
@@ -144,13 +154,13 @@ class Stands(ContextPart):
         return BasePose.from_array(reach.base[-1])
 
     def pre_pose(self, state: State, target: BasePose, q_ready: np.ndarray) -> BasePose | None:
-        """A base pose ``pre_grasp_backoffs`` behind ``target`` (along its heading) that is free with the arm
+        """A base pose ``PRE_GRASP_BACKOFFS`` behind ``target`` (along its heading) that is free with the arm
         in its carry configuration: the drive ends there and the reach brings the base in. Driving right up
         to the grasp base with the arm held out in front would push the hand into a cabinet or a table."""
         w = self.world
         w.set_state(state, robot_base=False)
         c, s_ = np.cos(target.yaw), np.sin(target.yaw)
-        for back in self.config.stands.pre_grasp_backoffs:
+        for back in PRE_GRASP_BACKOFFS:
             pre = BasePose(target.x - back * c, target.y - back * s_, target.yaw)
             w.set_robot_positions(w.robot_q(pre, float(q_ready[w.torso_index]), template=q_ready))
             if not w.robot_contacts():

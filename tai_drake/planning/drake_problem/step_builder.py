@@ -15,6 +15,12 @@ from tai_drake.planning.plan import PlanStep
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried
 
+# rad/m: a joint step between waypoints longer than this is cut into eased pieces this long; a large
+# step executed as one interpolated step lags far behind in the simulator
+_MAX_WAYPOINT_JUMP = 0.5
+_JUMP_PIECE = 0.05
+_ACCEL_PER_SPEED = 1.0  # 1/s: each joint's acceleration limit is this x its (scaled) speed limit
+
 
 class StepBuilder(ContextPart):
     """The waypoints, their times, the named segments and the jump pieces still to be checked."""
@@ -34,7 +40,7 @@ class StepBuilder(ContextPart):
         t = times[-1] if times else 0.0
         for qi, dti in zip(qs, dts, strict=True):
             steps = [qi]
-            if path and np.max(np.abs(qi - path[-1])) > self.config.timing.max_waypoint_jump:
+            if path and np.max(np.abs(qi - path[-1])) > _MAX_WAYPOINT_JUMP:
                 # a jump (the wrist turned over, an IK branch switch): eased pieces on the hand's
                 # path, collision checked once the path is assembled (``check_pieces``)
                 steps = self.jump_pieces(path[-1], qi)
@@ -57,7 +63,7 @@ class StepBuilder(ContextPart):
         w.set_state(after, robot_base=False)
         qarr = np.array(self.path)
         times = list(accel_limited_times(qarr, np.asarray(self.times),
-                                         self.ctx.v_max * self.config.timing.accel_per_speed))
+                                         self.ctx.v_max * _ACCEL_PER_SPEED))
         m0, m1 = self.segments["manipulate"]
         t_grasp, t_release = times[m0 - 1], times[m1 - 1]
         grip = np.array([w.tool_pose(self.side, qi).translation() for qi in qarr])
@@ -81,12 +87,12 @@ class StepBuilder(ContextPart):
 
     def jump_pieces(self, q_from: np.ndarray, q_to: np.ndarray) -> list[np.ndarray]:
         """A jump between two waypoints (the wrist turned over, an IK branch switch) as eased pieces at most
-        ``jump_piece`` apart, each brought back onto the hand path (the pose interpolated between the two
+        ``_JUMP_PIECE`` apart, each brought back onto the hand path (the pose interpolated between the two
         ends' hand poses, from the joint-space interpolation as seed): a straight joint line through a
         turn-over swings a held door's hinge off its axis. Pieces the arm cannot bring onto the path
         stay on the joint line. Ends with ``q_to``."""
         w, kin = self.world, self.kin
-        n = joint_steps(q_from, q_to, self.config.timing.jump_piece)
+        n = joint_steps(q_from, q_to, _JUMP_PIECE)
         X_a, X_b = w.tool_pose(self.side, q_from), w.tool_pose(self.side, q_to)
         out = []
         for k in range(1, n):

@@ -15,7 +15,14 @@ from pydrake.math import RigidTransform
 from tai_drake.planning.base_path import BaseMotionConfig
 from tai_drake.planning.drake_problem.arm_posture import ArmPosture
 from tai_drake.planning.drake_problem.carry import Carry
-from tai_drake.planning.drake_problem.context import ContextPart, ProblemContext
+from tai_drake.planning.drake_problem.context import (
+    APPROACH_DISTANCE,
+    DRIVE_DT,
+    DT,
+    MAX_STRETCH,
+    ContextPart,
+    ProblemContext,
+)
 from tai_drake.planning.drake_problem.paths import (
     ease_bases,
     flipped,
@@ -33,6 +40,8 @@ from tai_drake.poses import invert, to_rigid_transform, to_rigid_transforms, wra
 from tai_drake.state import BasePose
 from tai_drake.world import pr2
 from tai_drake.world.kinematics import Carried, TrackResult
+
+_PARKED_DRIVE_EXPANSIONS = 3000  # A* budget of a drive with the idle arm parked (then tucked: the default)
 
 
 class StepRealiser(ContextPart):
@@ -90,7 +99,7 @@ class StepRealiser(ContextPart):
         if skill.motion.articulation is not None:
             cleared = self.posture.clear_articulated(q_here, after, obj, skill.motion.articulation)
             if cleared is not None:
-                s.builder.append("clear", cleared, np.full(len(cleared), self.config.timing.dt))
+                s.builder.append("clear", cleared, np.full(len(cleared), DT))
         why = s.builder.check_pieces(before, after, obj, s.carried)
         if why:
             return False, why, None
@@ -128,7 +137,7 @@ class StepRealiser(ContextPart):
     def _drive(self, s: StepInProgress, q_ready: np.ndarray, pre: BasePose) -> str:
         """Drive the base to ``pre`` (the idle arm tucked if the parked one does not pass, parked again after):
         appended to the path, else why not."""
-        w, cfg, before, b = self.world, self.config, s.before, s.builder
+        w, before, b = self.world, s.before, s.builder
         approach = pre.as_array()
         start_base = BasePose.from_array(q_ready[w.base_indices])
         goal_base = BasePose.from_array(approach)
@@ -140,7 +149,7 @@ class StepRealiser(ContextPart):
         # with the tucked arm to fall back on, a drive with the parked arm is given a smaller search: one
         # that needs more (a doorway the parked arm does not pass) is driven tucked instead
         parked = BaseMotionConfig() if tucked_already else replace(BaseMotionConfig(),
-                                                                    max_expansions=cfg.arm.parked_drive_expansions)
+                                                                    max_expansions=_PARKED_DRIVE_EXPANSIONS)
         bp = self.ctx.paths.plan(w, before, start_base, goal_base, q_ready, config=parked)
         q_drive, why = q_ready, ""
         if not bp.feasible:
@@ -151,10 +160,10 @@ class StepRealiser(ContextPart):
             return f"drive: {bp.reason}" + (f" (idle arm not tucked: {why})" if why else " (idle arm tucked too)")
         if q_drive is not q_ready:
             b.append("tuck", tuck, np.full(len(tuck), 0.15))
-        poses = bp.sample(cfg.timing.drive_dt)
+        poses = bp.sample(DRIVE_DT)
         qs = np.array([w.robot_q(p, s.torso, template=q_drive) for p in poses[1:]])
         if len(qs):
-            b.append("drive", qs, np.full(len(qs), cfg.timing.drive_dt))
+            b.append("drive", qs, np.full(len(qs), DRIVE_DT))
         if q_drive is not q_ready:
             q_end = b.path[-1].copy()
             q_park = q_end.copy()
@@ -169,14 +178,14 @@ class StepRealiser(ContextPart):
     def _act(self, s: StepInProgress, q_here: np.ndarray) -> tuple[np.ndarray, str]:
         """Reach, carry and release from ``q_here`` (appended to the path): the configuration they end in, or
         why a phase failed."""
-        w, cfg, skill = self.world, self.config, s.skill
+        w, skill = self.world, s.skill
         start_gripper = w.tool_pose(self.side, q_here).GetAsMatrix4()
         orientations = {"reach": "slerp", "release": "hold"}
         phases = skill.motion.generate_action(s.O_start, s.O_goal, start_gripper, q_here[w.base_indices],
-                                              dt=cfg.timing.dt, orientations=orientations)
-        if flipped(phases["manipulate"], skill.motion.phases["manipulate"], cfg.carry.max_stretch):
+                                              dt=DT, orientations=orientations)
+        if flipped(phases["manipulate"], skill.motion.phases["manipulate"], MAX_STRETCH):
             phases = skill.motion.generate_action(s.O_start, s.O_goal, start_gripper, q_here[w.base_indices],
-                                                  dt=cfg.timing.dt, orientations={**orientations, "manipulate": "slerp"})
+                                                  dt=DT, orientations={**orientations, "manipulate": "slerp"})
         # keep the base at the stand pose where the place is reachable from it too
         s.stand_place = self.stands.placeable_from(s.stand, s.after, s.obj, s.O_goal @ s.X_OG, s.torso, q_here)
         s.carried = Carried(s.obj, RigidTransform(s.X_GO))
@@ -196,7 +205,7 @@ class StepRealiser(ContextPart):
             if not res.all_feasible:
                 i = res.first_failure
                 return q_here, f"{name} waypoint {i + 1}/{len(X)}: {res.reasons[i]}{also}"
-            s.builder.append(name, res.q, np.full(len(res.q), cfg.timing.dt))
+            s.builder.append(name, res.q, np.full(len(res.q), DT))
             q_here = res.q[-1].copy()
         return q_here, ""
 
@@ -227,7 +236,7 @@ class StepRealiser(ContextPart):
                 s.stand_place = self.stands.placeable_from(s.stand, s.after, s.obj, s.O_goal @ s.X_OG, s.torso,
                                                            res.q[-1])
             return X, res
-        X = straight_final_approach(X, X_grasp, self.config.tolerances.approach_distance)
+        X = straight_final_approach(X, X_grasp, APPROACH_DISTANCE)
         w.set_state(s.before, robot_base=False)
         res = self.tracker.track_with_contact_window(X, bases, s.torso, q_here, s.obj, at_end=True)
         return X, res

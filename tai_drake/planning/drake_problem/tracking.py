@@ -9,6 +9,19 @@ from tai_drake.planning.drake_problem.context import ContextPart
 from tai_drake.planning.drake_problem.paths import joined
 from tai_drake.world.kinematics import Carried
 
+# m: carried object vs scenery forgiven while carrying; more lets an object be set down pressed into
+# what it rests on in planning, which the simulator then refuses
+_CARRIED_TOLERANCE = 2e-3
+_CONTACT_FRACTION = 0.5  # share of reach end / release start where touching the object is the grasp
+# Away from the object (first part of a reach, end of a retreat) the gripper only has to stay near the
+# learned path; near the grasp it must be on it. Collisions are always checked on the actual joints.
+_FREE_POSITION_TOL = 0.02
+_FREE_ANGLE_TOL = float(np.deg2rad(6.0))
+# m the carried object keeps from everything in transit (the middle 80 % of a carry): a grazing
+# contact in planning becomes a drag in the simulator
+TRANSIT_CLEARANCE = 0.008
+_VERTICAL_TOL = 0.015  # m: a carried object this near (horizontally) its start or goal is lifted or lowered
+
 
 class Tracker(ContextPart):
     """Tool-path tracking with tolerances by phase."""
@@ -24,7 +37,7 @@ class Tracker(ContextPart):
         if res.all_feasible or not at_end:
             return res
         n = len(X)
-        split = n - max(1, int(round(self.config.tolerances.contact_fraction * n)))
+        split = n - max(1, int(round(_CONTACT_FRACTION * n)))
         if res.first_failure >= split:
             return res  # the final approach itself fails: nothing to gain
         kin = self.kin
@@ -45,9 +58,9 @@ class Tracker(ContextPart):
 
     def track_window(self, X, bases, torso, q0, obj, *, at_end: bool):
         n = len(X)
-        k = max(1, int(round(self.config.tolerances.contact_fraction * n)))
+        k = max(1, int(round(_CONTACT_FRACTION * n)))
         split = n - k if at_end else k
-        free_tol = {"position_tol": self.config.tolerances.free_position_tol, "angle_tol": self.config.tolerances.free_angle_tol}
+        free_tol = {"position_tol": _FREE_POSITION_TOL, "angle_tol": _FREE_ANGLE_TOL}
         first = self.kin.track(X[:split], bases[:split], torso, q0,
                                ignore_collisions_with=() if at_end else (obj,), **(free_tol if at_end else {}))
         if not first.all_feasible or split == n:
@@ -68,12 +81,12 @@ class Tracker(ContextPart):
         """Between lifting off and setting down (the middle 80 % of a carry) the object must not touch anything
         at all: a resting-contact allowance there lets a lid slide across the box rim in planning, which the
         simulator's compliant contact turns into tens of newtons pushing the arm off its path. A path that
-        grazes (closer than ``transit_clearance``) fails here, and the caller's higher carries (``carry_lifts``)
-        get their turn. Straight above where it was lifted from or is set down (within ``vertical_tol``
+        grazes (closer than ``TRANSIT_CLEARANCE``) fails here, and the caller's higher carries (``carry``'s lifts)
+        get their turn. Straight above where it was lifted from or is set down (within ``_VERTICAL_TOL``
         horizontally) the object may come nearer: a box lowered into a box passes its walls by millimetres."""
         w = self.world
         n = len(res.q)
-        margin = self.config.carry.transit_clearance
+        margin = TRANSIT_CLEARANCE
 
         def object_at(q):
             w.set_robot_positions(q)
@@ -84,7 +97,7 @@ class Tracker(ContextPart):
             if not res.feasible[i]:
                 break
             X = object_at(res.q[i])
-            if min(np.linalg.norm(X.translation()[:2] - e) for e in ends) < self.config.carry.vertical_tol:
+            if min(np.linalg.norm(X.translation()[:2] - e) for e in ends) < _VERTICAL_TOL:
                 continue
             w.set_object_pose(carried.name, X)
             d, what = w.object_clearance(carried.name, margin)
@@ -99,7 +112,7 @@ class Tracker(ContextPart):
     def track_carry_free(self, X, bases, torso, q0, carried: Carried):
         n = len(X)
         split = int(round(0.8 * n))
-        loose = {"position_tol": self.config.tolerances.free_position_tol, "angle_tol": self.config.tolerances.free_angle_tol}
+        loose = {"position_tol": _FREE_POSITION_TOL, "angle_tol": _FREE_ANGLE_TOL}
         first = self.track_relaxed(X[:split], bases[:split], torso, q0, carried, loose)
         if not first.all_feasible or split == n:
             return first
@@ -130,9 +143,9 @@ class Tracker(ContextPart):
         return out
 
     def relax_carried(self, res, X, carried: Carried):
-        """Forgive carried-object touches shallower than ``carried_tolerance`` (resting contact as it is set down)."""
+        """Forgive carried-object touches shallower than ``_CARRIED_TOLERANCE`` (resting contact as it is set down)."""
         w = self.world
-        tol = self.config.tolerances.carried_tolerance
+        tol = _CARRIED_TOLERANCE
         for i, ok in enumerate(res.feasible):
             if ok or not res.reasons[i].startswith("collision"):
                 continue
