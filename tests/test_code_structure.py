@@ -87,6 +87,13 @@ def test_no_module_reaches_into_another_modules_private_names():
     assert [r for p in _modules() for r in private_reach_ins(p.read_text(), str(p.relative_to(ROOT)))] == []
 
 
+def test_tests_benchmarks_and_tutorials_use_public_names_only():
+    """What a test needs of a module is part of its public surface: name it so."""
+    files = sorted(p for d in ("tests", "benchmarks", "tutorials") for p in (ROOT / d).rglob("*.py")
+                   if p.name != "test_code_structure.py")  # its own probes plant reach-ins on purpose
+    assert [r for p in files for r in private_reach_ins(p.read_text(), str(p.relative_to(ROOT)))] == []
+
+
 def test_no_layer_imports_a_higher_one():
     assert [r for p in _modules() for r in upward_imports(p)] == []
 
