@@ -23,6 +23,7 @@ from tai_drake.learning.adaptation import (
     human_grasp,
     ring_values,
 )
+from tai_drake.learning.adaptation.config import BASE_SPEED, BASE_YAW_RATE, HEADING_MIN_HORIZONTAL, RING
 from tai_drake.learning.trajectory import PHASES
 from tai_drake.poses import planar, slerp_matrices
 from tai_drake.state import State
@@ -240,13 +241,15 @@ FEASIBILITY_CASES = [pytest.param("small_box_adapted", marks=pytest.mark.slow), 
 
 def test_nodes_respect_spacing_and_share_boundaries(scenarios):
     action = small_box_demo(scenarios["task1_box_lid"], np.random.default_rng(0))
+    from tai_drake.learning.adaptation.graph import _MAX_NODES_PER_PHASE
+
     cfg = AdaptationConfig()
     nodes = build_nodes(action, cfg)
     sl = nodes.phase_slices
     assert sl["reach"].stop - 1 == sl["manipulate"].start and sl["manipulate"].stop - 1 == sl["release"].start
     for name in PHASES:
         t = nodes.times[sl[name]]
-        assert 3 <= len(t) <= cfg.max_nodes_per_phase
+        assert 3 <= len(t) <= _MAX_NODES_PER_PHASE
         assert np.all(np.diff(t) <= cfg.node_spacing * 1.5)
     assert nodes.times[sl["reach"].stop - 1] == pytest.approx(action.grasp)
 
@@ -291,13 +294,12 @@ def test_follows_the_hand_where_feasible(case, request):
 @pytest.mark.parametrize("case", CASES)
 def test_base_speed_limits(case, request):
     _, adapted = request.getfixturevalue(case)
-    cfg = AdaptationConfig()
     for traj in adapted.phases.values():
         dt = np.diff(traj.times)
         v = np.linalg.norm(np.diff(traj.base[:, :2], axis=0), axis=1) / dt
         w = np.abs(np.diff(traj.base[:, 2])) / dt
-        assert np.all(v <= cfg.v_base + 1e-4), v.max()
-        assert np.all(w <= cfg.yaw_rate + 1e-4), w.max()
+        assert np.all(v <= BASE_SPEED + 1e-4), v.max()
+        assert np.all(w <= BASE_YAW_RATE + 1e-4), w.max()
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -305,13 +307,13 @@ def test_ring_holds_at_every_node(case, request):
     """The reachability ring holds at every node, except where the repair moved a node off it onto a pose
     the real robot model verified (IK, limits, collisions): those nodes must then be feasible."""
     _, adapted = request.getfixturevalue(case)
-    ring = AdaptationConfig().ring
+    ring = RING
     feasible = {(r.phase, r.index): r.feasible for r in adapted.node_reports}
     tol = 1e-4
     for phase, traj in adapted.phases.items():
         rv = ring_values(traj, adapted.torso, ring)
         r_min, r_max, _ = ring.bands(traj.gripper[:, :3, 0])
-        side = rv["horizontal"] >= AdaptationConfig().heading_min_horizontal
+        side = rv["horizontal"] >= HEADING_MIN_HORIZONTAL
         on_ring = ((rv["r"] >= r_min - tol) & (rv["r"] <= r_max + tol)
                    & (rv["bearing"] >= ring.bearing_min - tol) & (rv["bearing"] <= ring.bearing_max + tol)
                    & (rv["dz"] >= ring.dz_min - tol) & (rv["dz"] <= ring.dz_max + tol)
@@ -364,7 +366,7 @@ def test_footprint_rows_keep_the_side_the_base_is_on():
     footprints out of range give no rows."""
     from types import SimpleNamespace
 
-    from tai_drake.learning.adaptation.program import _footprint_rows
+    from tai_drake.learning.adaptation.program import _ROBOT_PARTS, _footprint_rows
     from tai_drake.learning.adaptation.scene import Footprint
 
     cfg = AdaptationConfig()
@@ -372,7 +374,7 @@ def test_footprint_rows_keep_the_side_the_base_is_on():
     top = Footprint(np.array([1.4, 0.0]), np.eye(2), np.array([0.4, 0.7]), "table", (0.68, 0.72))
     tg = SimpleNamespace(footprints=(leg,))
     base = (0.0, 0.0), (0.334, 0.334)
-    body = next(p for p in cfg.robot_parts if p[:2] == base)
+    body = next(p for p in _ROBOT_PARTS if p[:2] == base)
     rows = _footprint_rows(tg, np.array([[1.2, 0.5, 0.0]]), cfg)  # beside the leg (+y), ahead of it in x
     assert len(rows) == 1  # the base body (the spine starts above the leg's bottom)
     i, n, _, bound = rows[0]
@@ -383,7 +385,7 @@ def test_footprint_rows_keep_the_side_the_base_is_on():
     rows = _footprint_rows(tg, np.array([[0.75, 0.0, 0.0]]), cfg)  # base front edge 8 cm under the top
     assert len(rows) == 1  # the spine; the base body passes under
     np.testing.assert_allclose(rows[0][1], [-1.0, 0.0])
-    spine = next(p for p in cfg.robot_parts if p[2][0] > 0.0)
+    spine = next(p for p in _ROBOT_PARTS if p[2][0] > 0.0)
     # n . b >= -(table edge) + margin + the spine's reach ahead of the base centre (its front: -0.06 m)
     assert rows[0][3] == pytest.approx(-1.0 + cfg.footprint_margin + spine[1][0] + spine[0][0])
 

@@ -2,10 +2,10 @@
 
 The robot grasp ``X_OG`` is discrete: the ``k_grasps`` candidates of ``grasps.grasp_candidates`` nearest to the
 human grasp (``grasps.rank_grasps``) are each solved; they are checked in the order of (solver success,
-objective + ``w_grasp_choice`` * human distance^2) and the first that passes the node checks at every node
+objective + ``_W_GRASP_CHOICE`` * human distance^2) and the first that passes the node checks at every node
 wins; otherwise the one with the highest feasible share (on a tie the one nearer the human's). A side grasp's
 reach still short of full share is then adapted once more with its orientation clamped within
-``fallback_turn_reach`` of the grasp's, and the better of the two kept.
+``_FALLBACK_TURN_REACH`` of the grasp's, and the better of the two kept.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import numpy as np
 
 from tai_drake.learning.adaptation.checks import check_phases, phase_trajectories
 from tai_drake.learning.adaptation.config import (
+    HEADING_MIN_HORIZONTAL,
     AdaptationConfig,
     SegmentedActionLike,
 )
@@ -38,6 +39,15 @@ from tai_drake.learning.trajectory import PhaseTrajectory
 from tai_drake.world.kinematics import Kinematics
 
 _log = logging.getLogger(__name__)
+
+_W_GRASP_CHOICE = 100.0  # per m^2 of human-grasp distance, when ranking solved candidates
+_K_CHECKED = 2  # of the solved candidates, how many (best first) may go through node checks and tightening
+# a side grasp's reach still short of full share after its rounds is adapted once more with the clamp at
+# this angle of the grasp (same grasp, fresh tightening) and the better attempt kept: a teacher who turns
+# the hand sharply in the last moments of a reach is followed less literally, while reaches that were fine
+# unclamped keep their first attempt. None: no second attempt
+_FALLBACK_TURN_REACH: float | None = np.deg2rad(90.0)
+_CHECK_NODES = True  # check every node on the robot model (False: trust the program's success)
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,7 +71,7 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
     cands = list(candidates) if candidates is not None else grasp_candidates(world, action.object)
     if not cands:
         raise ValueError(f"no grasp candidates for {action.object!r}")
-    order, dist = rank_grasps(cands, human_grasp(action), hand=cfg.hand)
+    order, dist = rank_grasps(cands, human_grasp(action))
     if cfg.torso_nominal is None:
         cfg = replace(cfg, torso_nominal=float(world.scenario.initial().torso))
     ready_B = ready_tool_in_base(world, cfg.torso_nominal)
@@ -74,29 +84,29 @@ def adapt_action(world, action: SegmentedActionLike, *, config: AdaptationConfig
         X_OG = cands[int(idx)].matrix()
         tg = build_targets(nodes, X_OG, cfg, Tightening.zero(N), ready_B, footprints)
         sol = solve_program(nodes, tg, cfg)
-        solved.append((not sol.success, sol.cost + cfg.w_grasp_choice * d * d, X_OG, float(d), tg, sol))
+        solved.append((not sol.success, sol.cost + _W_GRASP_CHOICE * d * d, X_OG, float(d), tg, sol))
     solved.sort(key=lambda s: (s[0], s[1]))
-    best = _refine(world, kin, action, nodes, [s[2:] for s in solved[:cfg.k_checked]], cfg, ready_B, footprints,
+    best = _refine(world, kin, action, nodes, [s[2:] for s in solved[:_K_CHECKED]], cfg, ready_B, footprints,
                    t_start)
-    if (best.share < 1.0 and cfg.fallback_turn_reach is not None and cfg.max_turn_reach is None
-            and _side_grasp(nodes, best.X_OG, cfg)):
-        clamped = replace(cfg, max_turn_reach=cfg.fallback_turn_reach)
+    if (best.share < 1.0 and _FALLBACK_TURN_REACH is not None and cfg.max_turn_reach is None
+            and _side_grasp(nodes, best.X_OG)):
+        clamped = replace(cfg, max_turn_reach=_FALLBACK_TURN_REACH)
         tg = build_targets(nodes, best.X_OG, clamped, Tightening.zero(N), ready_B, footprints)
         sol = solve_program(nodes, tg, clamped)
         alt = _refine(world, kin, action, nodes, [(best.X_OG, best.grasp_distance, tg, sol)], clamped, ready_B,
                       footprints, t_start)
         _log.debug("reach clamped to %.0f deg of the grasp: share %.3f (unclamped %.3f)",
-                   np.rad2deg(cfg.fallback_turn_reach), alt.share, best.share)
+                   np.rad2deg(_FALLBACK_TURN_REACH), alt.share, best.share)
         if alt.share > best.share + 1e-9:
             best = alt
     return AdaptedAction(action.object, best.X_OG, best.phases, best.share, tuple(best.reports),
                          time.perf_counter() - t_start, best.torso, best.rounds, best.grasp_distance)
 
 
-def _side_grasp(nodes: Nodes, X_OG: np.ndarray, cfg: AdaptationConfig) -> bool:
+def _side_grasp(nodes: Nodes, X_OG: np.ndarray) -> bool:
     """The tool approaches the object at grasp time as horizontally as the heading constraint asks for."""
     G_grasp = nodes.object[nodes.phase_slices["reach"].stop - 1] @ X_OG
-    return bool(np.linalg.norm(G_grasp[:2, 0]) >= cfg.heading_min_horizontal)
+    return bool(np.linalg.norm(G_grasp[:2, 0]) >= HEADING_MIN_HORIZONTAL)
 
 
 def _refine(world, kin: Kinematics, action: SegmentedActionLike, nodes: Nodes,
@@ -114,7 +124,7 @@ def _refine(world, kin: Kinematics, action: SegmentedActionLike, nodes: Nodes,
                 sol = solve_program(nodes, tg, cfg, initial=sol)
             phases = phase_trajectories(nodes, tg, sol)
             qs: dict[str, np.ndarray] = {}
-            if cfg.check_nodes:
+            if _CHECK_NODES:
                 reports, qs = check_phases(world, kin, action, phases, X_OG, sol.torso, tight.q_hint)
             else:
                 reports = [NodeReport(n, j, float(t), sol.success) for n, p in phases.items()
@@ -130,10 +140,10 @@ def _refine(world, kin: Kinematics, action: SegmentedActionLike, nodes: Nodes,
             if share >= 1.0 or rnd == cfg.rounds:
                 break
             repaired: set[int] = set()
-            if cfg.repair and cfg.check_nodes:
+            if cfg.repair and _CHECK_NODES:
                 repaired = repair_nodes(world, kin, action, nodes, phases, reports, qs, X_OG, sol, tight, cfg, tg.fixed)
                 _log.debug("  repaired %d of %d failing nodes", len(repaired), sum(not r.feasible for r in reports))
-            tighten(tight, nodes, reports, sol, cfg, repaired)
+            tighten(tight, nodes, reports, sol, repaired)
         if best is not None and best.share >= 1.0:
             break
     assert best is not None

@@ -1,6 +1,6 @@
 """One grasp's graph optimisation as a ``MathematicalProgram`` (no plant): costs, constraints and the SCP.
 
-Terms (weights in ``AdaptationConfig``):
+Terms (weights in ``AdaptationConfig``, limits in this module and ``adaptation.config``):
 
 - follow: ``w_follow * |p_i - p_target_i|^2`` at the free nodes, ``X_WG_target = X_WH (X_OH^-1 X_OG)``;
 - base: ``w_base * |b_i - b_nom_i|^2 + w_yaw * (yaw_i - yaw_nom_i)^2``; ``b_nom`` is the teacher's torso moved by
@@ -11,9 +11,9 @@ Terms (weights in ``AdaptationConfig``):
 - torso: ``w_torso * (torso - torso_nominal)^2``;
 - grasp (hard): the reach ends and the release starts at ``X_WO X_OG``; during manipulation every gripper node is
   ``X_WO_i X_OG`` exactly (bounding-box equalities), so the object moves as demonstrated (doors: the arc);
-- base speed (hard, linear): per segment an octagon circumscribing the ``v_base * dt`` disc shrunk by
-  ``cos(pi/8)`` (so the true speed is <= v_base), and ``|dyaw| <= yaw_rate * dt``;
-- furniture (hard, linear, softened by the SCP slack; ``_footprint_rows``): each robot part (``robot_parts``: the
+- base speed (hard, linear): per segment an octagon circumscribing the ``BASE_SPEED * dt`` disc shrunk by
+  ``cos(pi/8)`` (so the true speed is <= BASE_SPEED), and ``|dyaw| <= BASE_YAW_RATE * dt``;
+- furniture (hard, linear, softened by the SCP slack; ``_footprint_rows``): each robot part (``_ROBOT_PARTS``: the
   base body, and the spine behind the torso, which meets table tops) stays ``footprint_margin`` outside each
   furniture footprint (``furniture_footprints``) whose heights it overlaps, on the side of the face that
   separates them at the current base iterate (so a base beside a table leg may slide under the top);
@@ -36,12 +36,39 @@ from pydrake.solvers import ClarabelSolver, IpoptSolver, MathematicalProgram, Sn
 from pydrake.symbolic import cos, sin
 
 from tai_drake.learning.adaptation.config import (
+    BASE_SPEED,
+    BASE_YAW_RATE,
+    RING,
     AdaptationConfig,
     RingModel,
 )
 from tai_drake.learning.adaptation.graph import Nodes
 from tai_drake.learning.adaptation.targets import Targets
 from tai_drake.poses import planar_rotation
+
+# a stiff quadratic holds the reach's start at the ready pose (stiff against the follow terms)
+_W_READY = 1e5  # per m^2 / rad^2 off the ready start
+# repaired nodes are held at the IK-verified pose (``adaptation.repair``)
+_W_IK_BASE = 1e4  # per m^2 of base off the IK-verified base
+_W_IK_YAW = 1e3  # per rad^2 of heading off it
+_W_IK_GRIPPER = 1e4  # per m^2 of a free gripper node off the position the repair was solved for
+# the PR2 seen from above (base_footprint frame, our model's base_link collision boxes): the base body
+# (0.668 m square up to 0.30 m, top trim to 0.312 m) and the spine behind the torso (0.274 x 0.26 m,
+# centre 0.197 m behind the base centre, 0.30-0.70 m high: it meets table tops). Each part: centre
+# offset (x, y), half sizes (x, y), height range; an obstacle only counts against the parts whose height
+# range it overlaps, so the base may slide under a table top between its legs as far as the spine lets it.
+# Parts above the floor meet only what starts above their bottom (table tops): tall furniture is the base
+# body's. The arms are not parts: the working arm is the ring's and the repair's business; the idle LEFT arm
+# parked beside its shoulder (``pr2.PARKED_ARM``) is not a part either: as one it kept the base so far from
+# the table that top grasps near a rim failed.
+_ROBOT_PARTS: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = (
+    ((0.0, 0.0), (0.334, 0.334), (0.0, 0.312)), ((-0.197, 0.0), (0.137, 0.13), (0.312, 0.70)))
+_FOOTPRINT_RANGE = 0.35  # m: footprints farther than this from a part at the base iterate are ignored
+_SCP_ITERATIONS = 30
+_SCP_TOLERANCE = 1e-5  # m / rad: step and ring violation at convergence
+_SCP_TRUST = 0.3  # m / rad: largest base step per iterate
+_SCP_SLACK_WEIGHT = 1e4  # per m of ring violation in an iterate
+_SYMBOLIC_RING = False  # NLP solvers: the ring as symbolic expressions instead of small Python bindings
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,11 +127,11 @@ def solve_program(nodes: Nodes, tg: Targets, cfg: AdaptationConfig,
     tau = prog.NewContinuousVariables(1, "torso")[0]
     torso_lo, torso_hi, torso_nom = _add_bounds(prog, P, B, tau, tg, cfg)
     _add_costs(prog, P, B, tau, nodes, tg, cfg, torso_nom)
-    _add_limits(prog, P, B, tau, nodes, tg, cfg)
+    _add_limits(prog, P, B, tau, nodes, tg)
     P0, B0, tau0 = _initial_guess(tg, cfg, initial, torso_lo, torso_hi)
     if cfg.solver == "scp":
         return _solve_scp(prog, P, B, tau, tg, cfg, P0, B0, tau0, t0)
-    _add_ring_nonlinear(prog, P, B, tg, cfg)
+    _add_ring_nonlinear(prog, P, B, tg)
     for row in _footprint_rows(tg, B0, cfg):
         _add_footprint_row(prog, B, row)
     guess = np.zeros(prog.num_vars())
@@ -120,7 +147,7 @@ def solve_program(nodes: Nodes, tg: Targets, cfg: AdaptationConfig,
 def _add_bounds(prog, P, B, tau, tg: Targets, cfg: AdaptationConfig) -> tuple[float, float, float]:
     """Variable bounds (IPOPT needs them; the others converge faster with them), the torso's range, the
     ready start and the base cuts; returns the torso's bounds and nominal."""
-    ring = cfg.ring
+    ring = RING
     N = len(P)
     p_t = tg.gripper[:, :3, 3]
     for i in range(N):
@@ -148,7 +175,7 @@ def _add_bounds(prog, P, B, tau, tg: Targets, cfg: AdaptationConfig) -> tuple[fl
         xy, z_off = tg.ready_start
         y0 = float(tg.base_nom[0, 2])
         off = planar_rotation(y0) @ xy
-        W = cfg.w_ready
+        W = _W_READY
         prog.AddQuadraticCost(W * (B[0, 2] - y0) ** 2, is_convex=True)
         for k in range(2):
             prog.AddQuadraticCost(W * (P[0, k] - B[0, k] - off[k]) ** 2, is_convex=True)
@@ -169,11 +196,11 @@ def _add_costs(prog, P, B, tau, nodes: Nodes, tg: Targets, cfg: AdaptationConfig
     for i in range(N):
         prog.AddQuadraticErrorCost(Wb, tg.base_nom[i], B[i])
     # repaired nodes: base (and free gripper) held at the IK-verified pose
-    Wk = np.diag([cfg.w_ik_base, cfg.w_ik_base, cfg.w_ik_yaw])
+    Wk = np.diag([_W_IK_BASE, _W_IK_BASE, _W_IK_YAW])
     for i in np.flatnonzero(repaired):
         prog.AddQuadraticErrorCost(Wk, tg.base_ik[i], B[i])
         if not tg.fixed[i]:
-            prog.AddQuadraticErrorCost(cfg.w_ik_gripper * np.eye(3), tg.grip_ik[i], P[i])
+            prog.AddQuadraticErrorCost(_W_IK_GRIPPER * np.eye(3), tg.grip_ik[i], P[i])
     prog.AddQuadraticErrorCost(cfg.w_torso * np.eye(1), [torso_nom], [tau])
     # smoothness: finite-difference accelerations
     for i, a, b, c, w in _accel_rows(nodes.times):
@@ -185,19 +212,19 @@ def _add_costs(prog, P, B, tau, nodes: Nodes, tg: Targets, cfg: AdaptationConfig
             prog.AddQuadraticCost(cfg.w_smooth_base * w * e * e, is_convex=True)
 
 
-def _add_limits(prog, P, B, tau, nodes: Nodes, tg: Targets, cfg: AdaptationConfig) -> None:
+def _add_limits(prog, P, B, tau, nodes: Nodes, tg: Targets) -> None:
     """Base speed limits; the height band and heading (linear) where no repair proves the node."""
-    ring = cfg.ring
+    ring = RING
     N = len(P)
     dirs = [(np.cos(a), np.sin(a)) for a in np.arange(8) * np.pi / 4]
     for i in range(N - 1):
         dt = nodes.times[i + 1] - nodes.times[i]
-        lim = cfg.v_base * dt * np.cos(np.pi / 8)
+        lim = BASE_SPEED * dt * np.cos(np.pi / 8)
         dx, dy = B[i + 1, 0] - B[i, 0], B[i + 1, 1] - B[i, 1]
         for ux, uy in dirs:
             prog.AddLinearConstraint(ux * dx + uy * dy <= lim)
-        prog.AddLinearConstraint(B[i + 1, 2] - B[i, 2] <= cfg.yaw_rate * dt)
-        prog.AddLinearConstraint(B[i, 2] - B[i + 1, 2] <= cfg.yaw_rate * dt)
+        prog.AddLinearConstraint(B[i + 1, 2] - B[i, 2] <= BASE_YAW_RATE * dt)
+        prog.AddLinearConstraint(B[i, 2] - B[i + 1, 2] <= BASE_YAW_RATE * dt)
     for i in np.flatnonzero(~tg.repaired()):
         prog.AddLinearConstraint(P[i, 2] - tau, ring.shoulder_z0 + ring.dz_min, ring.shoulder_z0 + ring.dz_max)
         if np.isfinite(tg.heading[i]):
@@ -219,14 +246,14 @@ def _initial_guess(tg: Targets, cfg: AdaptationConfig, initial: Solution | None,
         P0[free_rep] = tg.grip_ik[free_rep]
     else:
         P0, B0 = p_t.copy(), tg.base_nom.copy()
-        tau0 = float(np.clip(np.median(p_t[:, 2]) - cfg.ring.shoulder_z0 + 0.05, torso_lo, torso_hi))
+        tau0 = float(np.clip(np.median(p_t[:, 2]) - RING.shoulder_z0 + 0.05, torso_lo, torso_hi))
         B0 = _push_out_of_footprints(B0, tg, cfg)
     return P0, B0, tau0
 
 
-def _add_ring_nonlinear(prog, P, B, tg: Targets, cfg: AdaptationConfig) -> None:
+def _add_ring_nonlinear(prog, P, B, tg: Targets) -> None:
     """The exact ring constraints for SNOPT/IPOPT: symbolic expressions or small Python bindings."""
-    ring = cfg.ring
+    ring = RING
     sx, sy = ring.shoulder_xy
     sb_max, cb_max = np.sin(ring.bearing_max), np.cos(ring.bearing_max)
     sb_min, cb_min = np.sin(ring.bearing_min), np.cos(ring.bearing_min)
@@ -239,7 +266,7 @@ def _add_ring_nonlinear(prog, P, B, tg: Targets, cfg: AdaptationConfig) -> None:
         return np.array([dx * dx + dy * dy, -sb_max * dx + cb_max * dy, sb_min * dx - cb_min * dy])
 
     for i in range(len(P)):
-        if cfg.symbolic_ring:
+        if _SYMBOLIC_RING:
             c, s = cos(B[i, 2]), sin(B[i, 2])
             ex, ey = P[i, 0] - B[i, 0], P[i, 1] - B[i, 1]
             dx = c * ex + s * ey - sx
@@ -261,22 +288,22 @@ def _footprint_rows(tg: Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[
     normal ``n`` (``phi`` = yaw - heading of ``n``). The face is the separating one AT THE ITERATE: of the four
     faces, the one the part is farthest beyond (least inside, if it overlaps), so a base beside a table leg keeps
     to that side of the leg -- it may slide under the table top between the legs -- instead of one face's
-    half-plane ruling out everything behind the leg. Footprints the part is more than ``footprint_range``
-    away from at the iterate are left out (the trust region keeps the next iterate within ``scp_trust``).
+    half-plane ruling out everything behind the leg. Footprints the part is more than ``_FOOTPRINT_RANGE``
+    away from at the iterate are left out (the trust region keeps the next iterate within ``_SCP_TRUST``).
     Linearised in yaw: ``n . b - f'(yaw_k) yaw >= n . c + h_n + margin + f(yaw_k) - f'(yaw_k) yaw_k``; exact at
     an SCP fixed point.
     """
     rows = []
-    if not cfg.robot_parts or not tg.footprints:
+    if not _ROBOT_PARTS or not tg.footprints:
         return rows
-    reach = max(np.hypot(abs(ox) + hx, abs(oy) + hy) for (ox, oy), (hx, hy), _ in cfg.robot_parts)
+    reach = max(np.hypot(abs(ox) + hx, abs(oy) + hy) for (ox, oy), (hx, hy), _ in _ROBOT_PARTS)
     for fp in tg.footprints:
-        parts = [p for p in cfg.robot_parts  # a part above the floor meets only what starts above its bottom
+        parts = [p for p in _ROBOT_PARTS  # a part above the floor meets only what starts above its bottom
                  if not (fp.z_range[1] < p[2][0] or fp.z_range[0] > p[2][1]
                          or (p[2][0] > 0.0 and fp.z_range[0] < p[2][0]))]
         if not parts:
             continue
-        far = np.max(np.abs((Bk[:, :2] - fp.centre) @ fp.axes) - fp.half, axis=1) > cfg.footprint_range + reach
+        far = np.max(np.abs((Bk[:, :2] - fp.centre) @ fp.axes) - fp.half, axis=1) > _FOOTPRINT_RANGE + reach
         for i in np.flatnonzero(~far):
             b, yaw = Bk[i, :2], float(Bk[i, 2])
             d = fp.axes.T @ (b - fp.centre)
@@ -292,7 +319,7 @@ def _footprint_rows(tg: Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[
                         df = -hx * np.sign(c) * s_ + hy * np.sign(s_) * c + (ox * s_ + oy * c)
                         best = (gap, n, f, df, k)
                 gap, n, f, df, k = best
-                if gap > cfg.footprint_range:
+                if gap > _FOOTPRINT_RANGE:
                     continue
                 bound = float(n @ fp.centre + fp.half[k] + cfg.footprint_margin + f - df * yaw)
                 rows.append((i, n, df, bound))
@@ -324,21 +351,21 @@ def _solve_scp(prog, P, B, tau, tg: Targets, cfg: AdaptationConfig, P0, B0, tau0
     Per node, with ``d = R(-yaw)(p - b) - s_B`` linearised to ``d_lin``: ``|d_lin| <= r_max`` (Lorentz cone),
     ``n . d_lin >= r_min`` with ``n`` the last iterate's direction of ``d`` (a half-plane outside the inner
     circle: conservative), the bearing wedge as two half-planes, all softened by a slack ``sigma_i >= 0``
-    (cost ``scp_slack_weight * sigma``) so every iterate is solvable; a trust region bounds each step. At a
+    (cost ``_SCP_SLACK_WEIGHT * sigma``) so every iterate is solvable; a trust region bounds each step. At a
     fixed point the linearisation is exact, so the converged iterate satisfies the true ring.
     """
-    ring = cfg.ring
+    ring = RING
     N = len(P)
     sb_max, cb_max = np.sin(ring.bearing_max), np.cos(ring.bearing_max)
     sb_min, cb_min = np.sin(ring.bearing_min), np.cos(ring.bearing_min)
     sigma = prog.NewContinuousVariables(N, "sigma")
     prog.AddBoundingBoxConstraint(0.0, np.inf, sigma)
-    prog.AddLinearCost(cfg.scp_slack_weight * np.ones(N), 0.0, sigma)
+    prog.AddLinearCost(_SCP_SLACK_WEIGHT * np.ones(N), 0.0, sigma)
     solver = ClarabelSolver()
     Pk, Bk, tk = P0.copy(), B0.copy(), tau0
     success, cost = False, np.inf
-    trust = cfg.scp_trust
-    for _ in range(cfg.scp_iterations):
+    trust = _SCP_TRUST
+    for _ in range(_SCP_ITERATIONS):
         v = np.column_stack([Pk[:, :2], Bk])
         d, J = _ring_linearisation(ring, v)
         n = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
@@ -363,9 +390,9 @@ def _solve_scp(prog, P, B, tau, tg: Targets, cfg: AdaptationConfig, P0, B0, tau0
         step = max(np.max(np.abs(Pn - Pk)), np.max(np.abs(Bn - Bk)), abs(tn - tk))
         Pk, Bk, tk = Pn, Bn, tn
         slack = float(np.max(result.GetSolution(sigma)))
-        cost = float(result.get_optimal_cost()) - cfg.scp_slack_weight * float(np.sum(result.GetSolution(sigma)))
+        cost = float(result.get_optimal_cost()) - _SCP_SLACK_WEIGHT * float(np.sum(result.GetSolution(sigma)))
         viol = float(np.max(ring_violation(ring, tg, Pk, Bk)))
-        if step < cfg.scp_tolerance and viol < cfg.scp_tolerance:
-            success = slack < cfg.scp_tolerance
+        if step < _SCP_TOLERANCE and viol < _SCP_TOLERANCE:
+            success = slack < _SCP_TOLERANCE
             break
     return Solution(success, cost, Pk, Bk, tk, time.perf_counter() - t0)

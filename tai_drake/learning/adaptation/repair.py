@@ -4,11 +4,11 @@ The ring is a conservative summary of the reach (the PR2 also reaches with the g
 shoulder, bearings down to -120 deg), and a base pushed by half-plane cuts rarely finds its way round a table.
 So each run of failing nodes is first solved on the robot model: a chained IK (``_ik_step``) from the feasible
 node before the run, each node seeded with the previous node's joints, the base free but confined to the
-base-speed box around the previous base (``repair_speed_share``), the torso fixed, joint limits and 5 mm
+base-speed box around the previous base (``_SPEED_SHARE``), the torso fixed, joint limits and 5 mm
 clearance; where the box is too tight, a base-free ``Kinematics.solve`` from the same seed; a phase with no
-feasible node is first anchored by a multi-seed search (``repair_fallbacks``). A solved node becomes
-*repaired*: its base is held at the IK base (``w_ik_base`` per m^2, ``w_ik_yaw`` per rad^2), a free gripper node
-at the position solved for (``w_ik_gripper`` per m^2), the ring, height and heading constraints are dropped
+feasible node is first anchored by a multi-seed search (``_FALLBACKS``). A solved node becomes
+*repaired*: its base is held at the IK base (stiff quadratics, ``adaptation.program``), a free gripper node
+at the position solved for, the ring, height and heading constraints are dropped
 there (the IK solution is the proof of reach), the torso is held from the first repair on, and the next check
 also tries that node's IK from the repair's joints (same base-fixed check, another seed).
 """
@@ -21,6 +21,8 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from tai_drake.learning.adaptation.config import (
+    BASE_SPEED,
+    BASE_YAW_RATE,
     AdaptationConfig,
     SegmentedActionLike,
 )
@@ -37,6 +39,13 @@ from tai_drake.poses import (
 )
 from tai_drake.world.kinematics import Carried, Kinematics
 
+_FALLBACKS = 2  # per round: multi-seed anchor searches (phases without any feasible node)
+_SPEED_SHARE = 0.8  # of the base speed limits a chained repair may use between two nodes
+# a deviating node pays these per m^2 off the target position and times (1 - cos angle) off its orientation
+# (the arm's 0.1 per rad^2 and the base's 1 per m^2 weigh far less)
+_W_DEVIATE_POSITION = 1e3
+_W_DEVIATE_ANGLE = 20.0
+
 
 def _ik_step(world, kin: Kinematics, X_WG: RigidTransform, q_seed: np.ndarray, torso: float,
              base_lo: np.ndarray, base_hi: np.ndarray, base_ref: np.ndarray, carried: Carried | None,
@@ -46,11 +55,11 @@ def _ik_step(world, kin: Kinematics, X_WG: RigidTransform, q_seed: np.ndarray, t
     rad^2) and the arm toward the seed (0.1 per rad^2); joint limits and a ``min_distance`` clearance to
     everything but the carried object (``Kinematics.solve_in_base_box``, verified there as ``Kinematics.track``
     verifies a node); ``None`` if not found. ``deviation`` given: the tool only has to stay within its
-    ``deviate_position`` / ``deviate_angle`` of ``X_WG`` and pays its ``w_deviate_*`` costs for leaving it
+    ``deviate_position`` / ``deviate_angle`` of ``X_WG`` and pays the ``_W_DEVIATE_*`` costs for leaving it
     (read the pose reached off the answer).
     """
     dev = None if deviation is None else (deviation.deviate_position, deviation.deviate_angle,
-                                          deviation.w_deviate_position, deviation.w_deviate_angle)
+                                          _W_DEVIATE_POSITION, _W_DEVIATE_ANGLE)
     return kin.solve_in_base_box(X_WG, q_seed, torso, base_lo, base_hi, base_ref, carried,
                                  min_distance=min_distance, deviation=dev)
 
@@ -64,20 +73,20 @@ def repair_nodes(world, kin: Kinematics, action: SegmentedActionLike, nodes: Nod
     Per phase and run of consecutive failing nodes: from the feasible node before the run (or, for a run at
     the phase start, backward from the one after it) each node of the run is solved by ``_ik_step`` seeded
     with the previous node's joints, its base confined to what the base speed limits allow from the previous
-    base (``repair_speed_share`` of ``v_base`` / ``yaw_rate``) and pulled toward the program's base for it. A
+    base (``_SPEED_SHARE`` of ``BASE_SPEED`` / ``BASE_YAW_RATE``) and pulled toward the program's base for it. A
     phase without any feasible node is anchored first: ``Kinematics.solve`` with the base free from eight
     bases around the gripper (0.7 m off, facing it), the heading closest to the program's base first (up to
-    ``repair_fallbacks`` such searches per round). A free node (not ``tg_fixed``) the speed-boxed IK cannot
+    ``_FALLBACKS`` such searches per round). A free node (not ``tg_fixed``) the speed-boxed IK cannot
     solve where the program put the gripper is solved with the gripper free to deviate (``deviate_*``) before
     its base may jump. The chain stops at the first node it cannot solve. Every solved node gets ``base_ik``
-    (held by ``w_ik_base`` / ``w_ik_yaw``), ``grip_ik`` (``w_ik_gripper``) and a
+    (held by the program), ``grip_ik`` and a
     hint for the next check. Returns the repaired global node indices.
     """
     saved_state = world.current_state()
     saved_q = world.robot_positions()
     carried = Carried(action.object, to_rigid_transform(invert(X_OG)))
     torso = float(sol.torso)
-    fallbacks = cfg.repair_fallbacks
+    fallbacks = _FALLBACKS
     done: set[int] = set()
     try:
         for name in PHASES:
@@ -137,12 +146,12 @@ def _chain(world, kin: Kinematics, traj: PhaseTrajectory, t: np.ndarray, q_ph: n
            tight: Tightening, done: set[int], cfg: AdaptationConfig, free: np.ndarray) -> int | None:
     """``repair_nodes``'s chained IK over the phase nodes ``order`` from the solved node ``prev``; the first node it
     cannot solve (``None``: all solved). ``free`` (per phase node): the gripper may deviate there."""
-    share = cfg.repair_speed_share
+    share = _SPEED_SHARE
     for k in order:
         dt = abs(float(t[k] - t[prev]))
-        h = share * cfg.v_base * dt * np.cos(np.pi / 8) / np.sqrt(2.0)
+        h = share * BASE_SPEED * dt * np.cos(np.pi / 8) / np.sqrt(2.0)
         b_prev = q_ph[prev][world.base_indices]
-        half = np.array([h, h, share * cfg.yaw_rate * dt])
+        half = np.array([h, h, share * BASE_YAW_RATE * dt])
         g = start + k
         ref = np.array(sol.B[g], float)
         ref[2] = b_prev[2] + wrap_angle(ref[2] - b_prev[2])

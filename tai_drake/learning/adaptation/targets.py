@@ -6,7 +6,7 @@ The gripper ORIENTATION is not a variable: it is fixed per node to the mapped hu
 checks demand it. Fixed orientations keep the heading constraint linear and the program small. Release nodes
 turn at most ``max_turn`` from the release orientation (the teacher's hand turns as it lets go; the gripper
 retreats without copying that). Free nodes within 0.2 m of the grasp / release pose start blended toward its
-orientation and approach line by their proximity (``approach_blend``).
+orientation and approach line by their proximity (``_APPROACH_BLEND``).
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tai_drake.learning.adaptation.config import (
+    HEADING_MIN_HORIZONTAL,
+    RING,
     AdaptationConfig,
     RingModel,
 )
@@ -81,6 +83,16 @@ class Tightening:
 
 
 _APPROACH_ZONE = 0.2  # m around the grasp / release pose where the approach line may replace the human path
+# free nodes within _APPROACH_ZONE of the grasp / release pose start blended toward its orientation and approach
+# line by a quintic of their proximity (1 at the pose): fingers come in and leave along the approach axis
+# instead of sweeping sideways into the object (the tightening blend only adds to this)
+_APPROACH_BLEND = True
+_HEADING_NOMINAL = True  # base nominal behind the gripper where the teacher faced away (_behind_the_gripper)
+_SHAPE_PATHS = False  # reach/release targets from _robot_path_targets (ready start, approach line)
+_READY_START = True  # with _SHAPE_PATHS: the reach starts at the robot's ready tool pose
+_READY_BLEND = 0.5  # share of the reach over which the ready pose blends into the mapped human path
+_APPROACH_LENGTH = 0.10  # m: the reach ends / the release starts straight along the tool x axis ...
+_APPROACH_SHARE = 0.3  # ... over this share of the phase (pre-grasp reached at 1 - share)
 
 
 def _toward_line(p: np.ndarray, g: np.ndarray, a: np.ndarray, beta: float) -> np.ndarray:
@@ -106,27 +118,27 @@ def _planar(b: np.ndarray) -> np.ndarray:
     return T
 
 
-def _robot_path_targets(G_human: np.ndarray, u: np.ndarray, G_end: np.ndarray, ready: np.ndarray | None,
-                        cfg: AdaptationConfig) -> np.ndarray:
+def _robot_path_targets(G_human: np.ndarray, u: np.ndarray, G_end: np.ndarray,
+                        ready: np.ndarray | None) -> np.ndarray:
     """Reach targets a robot can use (``u`` = reach time share 0..1; release: pass the nodes reversed).
 
     The human's hand starts wherever it hung (mapped: ~160 deg from the robot's ready tool orientation) and
     sweeps in sideways; copying that makes the learned reach start far from where the planner's robot starts
     (the ready arm, ``ready`` = per node ready tool pose at the nominal base) and brush the object. So:
 
-    - ``u`` in [0, ready_blend]: the ready pose blends (quintic) into the mapped human pose;
-    - ``u`` in [1 - 2 approach_share, 1 - approach_share]: the human pose blends into the pre-grasp pose,
-      ``approach_length`` back along the grasp's tool x axis, with the grasp orientation;
-    - ``u`` in [1 - approach_share, 1]: straight along the tool x axis from the pre-grasp to the grasp.
+    - ``u`` in [0, _READY_BLEND]: the ready pose blends (quintic) into the mapped human pose;
+    - ``u`` in [1 - 2 _APPROACH_SHARE, 1 - _APPROACH_SHARE]: the human pose blends into the pre-grasp pose,
+      ``_APPROACH_LENGTH`` back along the grasp's tool x axis, with the grasp orientation;
+    - ``u`` in [1 - _APPROACH_SHARE, 1]: straight along the tool x axis from the pre-grasp to the grasp.
     """
     out = G_human.copy()
     pre = G_end.copy()
-    pre[:3, 3] = G_end[:3, 3] - cfg.approach_length * G_end[:3, 0]
-    a = cfg.approach_share
+    pre[:3, 3] = G_end[:3, 3] - _APPROACH_LENGTH * G_end[:3, 0]
+    a = _APPROACH_SHARE
     for i, ui in enumerate(u):
         T = G_human[i]
-        if ready is not None and cfg.ready_start:
-            T = _pose_blend(ready[i], T, float(min_jerk(ui / cfg.ready_blend)))
+        if ready is not None and _READY_START:
+            T = _pose_blend(ready[i], T, float(min_jerk(ui / _READY_BLEND)))
         if ui >= 1.0 - a:
             w = float(min_jerk((ui - (1.0 - a)) / a))
             T = pre.copy()
@@ -200,18 +212,18 @@ def build_targets(nodes: Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: 
         if i_grasp <= i <= i_release:
             G[i] = nodes.object[i] @ X_OG
             fixed[i] = True
-    ring = cfg.ring
+    ring = RING
     man = np.arange(sl["manipulate"].start, sl["manipulate"].stop)
     base_nom = _base_nominal(nodes, G, ring, man)
     ready = None if ready_B is None else np.stack([_planar(b) @ ready_B for b in base_nom])
     t = nodes.times
     reach = np.arange(0, i_grasp + 1)
     rel = np.arange(i_release, N)[::-1]  # the release is a reach backwards in time
-    for idx, G_end in ((reach, G_grasp), (rel, G_release)) if cfg.shape_paths else ():
+    for idx, G_end in ((reach, G_grasp), (rel, G_release)) if _SHAPE_PATHS else ():
         u = (t[idx] - t[idx[0]]) / max(t[idx[-1]] - t[idx[0]], 1e-9)
         r = None if ready is None or idx is rel else ready[idx]
-        G[idx] = _robot_path_targets(G[idx], u, G_end, r, cfg)
-    side_grasp = bool(np.linalg.norm(G_grasp[:2, 0]) >= cfg.heading_min_horizontal)
+        G[idx] = _robot_path_targets(G[idx], u, G_end, r)
+    side_grasp = bool(np.linalg.norm(G_grasp[:2, 0]) >= HEADING_MIN_HORIZONTAL)
     for i in np.flatnonzero(~fixed):
         limit = (cfg.max_turn_reach if side_grasp else None) if i <= i_grasp else cfg.max_turn
         if limit is None:
@@ -223,7 +235,7 @@ def build_targets(nodes: Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: 
     for i in range(N):
         beta = float(np.clip(tight.blend[i], 0.0, 1.0))
         X_G = G_grasp if i <= i_grasp else G_release
-        if cfg.approach_blend and not fixed[i]:  # near the grasp / release the gripper keeps to its approach line
+        if _APPROACH_BLEND and not fixed[i]:  # near the grasp / release the gripper keeps to its approach line
             near = 1.0 - float(np.linalg.norm(G[i, :3, 3] - X_G[:3, 3])) / _APPROACH_ZONE
             beta = max(beta, float(min_jerk(near)))
         if beta > 0.0 and not fixed[i]:
@@ -239,11 +251,11 @@ def build_targets(nodes: Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: 
     horiz = np.linalg.norm(approach[:, :2], axis=1)
     head = np.arctan2(approach[:, 1], approach[:, 0])
     head = nodes.torso_yaw + wrap_angle(head - nodes.torso_yaw)
-    head = np.where(horiz >= cfg.heading_min_horizontal, head, np.nan)
-    if cfg.heading_nominal:
+    head = np.where(horiz >= HEADING_MIN_HORIZONTAL, head, np.nan)
+    if _HEADING_NOMINAL:
         base_nom = _behind_the_gripper(base_nom, G, head, ring)
     ready_start = None
-    if ready_B is not None and cfg.ready_start and cfg.shape_paths:
+    if ready_B is not None and _READY_START and _SHAPE_PATHS:
         torso = 0.15 if cfg.torso_nominal is None else float(cfg.torso_nominal)  # ready_B was taken at this lift
         ready_start = (ready_B[:2, 3].copy(), float(ready_B[2, 3]) - torso)
     return Targets(G, fixed, r_min, r_max, base_nom, head, X_HG_reach, X_HG_release, tight.torso_floor,

@@ -1,7 +1,7 @@
 """What failing node checks teach the next round's program.
 
-Failing nodes (and ``tighten_neighbours`` around them) get a narrower ring (``tighten_r_max`` /
-``tighten_r_min`` per round), base cuts away from what the body hits, and their orientation blended further
+Failing nodes (and ``_NEIGHBOURS`` around them) get a narrower ring (``_R_MAX_STEP`` /
+``_R_MIN_STEP`` per round), base cuts away from what the body hits, and their orientation blended further
 toward the grasp/release orientation; then the program is solved again, at most ``rounds`` rounds. The rules
 read the typed ``Failure`` of each node (kind, bodies, depth). Repaired nodes keep their orientation and ring
 bands.
@@ -13,7 +13,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from tai_drake.learning.adaptation.config import AdaptationConfig
 from tai_drake.learning.adaptation.graph import Nodes
 from tai_drake.learning.adaptation.program import Solution
 from tai_drake.learning.adaptation.results import NodeReport
@@ -34,13 +33,19 @@ _BODY_LINKS = ("base", "torso", "l_", "head", "laser")  # the right arm's links 
 
 _UPPER_ARM_LINKS = ("r_shoulder", "r_upper_arm")
 
+_PUSH = 0.03  # m beyond the penetration depth the base backs off per round on body hits
+_R_MAX_STEP = 0.05  # m the ring's outer radius shrinks per round at failing nodes
+_R_MIN_STEP = 0.03  # m the ring's inner radius grows per round at failing nodes
+_BLEND_STEP = 0.5  # orientation blend toward the grasp per round at failing free nodes
+_NEIGHBOURS = 2  # nodes either side of a failing one that are tightened with it
+
 
 def tighten(tight: Tightening, nodes: Nodes, reports: Sequence[NodeReport], sol: Solution,
-             cfg: AdaptationConfig, skip: set[int] | frozenset[int] = frozenset()) -> None:
+             skip: set[int] | frozenset[int] = frozenset()) -> None:
     """Learn from the failing nodes (rules by the reason ``Kinematics.track`` gives):
 
     - the robot's body (base, torso, left arm, head) hits something: the base backs off along its heading by the
-      depth + ``tighten_push`` at those nodes (a linear cut ``u . b_xy <= u . b_xy_now - step``);
+      depth + ``_PUSH`` at those nodes (a linear cut ``u . b_xy <= u . b_xy_now - step``);
     - the right upper arm or shoulder hits something: the ring's inner radius grows (gripper farther out, arm
       straighter, elbow higher);
     - another right-arm link (not the fingers) hits something: the ring's outer radius shrinks (base closer, arm
@@ -53,7 +58,7 @@ def tighten(tight: Tightening, nodes: Nodes, reports: Sequence[NodeReport], sol:
     for i, failure in _failing_global(nodes, reports):
         if i in skip:
             continue
-        lo, hi = max(0, i - cfg.tighten_neighbours), min(N, i + cfg.tighten_neighbours + 1)
+        lo, hi = max(0, i - _NEIGHBOURS), min(N, i + _NEIGHBOURS + 1)
         nb = np.array([k for k in range(lo, hi) if not held[k]], int)  # repaired nodes keep their targets
         if len(nb) == 0:
             continue
@@ -63,17 +68,17 @@ def tighten(tight: Tightening, nodes: Nodes, reports: Sequence[NodeReport], sol:
             depth = round(failure.depth * 1000.0, 1) / 1000.0  # as reported, to 0.1 mm (the rules' tuning)
             for j in nb:
                 u = np.array([np.cos(sol.B[j, 2]), np.sin(sol.B[j, 2])])
-                tight.cuts.append((j, u, float(u @ sol.B[j, :2]) - depth - cfg.tighten_push))
+                tight.cuts.append((j, u, float(u @ sol.B[j, :2]) - depth - _PUSH))
         elif collision and link.startswith(_UPPER_ARM_LINKS):
             # the upper arm (or its shoulder) meets furniture: the arm is folded, its elbow hanging low next
             # to the body, so the gripper moves out on the ring (a straighter arm holds the elbow up); pulling
             # the base in (the forearm rule) would fold it further
-            tight.dr_min[nb] += cfg.tighten_r_min
+            tight.dr_min[nb] += _R_MIN_STEP
         elif collision and "finger" not in link:
-            tight.dr_max[nb] += cfg.tighten_r_max
+            tight.dr_max[nb] += _R_MAX_STEP
         elif collision:
-            tight.blend[nb] += cfg.tighten_blend
+            tight.blend[nb] += _BLEND_STEP
         else:
-            tight.dr_max[nb] += cfg.tighten_r_max
-            tight.dr_min[nb] += cfg.tighten_r_min
-            tight.blend[nb] += cfg.tighten_blend
+            tight.dr_max[nb] += _R_MAX_STEP
+            tight.dr_min[nb] += _R_MIN_STEP
+            tight.blend[nb] += _BLEND_STEP
