@@ -4,7 +4,7 @@ demonstration files -> segmentation -> (final states, action examples) -> task m
 segmented actions -> adaptation to the PR2 (graph optimisation) -> motion models per action (skills)
 
 The cache key is a hash of every demonstration file's bytes (and the learner's format version), so a model
-is relearned exactly when a demonstration changes.
+is relearned exactly when a demonstration changes (or the scenario's world, or its ``learning`` section).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from pydrake.multibody.parsing import ModelDirectives
 
 from tai_drake.demos.format import DemonstrationError, load_demonstration
 from tai_drake.demos.segmentation import SegmentationError, segment_demonstration
-from tai_drake.learning.adaptation import adapt_action
+from tai_drake.learning.adaptation import AdaptationConfig, adapt_action
 from tai_drake.learning.articulation import Articulation
 from tai_drake.learning.grasps import grasp_candidates
 from tai_drake.learning.learned import ActionSkill, LearnedTask, base_in_object
@@ -97,6 +97,7 @@ class LearningInputs:
     action_files: tuple[Path, ...]
     symmetric: tuple[str, ...] = ()  # objects symmetric about their z axis (the scenario says so)
     world: str = ""  # what the scenario says of the world the robot learns in (``world_key``)
+    adaptation: str = ""  # the scenario's set ``learning.adaptation`` values (``adaptation_key``); "" when none
 
     def digest(self) -> str:
         h = hashlib.sha256(LEARNER_VERSION.encode())
@@ -110,6 +111,8 @@ class LearningInputs:
         if self.symmetric:
             h.update(b"|symmetric|" + ",".join(self.symmetric).encode())
         h.update(b"|world|" + self.world.encode())
+        if self.adaptation:  # only when set: a scenario that sets nothing keeps its model's name
+            h.update(b"|adaptation|" + self.adaptation.encode())
         return h.hexdigest()[:16]
 
 
@@ -124,7 +127,23 @@ def learning_inputs(scenario: Scenario) -> LearningInputs:
         raise ScenarioError(scenario.source, "demonstrations.actions",
                             f"no demonstration files match {scenario.demonstrations.actions}")
     return LearningInputs(task, actions, tuple(sorted(o.name for o in scenario.objects if o.symmetry == "z")),
-                          world_key(scenario))
+                          world_key(scenario), adaptation_key(scenario))
+
+
+def _adaptation_values(scenario: Scenario) -> dict:
+    """The ``learning.adaptation`` values the scenario sets (null: the learner's default)."""
+    return {k: v for k, v in dataclasses.asdict(scenario.learning.adaptation).items() if v is not None}
+
+
+def adaptation_key(scenario: Scenario) -> str:
+    """The set ``learning.adaptation`` values as sorted JSON, "" when none is set."""
+    values = _adaptation_values(scenario)
+    return json.dumps(values, sort_keys=True) if values else ""
+
+
+def adaptation_config(scenario: Scenario) -> AdaptationConfig:
+    """The adaptation's configuration: its defaults with the scenario's ``learning.adaptation`` values."""
+    return dataclasses.replace(AdaptationConfig(), **_adaptation_values(scenario))
 
 
 def world_key(scenario: Scenario) -> str:
@@ -192,6 +211,7 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
     t_task = time.perf_counter() - t0
     skills: dict[str, ActionSkill] = {}
     adaptation_report: dict[str, dict] = {}
+    config = adaptation_config(scenario)
     for obj in task.actions:
         demos = [a for a in examples if a.object == obj]
         if not demos:
@@ -202,7 +222,7 @@ def learn_task(scenario: Scenario, world: PlanningWorld, *, rng: np.random.Gener
         for k, a in enumerate(demos, 1):
             if progress:
                 progress(f"adapting the demonstrations of {obj} to the PR2 ({k} of {len(demos)})")
-            res = adapt_action(world, a, candidates=candidates if chosen is None else [chosen])
+            res = adapt_action(world, a, config=config, candidates=candidates if chosen is None else [chosen])
             if chosen is None:
                 chosen = min(candidates, key=lambda c: float(np.abs(c.X_OG.GetAsMatrix4() - res.X_OG).max())
                              if hasattr(c.X_OG, "GetAsMatrix4") else float(np.abs(np.asarray(c.X_OG) - res.X_OG).max()))

@@ -11,9 +11,11 @@ from tai_drake.scenario.error import ScenarioError
 from tai_drake.scenario.model_urls import resolve_model_url
 from tai_drake.scenario.reading import load_initial_state, load_scenario
 from tai_drake.scenario.schema import (
+    AdaptationSpec,
     DemonstrationsSpec,
     HingeSpec,
     InitialStateSpec,
+    LearningSpec,
     ObjectSpec,
     PlannerSpec,
     PoseSpec,
@@ -30,7 +32,7 @@ from tai_drake.scenario.schema import (
 from tai_drake.scenario.validation import validate_initial_state, validate_robot_state, validate_scenario
 
 __all__ = [
-    "DemonstrationsSpec", "HingeSpec", "InitialStateSpec", "ObjectSpec", "PlannerSpec", "PoseSpec", "RangeSpec",
+    "AdaptationSpec", "DemonstrationsSpec", "HingeSpec", "InitialStateSpec", "LearningSpec", "ObjectSpec", "PlannerSpec", "PoseSpec", "RangeSpec",
     "RelationSpec", "RobotStateSpec", "SamplingSpec", "Scenario", "ScenarioError", "SimulationSpec",
     "TeacherActionSpec", "TeacherSpec", "load_initial_state", "load_scenario", "resolve_model_url",
     "state_from_spec", "validate_initial_state", "validate_robot_state", "validate_scenario",

@@ -192,6 +192,42 @@ class PlannerSpec:
 
 
 @dc.dataclass
+class AdaptationSpec:
+    """``learning.adaptation``: the graph optimisation that adapts the demonstrations to the PR2
+    (``AdaptationConfig``). Unset (null): the learner's default. Setting any value learns another model."""
+    node_spacing: float | None = None  # s between the graph's nodes
+    # weights: per m^2 of gripper off the mapped hand, per m^2 / rad^2 of base off its nominal, per
+    # (m/s^2)^2 s of gripper / base acceleration, per m^2 of torso off its nominal
+    w_follow: float | None = None
+    w_base: float | None = None
+    w_yaw: float | None = None
+    w_smooth_gripper: float | None = None
+    w_smooth_base: float | None = None
+    w_torso: float | None = None
+    torso_nominal: float | None = None  # m: the torso lift an action is adapted at
+    fix_torso: bool | None = None  # hold the torso at torso_nominal (false: free, w_torso toward it)
+    footprint_margin: float | None = None  # m kept between the robot's base and furniture footprints
+    k_grasps: int | None = None  # grasp candidates nearest to the human's whose programs are solved
+    rounds: int | None = None  # re-solves after failed node checks
+    repair: bool | None = None  # repair failing nodes by IK on the robot model
+    deviate: bool | None = None  # a free node the repair cannot solve may deviate from the mapped hand ...
+    deviate_position: float | None = None  # ... by at most this much (m, per axis) ...
+    deviate_angle: float | None = None  # ... and this angle (rad)
+    max_turn: float | None = None  # rad a release node may turn from the release orientation
+    max_turn_reach: float | None = None  # rad a side grasp's reach node may turn from the grasp orientation
+    solver: str | None = None  # "scp" (convex steps), "snopt" or "ipopt" (the full nonlinear program)
+
+
+@dc.dataclass
+class LearningSpec:
+    """How the task is learned from its demonstrations."""
+    adaptation: AdaptationSpec = dc.field(default_factory=AdaptationSpec)
+
+
+ADAPTATION_SOLVERS = ("scp", "snopt", "ipopt")
+
+
+@dc.dataclass
 class SimulationSpec:
     """Drake's plant configuration for execution, how often the run is checked, how long objects settle."""
     plant_config: MultibodyPlantConfig = dc.field(
@@ -216,6 +252,7 @@ class Scenario:
     success: list[RelationSpec] = dc.field(default_factory=list)
     teacher: TeacherSpec = dc.field(default_factory=TeacherSpec)
     planner: PlannerSpec = dc.field(default_factory=PlannerSpec)
+    learning: LearningSpec = dc.field(default_factory=LearningSpec)
     simulation: SimulationSpec = dc.field(default_factory=SimulationSpec)
     # Not part of the YAML: where the file was loaded from (relative paths resolve against it).
     source: str = dc.field(default="", metadata={"internal": True})

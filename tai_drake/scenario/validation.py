@@ -7,7 +7,9 @@ from tai_drake.relations import RELATIONS
 from tai_drake.scenario.error import ScenarioError
 from tai_drake.scenario.model_urls import resolve_model_url
 from tai_drake.scenario.schema import (
+    ADAPTATION_SOLVERS,
     REALISATION_STRATEGIES,
+    AdaptationSpec,
     InitialStateSpec,
     PoseSpec,
     RobotStateSpec,
@@ -106,6 +108,7 @@ def validate_scenario(s: Scenario, raw: dict | None = None) -> None:
     _validate_success(s)
     _validate_teacher(s)
     _validate_planner(s)
+    validate_adaptation(s.learning.adaptation, s.source)
     validate_simulation(s.simulation, s.source)
 
 
@@ -232,6 +235,28 @@ def _validate_planner_sections(f: str, p) -> None:
         if not st or unknown or len(set(st)) != len(st):
             raise ScenarioError(f, "planner.motion.strategies", f"must be distinct entries of "
                                 f"{', '.join(REALISATION_STRATEGIES)}, got {st}")
+
+
+def validate_adaptation(a: AdaptationSpec, f: str) -> None:
+    """``learning.adaptation``: each set value within what the adaptation can use."""
+    field = "learning.adaptation"
+    _positive(f, f"{field}.node_spacing", a.node_spacing)
+    for name in ("w_follow", "w_base", "w_yaw", "w_smooth_gripper", "w_smooth_base", "w_torso",
+                 "footprint_margin", "deviate_position"):
+        _positive(f, f"{field}.{name}", getattr(a, name), zero=True)
+    for name in ("deviate_angle", "max_turn", "max_turn_reach"):
+        v = getattr(a, name)
+        if v is not None and not (math.isfinite(v) and 0 <= v <= math.pi):
+            raise ScenarioError(f, f"{field}.{name}", f"must lie in [0, pi] (an angle in rad), got {v:g}")
+    t = a.torso_nominal
+    if t is not None and not (math.isfinite(t) and TORSO_RANGE[0] <= t <= TORSO_RANGE[1]):
+        raise ScenarioError(f, f"{field}.torso_nominal", f"must lie in {list(TORSO_RANGE)} m, got {t:g}")
+    if a.k_grasps is not None and a.k_grasps < 1:
+        raise ScenarioError(f, f"{field}.k_grasps", f"must be at least 1, got {a.k_grasps}")
+    if a.rounds is not None and a.rounds < 0:
+        raise ScenarioError(f, f"{field}.rounds", f"must be at least 0, got {a.rounds}")
+    if a.solver is not None and a.solver not in ADAPTATION_SOLVERS:
+        raise ScenarioError(f, f"{field}.solver", f"must be one of {', '.join(ADAPTATION_SOLVERS)}, got {a.solver!r}")
 
 
 CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
