@@ -254,6 +254,30 @@ def test_nodes_respect_spacing_and_share_boundaries(scenarios):
     assert nodes.times[sl["reach"].stop - 1] == pytest.approx(action.grasp)
 
 
+
+def test_node_spacing_from_the_scenario_sets_the_node_count(scenarios):
+    """The scenario's ``learning.adaptation.node_spacing`` reaches the graph: the demonstration's phases
+    (reach 1.8 s, manipulate 2.4 s, release 0.9 s) get duration / spacing + 1 nodes each, within [3, 25],
+    the two phase boundaries shared."""
+    import dataclasses
+
+    from tai_drake.learning.pipeline import adaptation_config
+    from tai_drake.scenario import AdaptationSpec, LearningSpec
+
+    s = scenarios["task1_box_lid"]
+    action = small_box_demo(s, np.random.default_rng(0))
+
+    def counts(spacing):
+        cfg = adaptation_config(dataclasses.replace(s, learning=LearningSpec(AdaptationSpec(node_spacing=spacing))))
+        nodes = build_nodes(action, cfg)
+        return len(nodes.times), [nodes.phase_slices[p].stop - nodes.phase_slices[p].start for p in PHASES]
+
+    assert [round(action.phases[p].times[-1] - action.phases[p].times[0], 6) for p in PHASES] == [1.8, 2.4, 0.9]
+    assert len(build_nodes(action, adaptation_config(s)).times) == counts(0.15)[0] == 35  # the default spacing
+    assert counts(0.15) == (35, [13, 17, 7])
+    assert counts(0.3) == (18, [7, 9, 4])
+    assert counts(0.05) == (67, [25, 25, 19])  # at most 25 per phase
+
 @pytest.mark.parametrize("case", FEASIBILITY_CASES)
 def test_feasible_at_95_percent_of_nodes(case, request):
     _, adapted = request.getfixturevalue(case)

@@ -171,3 +171,28 @@ def test_a_cache_miss_learns_from_the_learning_seed_whatever_the_run(monkeypatch
             pipeline.learn_or_load(scenarios["task1_box_lid"], worlds["task1_box_lid"], cache=False)
     expected = np.random.default_rng(pipeline.LEARNING_SEED).integers(2**62, size=4).tolist()
     assert seen == [expected, expected]
+
+
+def test_the_model_key_follows_the_adaptation_section_only_when_set(scenarios):
+    """A scenario that sets ``learning.adaptation`` values learns (and caches) another model; one that sets none
+    keeps the name it had, whatever the section's mere presence."""
+    import dataclasses
+
+    from tai_drake.learning.pipeline import adaptation_key
+    from tai_drake.scenario import AdaptationSpec, LearningSpec
+
+    s = scenarios["task1_box_lid"]
+
+    def with_adaptation(**values):
+        return dataclasses.replace(s, learning=LearningSpec(AdaptationSpec(**values)))
+
+    base = learning_inputs(s).digest()
+    assert adaptation_key(s) == "" and learning_inputs(s).adaptation == ""
+    assert learning_inputs(with_adaptation()).digest() == base
+    spaced = learning_inputs(with_adaptation(node_spacing=0.2))
+    assert spaced.adaptation == '{"node_spacing": 0.2}'
+    assert spaced.digest() != base
+    both = learning_inputs(with_adaptation(w_follow=50.0, node_spacing=0.2))
+    assert both.adaptation == '{"node_spacing": 0.2, "w_follow": 50.0}'  # sorted: the order written is no matter
+    assert len({base, spaced.digest(), both.digest(), learning_inputs(with_adaptation(node_spacing=0.3)).digest()}) == 4
+    assert learning_inputs(with_adaptation(node_spacing=0.2)).digest() == spaced.digest()

@@ -205,3 +205,44 @@ def test_the_strategies_a_scenario_may_name_are_the_planners():
     from tai_drake.scenario.schema import REALISATION_STRATEGIES
 
     assert REALISATION_STRATEGIES == ProblemConfig().strategies
+
+
+def test_learning_adaptation_section_reaches_the_adaptation_config(tmp_path):
+    """``learning.adaptation`` is a typed YAML section: what a scenario sets reaches the ``AdaptationConfig``
+    learning runs with, what it leaves unset keeps the learner's default."""
+    from tai_drake.learning.adaptation import AdaptationConfig
+    from tai_drake.learning.pipeline import adaptation_config
+
+    def mutate(r):
+        r["learning"] = {"adaptation": {"node_spacing": 0.2, "w_follow": 50, "fix_torso": False,
+                                        "torso_nominal": 0.2, "k_grasps": 2, "solver": "ipopt"}}
+
+    cfg, default = adaptation_config(load_scenario(_write_variant(tmp_path, mutate))), AdaptationConfig()
+    assert (cfg.node_spacing, cfg.w_follow, cfg.fix_torso, cfg.torso_nominal, cfg.k_grasps, cfg.solver) == (
+        0.2, 50.0, False, 0.2, 2, "ipopt")
+    assert isinstance(cfg.w_follow, float)
+    assert (cfg.w_base, cfg.rounds, cfg.deviate_position, cfg.max_turn) == (
+        2.0, 3, 0.10, default.max_turn) == (default.w_base, default.rounds, default.deviate_position, default.max_turn)
+    assert dataclasses.replace(cfg, node_spacing=0.15, w_follow=100.0, fix_torso=True, torso_nominal=0.28,
+                               k_grasps=3, solver="scp") == default
+    for task in TASKS:  # the shipped scenarios set none of them
+        assert adaptation_config(load_scenario(scenario_path(task))) == default
+
+
+@pytest.mark.parametrize("values, field, message", [
+    ({"node_spacing": 0.0}, "learning.adaptation.node_spacing", "must be positive"),
+    ({"node_spacing": "fast"}, "learning.adaptation.node_spacing", "expected a number"),
+    ({"w_follow": -1.0}, "learning.adaptation.w_follow", "must be at least 0"),
+    ({"footprint_margin": -0.01}, "learning.adaptation.footprint_margin", "must be at least 0"),
+    ({"torso_nominal": 0.5}, "learning.adaptation.torso_nominal", "must lie in [0.0, 0.31] m"),
+    ({"k_grasps": 0}, "learning.adaptation.k_grasps", "must be at least 1"),
+    ({"rounds": -1}, "learning.adaptation.rounds", "must be at least 0"),
+    ({"deviate_angle": 30.0}, "learning.adaptation.deviate_angle", "an angle in rad"),
+    ({"solver": "cvx"}, "learning.adaptation.solver", "must be one of scp, snopt, ipopt"),
+    ({"w_folow": 1.0}, "learning.adaptation.w_folow", "unknown field"),
+])
+def test_bad_learning_adaptation_values_name_their_field(tmp_path, values, field, message):
+    p = _write_variant(tmp_path, lambda r: r.update(learning={"adaptation": values}))
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(p)
+    assert field in str(e.value) and message in str(e.value) and str(p) in str(e.value)

@@ -3,8 +3,8 @@
 A scenario YAML file describes one task: the robot and static scenery as Drake model directives, the task
 objects, the start state, the ranges new start states are drawn from, where the demonstrations live, the
 teacher's true intention (``success``, read only by evaluation and by the simulated teacher), and the
-planner's knobs. The schema is a tree of dataclasses loaded with ``pydrake.common.yaml.yaml_load_typed``;
-before that, the raw YAML is walked against the same dataclasses so an error can name the exact field.
+planner's and the learner's knobs. The schema is a tree of dataclasses loaded with
+``pydrake.common.yaml.yaml_load_typed``; before that, the raw YAML is walked against the same dataclasses so an error can name the exact field.
 """
 
 from tai_drake.scenario.error import ScenarioError
