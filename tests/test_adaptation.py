@@ -241,7 +241,7 @@ FEASIBILITY_CASES = [pytest.param("small_box_adapted", marks=pytest.mark.slow), 
 
 def test_nodes_respect_spacing_and_share_boundaries(scenarios):
     action = small_box_demo(scenarios["task1_box_lid"], np.random.default_rng(0))
-    from tai_drake.learning.adaptation.graph import _MAX_NODES_PER_PHASE
+    from tai_drake.learning.adaptation.graph import MAX_NODES_PER_PHASE
 
     cfg = AdaptationConfig()
     nodes = build_nodes(action, cfg)
@@ -249,7 +249,7 @@ def test_nodes_respect_spacing_and_share_boundaries(scenarios):
     assert sl["reach"].stop - 1 == sl["manipulate"].start and sl["manipulate"].stop - 1 == sl["release"].start
     for name in PHASES:
         t = nodes.times[sl[name]]
-        assert 3 <= len(t) <= _MAX_NODES_PER_PHASE
+        assert 3 <= len(t) <= MAX_NODES_PER_PHASE
         assert np.all(np.diff(t) <= cfg.node_spacing * 1.5)
     assert nodes.times[sl["reach"].stop - 1] == pytest.approx(action.grasp)
 
@@ -390,7 +390,7 @@ def test_footprint_rows_keep_the_side_the_base_is_on():
     footprints out of range give no rows."""
     from types import SimpleNamespace
 
-    from tai_drake.learning.adaptation.program import _ROBOT_PARTS, _footprint_rows
+    from tai_drake.learning.adaptation.program import ROBOT_PARTS, footprint_rows
     from tai_drake.learning.adaptation.scene import Footprint
 
     cfg = AdaptationConfig()
@@ -398,18 +398,18 @@ def test_footprint_rows_keep_the_side_the_base_is_on():
     top = Footprint(np.array([1.4, 0.0]), np.eye(2), np.array([0.4, 0.7]), "table", (0.68, 0.72))
     tg = SimpleNamespace(footprints=(leg,))
     base = (0.0, 0.0), (0.334, 0.334)
-    body = next(p for p in _ROBOT_PARTS if p[:2] == base)
-    rows = _footprint_rows(tg, np.array([[1.2, 0.5, 0.0]]), cfg)  # beside the leg (+y), ahead of it in x
+    body = next(p for p in ROBOT_PARTS if p[:2] == base)
+    rows = footprint_rows(tg, np.array([[1.2, 0.5, 0.0]]), cfg)  # beside the leg (+y), ahead of it in x
     assert len(rows) == 1  # the base body (the spine starts above the leg's bottom)
     i, n, _, bound = rows[0]
     np.testing.assert_allclose(n, [0.0, 1.0])
     assert bound == pytest.approx(0.025 + cfg.footprint_margin + body[1][1])
-    assert _footprint_rows(tg, np.array([[3.0, 3.0, 0.0]]), cfg) == []
+    assert footprint_rows(tg, np.array([[3.0, 3.0, 0.0]]), cfg) == []
     tg = SimpleNamespace(footprints=(top,))
-    rows = _footprint_rows(tg, np.array([[0.75, 0.0, 0.0]]), cfg)  # base front edge 8 cm under the top
+    rows = footprint_rows(tg, np.array([[0.75, 0.0, 0.0]]), cfg)  # base front edge 8 cm under the top
     assert len(rows) == 1  # the spine; the base body passes under
     np.testing.assert_allclose(rows[0][1], [-1.0, 0.0])
-    spine = next(p for p in _ROBOT_PARTS if p[2][0] > 0.0)
+    spine = next(p for p in ROBOT_PARTS if p[2][0] > 0.0)
     # n . b >= -(table edge) + margin + the spine's reach ahead of the base centre (its front: -0.06 m)
     assert rows[0][3] == pytest.approx(-1.0 + cfg.footprint_margin + spine[1][0] + spine[0][0])
 
@@ -504,7 +504,7 @@ def test_repair_deviates_a_free_node_out_of_the_table(worlds):
     top-down approach, tool point 5 mm above it): the exact chained IK finds nothing; allowed to deviate, the
     repair finds a collision-free pose within the 0.10 m box and 30 deg of the target, and no farther from it
     than it must be (it lifts the hand by less than the box allows)."""
-    from tai_drake.learning.adaptation.repair import _ik_step
+    from tai_drake.learning.adaptation.repair import ik_step
     from tai_drake.state import BasePose
     from tai_drake.world.kinematics import Kinematics
 
@@ -521,8 +521,8 @@ def test_repair_deviates_a_free_node_out_of_the_table(worlds):
     assert seed.success
     half = np.array([0.05, 0.05, 0.1])
     try:
-        assert _ik_step(world, kin, X, seed.q, torso, base - half, base + half, base, None) is None
-        q = _ik_step(world, kin, X, seed.q, torso, base - half, base + half, base, None, deviation=cfg)
+        assert ik_step(world, kin, X, seed.q, torso, base - half, base + half, base, None) is None
+        q = ik_step(world, kin, X, seed.q, torso, base - half, base + half, base, None, deviation=cfg)
         assert q is not None
         reached = world.tool_pose(kin.side, q)
         offset = reached.translation() - X.translation()
@@ -537,12 +537,12 @@ def test_repair_deviates_a_free_node_out_of_the_table(worlds):
 
 
 def test_base_nominal_moves_behind_a_gripper_the_teacher_faced_away_from():
-    """``_behind_the_gripper``: where the teacher's heading is within ``heading_max - 20 deg`` of the tool's
+    """``behind_the_gripper``: where the teacher's heading is within ``heading_max - 20 deg`` of the tool's
     approach the nominal base stays; 90 deg off (a box carried by its end, the teacher turned to walk on) it
     becomes the base facing the approach with the gripper at the nominal reach straight ahead of the
     shoulder; in between it blends (and never leaves the segment between the two)."""
     from tai_drake.learning.adaptation import RingModel
-    from tai_drake.learning.adaptation.targets import _behind_the_gripper
+    from tai_drake.learning.adaptation.targets import behind_the_gripper
 
     ring = RingModel()
     G = np.tile(np.eye(4), (3, 1, 1))
@@ -550,7 +550,7 @@ def test_base_nominal_moves_behind_a_gripper_the_teacher_faced_away_from():
     head = np.zeros(3)
     base_nom = np.array([[0.0, 0.0, np.deg2rad(30.0)], [0.1, -0.1, np.deg2rad(90.0)],
                          [0.05, 0.0, np.deg2rad(60.0)]])
-    out = _behind_the_gripper(base_nom, G, head, ring)
+    out = behind_the_gripper(base_nom, G, head, ring)
     np.testing.assert_allclose(out[0], base_nom[0])  # 30 deg off: kept
     assert out[1, 2] == pytest.approx(0.0, abs=1e-12)  # 90 deg off: faces the approach ...
     _, _, r_nom = ring.bands(G[:, :3, 0])

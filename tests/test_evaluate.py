@@ -30,8 +30,7 @@ from tai_drake.evaluation import (
     summarize,
 )
 from tai_drake.evaluation.report import TRIALS_FILE
-from tai_drake.evaluation.trials import TrialSpec
-from tai_drake.evaluation.trials import rounded_state
+from tai_drake.evaluation.trials import TrialSpec, rounded_state
 from tai_drake.poses import yaw_of
 
 TASK = "task1_box_lid"

@@ -61,12 +61,12 @@ def test_digest_changes_with_a_demonstration(tmp_path, scenarios):
 
 def test_code_fingerprint_ignores_docstrings_and_comments_but_not_code(tmp_path):
     """Explaining the learner keeps its models valid; changing what it computes does not."""
-    from tai_drake.learning.pipeline import _code_fingerprint
+    from tai_drake.learning.pipeline import code_fingerprint
 
     def fp(src):
         f = tmp_path / "m.py"
         f.write_text(src)
-        return _code_fingerprint(f)
+        return code_fingerprint(f)
 
     base = fp("def f(x):\n    return x + 1\n\n\nclass A:\n    n: int = 2\n")
     explained = fp('"""Module."""\n# a comment\ndef f(x):\n    """Why."""\n    return x + 1  # note\n\n\n'
@@ -85,10 +85,10 @@ def test_the_model_key_follows_everything_learning_reads(tmp_path, scenarios):
 
     import yaml
 
-    from tai_drake.learning.pipeline import _import_closure
+    from tai_drake.learning.pipeline import import_closure
     from tai_drake.scenario import load_scenario
 
-    files = {p.as_posix().split("tai_drake/", 1)[1] for p in _import_closure(("tai_drake.learning.pipeline",))}
+    files = {p.as_posix().split("tai_drake/", 1)[1] for p in import_closure(("tai_drake.learning.pipeline",))}
     assert {"world/kinematics.py", "world/arm_ik.py", "world/closed_form_ik.py", "world/drake_ik.py",
             "world/shapes.py", "poses.py", "state.py", "learning/adaptation/driver.py"} <= files
     assert not any(f.startswith("planning/search/") for f in files) and "run.py" not in files

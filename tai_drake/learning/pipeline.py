@@ -45,7 +45,7 @@ Progress = Callable[[str], None]
 LEARNING_SEED = 0  # every model is learned with this seed: the cache key (the digest) does not hold one
 
 
-def _import_closure(roots: tuple[str, ...]) -> tuple[Path, ...]:
+def import_closure(roots: tuple[str, ...]) -> tuple[Path, ...]:
     """The files of every ``tai_drake`` module the ``roots`` import, directly or not, anywhere in their code
     (function-level imports too): what the learner's result can depend on, found from the import graph."""
     seen: dict[str, Path] = {}
@@ -71,7 +71,7 @@ def _import_closure(roots: tuple[str, ...]) -> tuple[Path, ...]:
     return tuple(seen[n] for n in sorted(seen))
 
 
-def _code_fingerprint(path: Path) -> bytes:
+def code_fingerprint(path: Path) -> bytes:
     """The module's syntax tree without docstrings: what the learner computes, not how it is explained, so
     editing a comment or a docstring keeps the cached and shipped models valid."""
     tree = ast.parse(path.read_text())
@@ -87,7 +87,7 @@ def _code_fingerprint(path: Path) -> bytes:
 @functools.cache
 def _learner_fingerprints() -> tuple[bytes, ...]:
     """Once per process: parsing the learner's modules takes ~0.3 s, and its code cannot change meanwhile."""
-    return tuple(_code_fingerprint(path) for path in _import_closure(("tai_drake.learning.pipeline",)))
+    return tuple(code_fingerprint(path) for path in import_closure(("tai_drake.learning.pipeline",)))
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """The adaptation graph: the demonstration's phases subsampled to nodes.
 
 Each phase (reach, manipulate, release) is subsampled to nodes ``node_spacing`` apart (at most
-``_MAX_NODES_PER_PHASE`` per phase; phase boundaries are shared nodes). Per node the program's decision variables
+``MAX_NODES_PER_PHASE`` per phase; phase boundaries are shared nodes). Per node the program's decision variables
 are the gripper position ``p_i`` (3) and the base pose ``x_i, y_i, yaw_i`` (bounded), plus one torso height per
 action.
 """
@@ -21,7 +21,7 @@ from tai_drake.learning.adaptation.config import (
 from tai_drake.poses import invert
 
 _MIN_NODES_PER_PHASE = 3
-_MAX_NODES_PER_PHASE = 25
+MAX_NODES_PER_PHASE = 25
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,7 +53,7 @@ def interp_poses(t_src: np.ndarray, T: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def _phase_times(times: np.ndarray, cfg: AdaptationConfig) -> np.ndarray:
     t0, t1 = float(times[0]), float(times[-1])
-    n = int(np.clip(round((t1 - t0) / cfg.node_spacing) + 1, _MIN_NODES_PER_PHASE, _MAX_NODES_PER_PHASE))
+    n = int(np.clip(round((t1 - t0) / cfg.node_spacing) + 1, _MIN_NODES_PER_PHASE, MAX_NODES_PER_PHASE))
     return np.linspace(t0, t1, n)
 
 

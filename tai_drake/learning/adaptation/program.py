@@ -13,7 +13,7 @@ Terms (weights in ``AdaptationConfig``, limits in this module and ``adaptation.c
   ``X_WO_i X_OG`` exactly (bounding-box equalities), so the object moves as demonstrated (doors: the arc);
 - base speed (hard, linear): per segment an octagon circumscribing the ``BASE_SPEED * dt`` disc shrunk by
   ``cos(pi/8)`` (so the true speed is <= BASE_SPEED), and ``|dyaw| <= BASE_YAW_RATE * dt``;
-- furniture (hard, linear, softened by the SCP slack; ``_footprint_rows``): each robot part (``_ROBOT_PARTS``: the
+- furniture (hard, linear, softened by the SCP slack; ``footprint_rows``): each robot part (``ROBOT_PARTS``: the
   base body, and the spine behind the torso, which meets table tops) stays ``footprint_margin`` outside each
   furniture footprint (``furniture_footprints``) whose heights it overlaps, on the side of the face that
   separates them at the current base iterate (so a base beside a table leg may slide under the top);
@@ -61,7 +61,7 @@ _W_IK_GRIPPER = 1e4  # per m^2 of a free gripper node off the position the repai
 # body's. The arms are not parts: the working arm is the ring's and the repair's business; the idle LEFT arm
 # parked beside its shoulder (``pr2.PARKED_ARM``) is not a part either: as one it kept the base so far from
 # the table that top grasps near a rim failed.
-_ROBOT_PARTS: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = (
+ROBOT_PARTS: tuple[tuple[tuple[float, float], tuple[float, float], tuple[float, float]], ...] = (
     ((0.0, 0.0), (0.334, 0.334), (0.0, 0.312)), ((-0.197, 0.0), (0.137, 0.13), (0.312, 0.70)))
 _FOOTPRINT_RANGE = 0.35  # m: footprints farther than this from a part at the base iterate are ignored
 _SCP_ITERATIONS = 30
@@ -132,7 +132,7 @@ def solve_program(nodes: Nodes, tg: Targets, cfg: AdaptationConfig,
     if cfg.solver == "scp":
         return _solve_scp(prog, P, B, tau, tg, cfg, P0, B0, tau0, t0)
     _add_ring_nonlinear(prog, P, B, tg)
-    for row in _footprint_rows(tg, B0, cfg):
+    for row in footprint_rows(tg, B0, cfg):
         _add_footprint_row(prog, B, row)
     guess = np.zeros(prog.num_vars())
     prog.SetDecisionVariableValueInVector(P, P0, guess)
@@ -279,7 +279,7 @@ def _add_ring_nonlinear(prog, P, B, tg: Targets) -> None:
                                np.array([P[i, 0], P[i, 1], B[i, 0], B[i, 1], B[i, 2]]))
 
 
-def _footprint_rows(tg: Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[tuple]:
+def footprint_rows(tg: Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[tuple]:
     """Base keep-out, linearised at the base iterate ``Bk``: per node, robot part and nearby footprint one
     half-plane.
 
@@ -294,11 +294,11 @@ def _footprint_rows(tg: Targets, Bk: np.ndarray, cfg: AdaptationConfig) -> list[
     an SCP fixed point.
     """
     rows = []
-    if not _ROBOT_PARTS or not tg.footprints:
+    if not ROBOT_PARTS or not tg.footprints:
         return rows
-    reach = max(np.hypot(abs(ox) + hx, abs(oy) + hy) for (ox, oy), (hx, hy), _ in _ROBOT_PARTS)
+    reach = max(np.hypot(abs(ox) + hx, abs(oy) + hy) for (ox, oy), (hx, hy), _ in ROBOT_PARTS)
     for fp in tg.footprints:
-        parts = [p for p in _ROBOT_PARTS  # a part above the floor meets only what starts above its bottom
+        parts = [p for p in ROBOT_PARTS  # a part above the floor meets only what starts above its bottom
                  if not (fp.z_range[1] < p[2][0] or fp.z_range[0] > p[2][1]
                          or (p[2][0] > 0.0 and fp.z_range[0] < p[2][0]))]
         if not parts:
@@ -338,7 +338,7 @@ def _push_out_of_footprints(B0: np.ndarray, tg: Targets, cfg: AdaptationConfig) 
     """Initial guess: each nominal base moved out along the violated half-planes (a feasible-ish start)."""
     B = B0.copy()
     for _ in range(3):
-        for i, n, k_yaw, bound in _footprint_rows(tg, B, cfg):
+        for i, n, k_yaw, bound in footprint_rows(tg, B, cfg):
             gap = bound - (n @ B[i, :2] - k_yaw * B[i, 2])
             if gap > 0.0:
                 B[i, :2] += gap * n
@@ -379,7 +379,7 @@ def _solve_scp(prog, P, B, tau, tg: Targets, cfg: AdaptationConfig, P0, B0, tau0
             added.append(prog.AddLinearConstraint(-sb_max * dl[0] + cb_max * dl[1] - sigma[i] <= 0.0))
             added.append(prog.AddLinearConstraint(sb_min * dl[0] - cb_min * dl[1] - sigma[i] <= 0.0))
         added.append(prog.AddBoundingBoxConstraint((Bk - trust).ravel(), (Bk + trust).ravel(), B.ravel()))
-        added += [_add_footprint_row(prog, B, row, sigma) for row in _footprint_rows(tg, Bk, cfg)]
+        added += [_add_footprint_row(prog, B, row, sigma) for row in footprint_rows(tg, Bk, cfg)]
         result = solver.Solve(prog)
         for b in added:
             prog.RemoveConstraint(b)

@@ -2,7 +2,7 @@
 
 The ring is a conservative summary of the reach (the PR2 also reaches with the gripper beside or behind its
 shoulder, bearings down to -120 deg), and a base pushed by half-plane cuts rarely finds its way round a table.
-So each run of failing nodes is first solved on the robot model: a chained IK (``_ik_step``) from the feasible
+So each run of failing nodes is first solved on the robot model: a chained IK (``ik_step``) from the feasible
 node before the run, each node seeded with the previous node's joints, the base free but confined to the
 base-speed box around the previous base (``_SPEED_SHARE``), the torso fixed, joint limits and 5 mm
 clearance; where the box is too tight, a base-free ``Kinematics.solve`` from the same seed; a phase with no
@@ -47,9 +47,9 @@ _W_DEVIATE_POSITION = 1e3
 _W_DEVIATE_ANGLE = 20.0
 
 
-def _ik_step(world, kin: Kinematics, X_WG: RigidTransform, q_seed: np.ndarray, torso: float,
-             base_lo: np.ndarray, base_hi: np.ndarray, base_ref: np.ndarray, carried: Carried | None,
-             min_distance: float = 0.005, deviation: AdaptationConfig | None = None) -> np.ndarray | None:
+def ik_step(world, kin: Kinematics, X_WG: RigidTransform, q_seed: np.ndarray, torso: float,
+            base_lo: np.ndarray, base_hi: np.ndarray, base_ref: np.ndarray, carried: Carried | None,
+            min_distance: float = 0.005, deviation: AdaptationConfig | None = None) -> np.ndarray | None:
     """One node of a chained IK: tool at ``X_WG``, torso fixed, base free inside ``[base_lo, base_hi]`` (the
     base-speed box around the previous node's base), pulled toward ``base_ref`` (weight 1 per m^2, 0.3 per
     rad^2) and the arm toward the seed (0.1 per rad^2); joint limits and a ``min_distance`` clearance to
@@ -71,7 +71,7 @@ def repair_nodes(world, kin: Kinematics, action: SegmentedActionLike, nodes: Nod
     """Chained IK through every run of failing nodes: find base poses at which the robot model reaches them.
 
     Per phase and run of consecutive failing nodes: from the feasible node before the run (or, for a run at
-    the phase start, backward from the one after it) each node of the run is solved by ``_ik_step`` seeded
+    the phase start, backward from the one after it) each node of the run is solved by ``ik_step`` seeded
     with the previous node's joints, its base confined to what the base speed limits allow from the previous
     base (``_SPEED_SHARE`` of ``BASE_SPEED`` / ``BASE_YAW_RATE``) and pulled toward the program's base for it. A
     phase without any feasible node is anchored first: ``Kinematics.solve`` with the base free from eight
@@ -156,10 +156,10 @@ def _chain(world, kin: Kinematics, traj: PhaseTrajectory, t: np.ndarray, q_ph: n
         ref = np.array(sol.B[g], float)
         ref[2] = b_prev[2] + wrap_angle(ref[2] - b_prev[2])
         X = to_rigid_transform(traj.gripper[k])
-        q = _ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held)
+        q = ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held)
         reached = None
         if q is None and free[k] and cfg.deviate:  # a free node: the gripper may leave the hand's path ...
-            q = _ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held,
+            q = ik_step(world, kin, X, q_ph[prev], torso, b_prev - half, b_prev + half, ref, held,
                          deviation=cfg)
             if q is not None:
                 reached = world.tool_pose(kin.side, q).GetAsMatrix4()

@@ -87,7 +87,7 @@ _APPROACH_ZONE = 0.2  # m around the grasp / release pose where the approach lin
 # line by a quintic of their proximity (1 at the pose): fingers come in and leave along the approach axis
 # instead of sweeping sideways into the object (the tightening blend only adds to this)
 _APPROACH_BLEND = True
-_HEADING_NOMINAL = True  # base nominal behind the gripper where the teacher faced away (_behind_the_gripper)
+_HEADING_NOMINAL = True  # base nominal behind the gripper where the teacher faced away (behind_the_gripper)
 _SHAPE_PATHS = False  # reach/release targets from _robot_path_targets (ready start, approach line)
 _READY_START = True  # with _SHAPE_PATHS: the reach starts at the robot's ready tool pose
 _READY_BLEND = 0.5  # share of the reach over which the ready pose blends into the mapped human path
@@ -163,8 +163,8 @@ def _base_nominal(nodes: Nodes, G: np.ndarray, ring: RingModel, man: np.ndarray)
     return np.column_stack([base_xy, nodes.torso_yaw])
 
 
-def _behind_the_gripper(base_nom: np.ndarray, G: np.ndarray, head: np.ndarray, ring: RingModel,
-                        ease: float = np.deg2rad(20.0)) -> np.ndarray:
+def behind_the_gripper(base_nom: np.ndarray, G: np.ndarray, head: np.ndarray, ring: RingModel,
+                       ease: float = np.deg2rad(20.0)) -> np.ndarray:
     """Base nominals where the teacher faced away from the tool's approach, moved behind the gripper.
 
     A teacher may carry a box by its end and turn to walk on (Task 2: facing the table, the box still held
@@ -253,7 +253,7 @@ def build_targets(nodes: Nodes, X_OG: np.ndarray, cfg: AdaptationConfig, tight: 
     head = nodes.torso_yaw + wrap_angle(head - nodes.torso_yaw)
     head = np.where(horiz >= HEADING_MIN_HORIZONTAL, head, np.nan)
     if _HEADING_NOMINAL:
-        base_nom = _behind_the_gripper(base_nom, G, head, ring)
+        base_nom = behind_the_gripper(base_nom, G, head, ring)
     ready_start = None
     if ready_B is not None and _READY_START and _SHAPE_PATHS:
         torso = 0.15 if cfg.torso_nominal is None else float(cfg.torso_nominal)  # ready_B was taken at this lift
