@@ -1,12 +1,14 @@
 """Typed failures of the IK seam: a real collision names its two bodies and depth, an unreachable waypoint its
 offset, and the text of each is the human reason reports and saved adaptations have always carried."""
 
+from dataclasses import replace
+
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from tai_drake.state import BasePose
 from tai_drake.world.failures import Failure, FailureKind
-from tai_drake.world.kinematics import Carried, Kinematics
+from tai_drake.world.kinematics import Carried, Kinematics, TrackResult
 
 TOP_DOWN = RotationMatrix(RollPitchYaw(0, np.pi / 2, 0))
 
@@ -65,3 +67,18 @@ def test_an_unreachable_waypoint_carries_its_offset_and_the_rest_are_not_reached
     dp, da = first.offset
     assert tr.reasons[0] == f"unreachable ({dp * 1000:.0f} mm, {np.degrees(da):.0f} deg off)"
     assert rest.kind is FailureKind.NOT_REACHED and tr.reasons[1] == "not reached"
+
+
+def test_a_tracked_paths_reasons_follow_its_typed_failures():
+    """``TrackResult.reasons`` is the text of its ``failures``: a verdict rewritten (a forgiven touch) cannot
+    leave a stale reason behind; a failure's context prefixes both its text and its label."""
+    hit = Failure.collision("pr2/r_gripper_palm_link", "box", 0.0042)
+    tr = TrackResult(np.zeros((3, 2)), np.array([True, False, False]), [None, hit, Failure(FailureKind.NOT_REACHED)])
+    assert tr.reasons == ["", "collision pr2/r_gripper_palm_link - box (4.2 mm)", "not reached"]
+    tr.feasible[1], tr.failures[1] = True, None
+    assert tr.reasons[1] == "" and tr.first_failure == 2
+    pre = replace(hit, context="pre-grasp")
+    assert str(pre) == "pre-grasp: collision pr2/r_gripper_palm_link - box (4.2 mm)"
+    assert pre.label == "pre-grasp: collision pr2/r_gripper_palm_link - box"
+    graze = Failure.grazing("lid", "box", 0.0031)
+    assert (str(graze), graze.label) == ("carried lid grazes box (3.1 mm)", "carried lid grazes box")

@@ -14,6 +14,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from tai_drake.improvise import make_problem
 from tai_drake.planning.plan import PlanStep
 from tai_drake.state import BasePose
+from tai_drake.world.failures import FailureKind
 
 TASK = "task1_box_lid"
 
@@ -100,11 +101,15 @@ def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_m
     box = RigidTransform(X_lid.translation()[:2].tolist() + [lid_bottom - 0.003 - 0.10])  # 0.10 m tall
     for state, cut in ((before.with_object("small_box", box), True), (before, False)):
         w.set_state(state, robot_base=False)
-        res = TrackResult(m.q[a:b].copy(), np.ones(n, bool), [""] * n)
+        res = TrackResult(m.q[a:b].copy(), np.ones(n, bool), [None] * n)
         out = problem.tracker.clear_in_transit(res, Carried("lid", X_GO))
         assert (not out.all_feasible) == cut, out.reasons[out.first_failure] if not out.all_feasible else ""
-        if cut:
-            assert "grazes small_box" in out.reasons[out.first_failure]
+        if cut:  # typed: the two bodies and the distance (3 mm gap, under the transit clearance), then "not reached"
+            f = out.failures[out.first_failure]
+            assert f.kind is FailureKind.GRAZES and f.bodies == ("lid", "small_box") and 0.0 <= f.depth < margin
+            assert str(f) == f"carried lid grazes small_box ({1e3 * f.depth:.1f} mm)" == out.reasons[out.first_failure]
+            assert f.label == "carried lid grazes small_box"
+            assert all(x.kind is FailureKind.NOT_REACHED for x in out.failures[out.first_failure + 1:])
             assert out.first_failure <= mid - a
 
 

@@ -23,6 +23,7 @@ class FailureKind(Enum):
     OFF_TARGET = "IK off target"  # Drake's program converged beside the target
     NOT_CONVERGED = "IK did not converge"
     NO_SOLUTION = "no solution"
+    GRAZES = "grazes"  # a carried object passes closer than the transit clearance (``depth``: the distance)
 
 
 @dataclass(frozen=True)
@@ -35,15 +36,26 @@ class Failure:
     depth: float = 0.0
     offset: tuple[float, float] | None = None
     detail: str = ""
+    context: str = ""  # where on a path it happened ("pre-grasp"), prefixed to the text and the label
 
     @staticmethod
     def collision(a: str, b: str, depth: float) -> Failure:
         return Failure(FailureKind.COLLISION, (a, b), depth)
 
+    @staticmethod
+    def grazing(carried: str, other: str, distance: float) -> Failure:
+        return Failure(FailureKind.GRAZES, (carried, other), distance)
+
     def __str__(self) -> str:
+        text = self._text()
+        return f"{self.context}: {text}" if self.context else text
+
+    def _text(self) -> str:
         k = self.kind
         if k is FailureKind.COLLISION:
             return f"collision {self.bodies[0]} - {self.bodies[1]} ({self.depth * 1000:.1f} mm)"
+        if k is FailureKind.GRAZES:
+            return f"carried {self.bodies[0]} grazes {self.bodies[1]} ({1e3 * self.depth:.1f} mm)"
         if k is FailureKind.UNREACHABLE and self.offset is not None:
             dp, da = self.offset
             return f"unreachable ({dp * 1000:.0f} mm, {np.degrees(da):.0f} deg off)"
@@ -56,8 +68,12 @@ class Failure:
     def label(self) -> str:
         """The failure without its numbers (``collision pr2/r_forearm_link - table``), for counting."""
         if self.kind is FailureKind.COLLISION:
-            return f"collision {self.bodies[0]} - {self.bodies[1]}"
-        return f"{self.kind.value} ({self.detail})" if self.detail else self.kind.value
+            label = f"collision {self.bodies[0]} - {self.bodies[1]}"
+        elif self.kind is FailureKind.GRAZES:
+            label = f"carried {self.bodies[0]} grazes {self.bodies[1]}"
+        else:
+            label = f"{self.kind.value} ({self.detail})" if self.detail else self.kind.value
+        return f"{self.context}: {label}" if self.context else label
 
     @property
     def robot_links(self) -> tuple[str, ...]:
@@ -66,6 +82,11 @@ class Failure:
 
     def involves_robot(self) -> bool:
         return any(b.startswith(ROBOT_PREFIX) for b in self.bodies)
+
+
+def kind_of(failure: Failure | None) -> FailureKind | None:
+    """The failure's kind, None for none (a feasible waypoint)."""
+    return None if failure is None else failure.kind
 
 
 def describe(failure: Failure | None) -> str:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -43,18 +43,16 @@ class IkResult:
 
 @dataclass
 class TrackResult:
-    """Joint path of a tracked tool trajectory with a verdict per waypoint: ``failures`` typed (None where
-    feasible), ``reasons`` their text (a plain list: callers that judge a path further rewrite it)."""
+    """Joint path of a tracked tool trajectory with a verdict per waypoint: ``failures`` (None where feasible)
+    are what callers judge and rewrite; ``reasons`` is their text."""
 
     q: np.ndarray  # (N, n_robot)
     feasible: np.ndarray  # (N,) bool
-    reasons: list[str] = field(default_factory=list)
-    failures: list[Failure | None] = field(default_factory=list)
+    failures: list[Failure | None]
 
-    @staticmethod
-    def of(q: np.ndarray, feasible: np.ndarray, failures: list[Failure | None]) -> TrackResult:
-        """A result whose reasons are the text of its failures."""
-        return TrackResult(q, feasible, [describe(f) for f in failures], failures)
+    @property
+    def reasons(self) -> list[str]:
+        return [describe(f) for f in self.failures]
 
     @property
     def all_feasible(self) -> bool:

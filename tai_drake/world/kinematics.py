@@ -349,7 +349,7 @@ class Kinematics:
                 out[i + 1:] = q
                 failures.extend([Failure(FailureKind.NOT_REACHED)] * (len(X_WG) - i - 1))
                 break
-        return TrackResult.of(out, ok, failures)
+        return TrackResult(out, ok, failures)
 
     def _planned(self, planned, i: int, q: np.ndarray, q_prev: np.ndarray, X: RigidTransform):
         """Waypoint ``i`` of a path solved whole, when it has a solution within a joint step of the one before

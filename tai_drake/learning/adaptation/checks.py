@@ -25,7 +25,7 @@ from tai_drake.poses import (
     to_rigid_transform,
 )
 from tai_drake.state import BasePose
-from tai_drake.world.failures import Failure, FailureKind
+from tai_drake.world.failures import Failure, FailureKind, describe
 from tai_drake.world.kinematics import Carried, Kinematics
 
 
@@ -71,13 +71,13 @@ def check_phases(world, kin: Kinematics, action: SegmentedActionLike, phases: Ma
             bases = [BasePose(float(b[0]), float(b[1]), float(b[2])) for b in traj.base]
             held = carried if name == "manipulate" else None
             res = kin.track(X, bases, torso, q, carried=held, stop_at_failure=False)  # a verdict per node
+            notes: dict[int, str] = {}  # feasible nodes whose verdict came another way than tracking
             for j in np.flatnonzero(~res.feasible):
                 hint = hints.get((name, int(j)))
                 if hint is not None:
                     again = kin.track([X[j]], [bases[j]], torso, hint, carried=held, stop_at_failure=False)
                     if again.feasible[0]:
-                        res.q[j], res.feasible[j], res.reasons[j] = again.q[0], True, ""
-                        res.failures[j] = None
+                        res.q[j], res.feasible[j], res.failures[j] = again.q[0], True, None
                         continue
                 if restarts and not _demonstrated_contact(res.failures[j], action.object):
                     # tracking is one warm-started local solve: stuck on its branch it calls a node unreachable
@@ -87,12 +87,13 @@ def check_phases(world, kin: Kinematics, action: SegmentedActionLike, phases: Ma
                                       restarts=restarts, rng=np.random.default_rng(int(j)))
                     if fresh.success:
                         res.q[j], res.feasible[j] = fresh.q, True
-                        res.reasons[j] = "reached by IK from another seed (tracking: " + res.reasons[j] + ")"
+                        notes[int(j)] = "reached by IK from another seed (tracking: " + res.reasons[j] + ")"
                         res.failures[j] = None
             qs[name] = res.q.copy()
             q = res.q[-1].copy()
             for j in range(len(traj)):
-                ok, reason, failure = bool(res.feasible[j]), res.reasons[j], res.failures[j]
+                ok, failure = bool(res.feasible[j]), res.failures[j]
+                reason = notes.get(j, describe(failure))
                 if not ok and name == "manipulate" and _demonstrated_contact(failure, action.object):
                     # the carried object touches the scene at its DEMONSTRATED pose (tracking noise, a lid slid
                     # off its box): no choice of gripper or base changes that, so it does not count against them

@@ -13,6 +13,7 @@ from tai_drake.planning.drake_problem.paths import joint_steps, retreat, smooths
 from tai_drake.planning.joint_rrt import RrtConfig, densify, rrt_connect
 from tai_drake.state import BasePose, State
 from tai_drake.world import pr2
+from tai_drake.world.failures import Failure, describe
 from tai_drake.world.kinematics import Carried
 
 # a door let go of: the hand slides past its edge (m), round toward the base (m), the base backs off (m)
@@ -34,10 +35,10 @@ class ArmPosture(ContextPart):
     """Collision-checked joint paths of the arms."""
 
     def joint_path(self, qa: np.ndarray, qb: np.ndarray, steps: int, *, eased: bool = False,
-                    carried: Carried | None = None) -> tuple[np.ndarray, str]:
+                    carried: Carried | None = None) -> tuple[np.ndarray, Failure | None]:
         """``steps`` configurations from ``qa`` (excluded) to ``qb``, straight in joint space, each collision
         checked (with ``carried`` in the hand): the waypoints (up to the first collision) and that collision
-        ("" when free). ``eased``
+        (None when free). ``eased``
         spaces them by a smoothstep, so a path timed at uniform steps starts and stops gently (a fold that
         sets off at full joint speed leaves the simulated arm behind)."""
         s = np.linspace(0, 1, steps + 1)[1:]
@@ -45,10 +46,10 @@ class ArmPosture(ContextPart):
             s = smoothstep(s)
         qs = qa[None] + s[:, None] * (qb - qa)[None]
         for i, qi in enumerate(qs):
-            reason = self.kin.collision_reason(qi, carried)
-            if reason:
-                return qs[:i + 1], reason
-        return qs, ""
+            failure = self.kin.collision_failure(qi, carried)
+            if failure is not None:
+                return qs[:i + 1], failure
+        return qs, None
 
     def retract(self, q: np.ndarray, q_ready: np.ndarray) -> tuple[np.ndarray, str]:
         """Joint-space path from ``q`` to the carry configuration, every configuration collision checked.
@@ -88,7 +89,7 @@ class ArmPosture(ContextPart):
         sampled = self.sampled_retract(q, q_ready)
         if sampled is not None:
             return sampled, ""
-        return qs, first
+        return qs, describe(first)
 
     def tucked_idle(self, q: np.ndarray, state: State) -> tuple[np.ndarray, np.ndarray, str]:
         """The idle arm tucked (ROS's tuck, over the base: |y| < 0.33 m) for driving where the parked arm,
@@ -111,14 +112,14 @@ class ArmPosture(ContextPart):
         w = self.world
         idle = np.asarray(w.arm_indices[self.ctx.idle_side])
         w.set_state(state, robot_base=False)
-        first = ""
+        first = None
         for moved_first in ((), (3,), (0, 1, 2, 4, 5, 6)):  # arm joint 3 is the elbow flex
             via = [qb]
             if moved_first:
                 mid = qa.copy()
                 mid[idle[list(moved_first)]] = qb[idle[list(moved_first)]]
                 via = [mid, qb]
-            parts, q_from, why = [], qa, ""
+            parts, q_from, why = [], qa, None
             for q_to in via:
                 steps = joint_steps(q_from, q_to, _IDLE_ARM_STEP, at_least=_RETRACT_STEPS)
                 part, why = self.joint_path(q_from, q_to, steps, eased=True)
@@ -129,7 +130,7 @@ class ArmPosture(ContextPart):
             if not why:
                 return np.vstack(parts), ""
             first = first or why
-        return np.zeros((0, len(qa))), first
+        return np.zeros((0, len(qa))), describe(first)
 
     def folded(self, q: np.ndarray) -> np.ndarray:
         """``q`` with the active arm in its carry configuration (base, torso and the other arm kept)."""

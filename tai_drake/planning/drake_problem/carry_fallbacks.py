@@ -138,7 +138,7 @@ class CarryFallbacks(ContextPart):
                             continue
                         X_rest, second = direct
                     n_drive = len(drive)
-                    driven = TrackResult(drive.reshape(n_drive, -1), np.ones(n_drive, bool), [""] * n_drive)
+                    driven = TrackResult(drive.reshape(n_drive, -1), np.ones(n_drive, bool), [None] * n_drive)
                     return W + [G_pre] * n_drive + X_rest, joined(first, driven, second)
         return why
 
@@ -166,7 +166,7 @@ class CarryFallbacks(ContextPart):
             qs, why = self.posture.joint_path(qa, qb, joint_steps(qa, qb, 0.02, at_least=5), eased=True,
                                        carried=carried)
             if why:
-                return why
+                return str(why)
             moves.append(qs)
         qs = np.vstack(moves)
         X_moves = [w.tool_pose(self.side, qi) for qi in qs]
@@ -175,7 +175,7 @@ class CarryFallbacks(ContextPart):
         down = self.tracker.track_relaxed(X_down, [place] * n_down, torso, q_top, carried, {})
         if not down.all_feasible:
             return f"down: {down.reasons[down.first_failure]}"
-        moved = TrackResult(qs, np.ones(len(qs), bool), [""] * len(qs))
+        moved = TrackResult(qs, np.ones(len(qs), bool), [None] * len(qs))
         return X_moves + X_down, joined(moved, down)
 
     def withdraw_and_stow(self, X0: RigidTransform, back: float, here: BasePose, torso: float, q0: np.ndarray,

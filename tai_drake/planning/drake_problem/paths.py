@@ -66,7 +66,7 @@ def joined(*parts: TrackResult) -> TrackResult:
     """Consecutive tracked segments as one result (empty segments add nothing)."""
     parts = tuple(p for p in parts if len(p.q))
     return TrackResult(np.vstack([p.q for p in parts]), np.concatenate([p.feasible for p in parts]),
-                       [r for p in parts for r in p.reasons])
+                       [f for p in parts for f in p.failures])
 
 
 def lifted(X: list[RigidTransform], height: float) -> list[RigidTransform]:

@@ -3,6 +3,8 @@ scrapes past something."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from pydrake.math import RigidTransform
 
@@ -10,6 +12,7 @@ from tai_drake.planning.drake_problem.context import APPROACH_DISTANCE, ContextP
 from tai_drake.planning.drake_problem.paths import interpolated, joined, joint_steps
 from tai_drake.poses import wrap_angle
 from tai_drake.state import BasePose
+from tai_drake.world.failures import Failure, FailureKind
 from tai_drake.world.kinematics import TrackResult
 
 
@@ -41,7 +44,7 @@ class DirectReach(ContextPart):
             pre = kin.solve(X_pre, base=base, torso=torso, q_seed=q, restarts=1, rng=np.random.default_rng(0))
             if not pre.success:
                 if fail is None:
-                    fail = ([X_pre], TrackResult(q[None].copy(), np.zeros(1, bool), [f"pre-grasp: {pre.reason}"]),
+                    fail = ([X_pre], TrackResult(q[None].copy(), np.zeros(1, bool), [replace(pre.failure or Failure(FailureKind.NO_SOLUTION), context="pre-grasp")]),
                             base)
                 continue
             q_pre = pre.q.copy()
@@ -50,9 +53,9 @@ class DirectReach(ContextPart):
             X_moves = [w.tool_pose(self.side, qi) for qi in qs]
             if why:  # the joint path stops at its first collision
                 ok = np.arange(len(qs)) < len(qs) - 1
-                fail = (X_moves, TrackResult(qs, ok, ["" if o else why for o in ok]), base)
+                fail = (X_moves, TrackResult(qs, ok, [None if o else why for o in ok]), base)
                 continue
-            moved = TrackResult(qs, np.ones(len(qs), bool), [""] * len(qs))
+            moved = TrackResult(qs, np.ones(len(qs), bool), [None] * len(qs))
             n_in = max(2, int(np.ceil(APPROACH_DISTANCE / 0.005)))
             X_in = [interpolated(X_pre, X_grasp, (i + 1) / n_in) for i in range(n_in)]
             w.set_robot_positions(q_pre)
@@ -64,7 +67,7 @@ class DirectReach(ContextPart):
         return fail
 
     def joint_path_via(self, q: np.ndarray, q_pre: np.ndarray, X_pre: RigidTransform, base: BasePose,
-                        torso: float) -> tuple[np.ndarray, str]:
+                        torso: float) -> tuple[np.ndarray, Failure | None]:
         """Straight in joint space to ``q_pre``, else through a configuration with the hand above the
         pre-grasp (the straight line swings the upper arm through what stands beside the object)."""
         w = self.world
@@ -79,7 +82,7 @@ class DirectReach(ContextPart):
                 q_up = up.q.copy()
                 q_up[w.base_indices] = q_pre[w.base_indices]  # the same base, its yaw unwrapped alike
                 via = [q_up, q_pre]
-            parts, qa, why = [], q, ""
+            parts, qa, why = [], q, None
             for qb in via:
                 seg, why = self.posture.joint_path(qa, qb, joint_steps(qa, qb, 0.05, at_least=5))
                 parts.append(seg)
@@ -87,6 +90,6 @@ class DirectReach(ContextPart):
                     break
                 qa = qb
             if not why:
-                return np.vstack(parts), ""
+                return np.vstack(parts), None
         return np.vstack(parts), why
 

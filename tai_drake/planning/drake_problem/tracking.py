@@ -7,6 +7,7 @@ import numpy as np
 
 from tai_drake.planning.drake_problem.context import ContextPart
 from tai_drake.planning.drake_problem.paths import joined
+from tai_drake.world.failures import Failure, FailureKind, kind_of
 from tai_drake.world.kinematics import Carried
 
 # m: carried object vs scenery forgiven while carrying; more lets an object be set down pressed into
@@ -53,7 +54,7 @@ class Tracker(ContextPart):
         final = kin.track(X[split:], bases[split:], torso, pre.q, ignore_collisions_with=(obj,))
         final.q = np.vstack([qs, final.q])
         final.feasible = np.concatenate([np.ones(len(qs), bool), final.feasible])
-        final.reasons = [""] * len(qs) + final.reasons
+        final.failures = [None] * len(qs) + final.failures
         return final
 
     def track_window(self, X, bases, torso, q0, obj, *, at_end: bool):
@@ -103,9 +104,9 @@ class Tracker(ContextPart):
             d, what = w.object_clearance(carried.name, margin)
             if d < margin:
                 res.feasible[i:] = False
-                res.reasons[i] = f"carried {carried.name} grazes {what} ({1e3 * d:.1f} mm)"
+                res.failures[i] = Failure.grazing(carried.name, what, d)
                 for k in range(i + 1, n):
-                    res.reasons[k] = "not reached"
+                    res.failures[k] = Failure(FailureKind.NOT_REACHED)
                 break
         return res
 
@@ -128,8 +129,8 @@ class Tracker(ContextPart):
             res = self.relax_carried(self.kin.track(X[start:], bases[start:], torso, q, carried=carried, **tol),
                                       X[start:], carried)
             k = res.first_failure
-            if k > 0 and res.reasons[k] == "not reached":  # waypoint k-1 was forgiven: carry on from it
-                res.q, res.feasible, res.reasons = res.q[:k], res.feasible[:k], res.reasons[:k]
+            if k > 0 and kind_of(res.failures[k]) is FailureKind.NOT_REACHED:  # waypoint k-1 forgiven: carry on from it
+                res.q, res.feasible, res.failures = res.q[:k], res.feasible[:k], res.failures[:k]
                 parts.append(res)
                 start, q = start + k, res.q[-1]
                 continue
@@ -139,7 +140,7 @@ class Tracker(ContextPart):
         if len(parts) > 1:
             out.q = np.vstack([p.q for p in parts])
             out.feasible = np.concatenate([p.feasible for p in parts])
-            out.reasons = [r for p in parts for r in p.reasons]
+            out.failures = [f for p in parts for f in p.failures]
         return out
 
     def relax_carried(self, res, X, carried: Carried):
@@ -147,7 +148,7 @@ class Tracker(ContextPart):
         w = self.world
         tol = _CARRIED_TOLERANCE
         for i, ok in enumerate(res.feasible):
-            if ok or not res.reasons[i].startswith("collision"):
+            if ok or kind_of(res.failures[i]) is not FailureKind.COLLISION:
                 continue
             w.set_robot_positions(res.q[i])
             w.set_object_pose(carried.name, self.kin.tool.CalcPoseInWorld(w.plant_context) @ carried.X_GO)
@@ -156,6 +157,6 @@ class Tracker(ContextPart):
                 obj_bad = w.object_contacts([carried.name], tolerance=tol)
             if not robot_bad and not obj_bad:
                 res.feasible[i] = True
-                res.reasons[i] = ""
+                res.failures[i] = None
         return res
 
