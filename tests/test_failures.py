@@ -82,3 +82,20 @@ def test_a_tracked_paths_reasons_follow_its_typed_failures():
     assert pre.label == "pre-grasp: collision pr2/r_gripper_palm_link - box"
     graze = Failure.grazing("lid", "box", 0.0031)
     assert (str(graze), graze.label) == ("carried lid grazes box (3.1 mm)", "carried lid grazes box")
+
+
+def test_a_steps_failure_reads_in_full_and_counts_without_numbers():
+    """A realisation failure keeps the waypoint and the depth in its text and drops both from its label, so
+    two failures at different waypoints and depths count as one cause."""
+    from tai_drake.planning.drake_problem.step_failure import RealisationFailure, StepFailure
+
+    a = StepFailure("reach", Failure.collision("pr2/r_forearm_link", "table", 0.0123), where="waypoint 12/40")
+    b = StepFailure("reach", Failure.collision("pr2/r_forearm_link", "table", 0.0051), where="waypoint 31/40")
+    drive = StepFailure("drive", detail="gave up after 3000 expansions", label_detail="no base path",
+                        also=" (idle arm tucked too)")
+    assert str(a) == "reach waypoint 12/40: collision pr2/r_forearm_link - table (12.3 mm)"
+    assert a.label == b.label == "reach: collision pr2/r_forearm_link - table"
+    assert (str(drive), drive.label) == ("drive: gave up after 3000 expansions (idle arm tucked too)", "drive: no base path")
+    both = RealisationFailure((("learned", a), ("stand", drive)))
+    assert str(both) == f"learned: {a}; stand: {drive}"
+    assert both.label == "learned: reach: collision pr2/r_forearm_link - table; stand: drive: no base path"

@@ -188,7 +188,7 @@ def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenario
         q_fold = m.q[-1].copy()
         q_fold[arm] = w.q_nominal[arm]
         retract, why = problem.posture.retract(m.q[-1], q_fold)
-        assert why == "", why
+        assert why is None, why
         np.testing.assert_allclose(retract[-1][arm], w.q_nominal[arm], atol=1e-9)
         for qi in retract:
             assert problem.kin.collision_reason(qi) == ""

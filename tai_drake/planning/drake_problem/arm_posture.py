@@ -51,17 +51,18 @@ class ArmPosture(ContextPart):
                 return qs[:i + 1], failure
         return qs, None
 
-    def retract(self, q: np.ndarray, q_ready: np.ndarray) -> tuple[np.ndarray, str]:
+    def retract(self, q: np.ndarray, q_ready: np.ndarray) -> tuple[np.ndarray, Failure | None]:
         """Joint-space path from ``q`` to the carry configuration, every configuration collision checked.
 
         Straight in joint space when that is free; else first away from what the hand is next to (the door
         it just let go of swings toward the robot): the gripper backs out along its approach axis, or the
-        base backs up, or both, and the arm folds from there. Returns the waypoints, or the first collision.
+        base backs up, or both, and the arm folds from there. Returns the waypoints and None, or the first
+        collision.
         """
         w, kin = self.world, self.kin
         qs, first = self.joint_path(q, q_ready, _RETRACT_STEPS)
-        if not first:
-            return qs, ""
+        if first is None:
+            return qs, None
         X0 = w.tool_pose(self.side, q)
         here = BasePose.from_array(q[w.base_indices])
         for back_hand, back_base in ((0.1, 0.0), (0.0, 0.25), (0.1, 0.25)):
@@ -85,11 +86,11 @@ class ArmPosture(ContextPart):
             target[w.base_indices] = qa[w.base_indices]
             seg, reason = self.joint_path(qa, target, _RETRACT_STEPS)
             if not reason:
-                return np.vstack(path + [seg]), ""
+                return np.vstack(path + [seg]), None
         sampled = self.sampled_retract(q, q_ready)
         if sampled is not None:
-            return sampled, ""
-        return qs, describe(first)
+            return sampled, None
+        return qs, first
 
     def tucked_idle(self, q: np.ndarray, state: State) -> tuple[np.ndarray, np.ndarray, str]:
         """The idle arm tucked (ROS's tuck, over the base: |y| < 0.33 m) for driving where the parked arm,
@@ -230,7 +231,7 @@ class ArmPosture(ContextPart):
                 continue
             res = rrt_connect(is_free, q[idx], goal[idx], lo, hi, np.random.default_rng(0),
                               replace(_RRT, max_iterations=iterations))
-            self.ctx.counts.note(self.ctx.counts.sampled_retract, "found" if res.path is not None else "failed")
+            self.ctx.counts.count(self.ctx.counts.sampled_retract, "found" if res.path is not None else "failed")
             if res.path is not None:
                 moves = densify(res.path, 0.05)
                 qs = np.repeat(q[None], len(moves), axis=0)

@@ -35,13 +35,10 @@ class ProblemCounts:
     time_check_s: float = 0.0
     time_realize_s: float = 0.0
 
-    def note(self, table: dict[str, int], reason: str) -> str:
-        """Count a realisation's ``reason`` by kind, and return that kind: each strategy's part ("learned:
-        ...; stand: ...") without its details in parentheses (depths, the pair's other details). The
-        strategies compose their reasons as text; the goal check's are typed (``goal_check.CheckFailure``)."""
-        key = "; ".join(part.split(" (")[0] for part in reason.split("; "))
+    @staticmethod
+    def count(table: dict[str, int], key: str) -> None:
+        """One more under ``key`` (a failure's label: no numbers, so equal causes add up)."""
         table[key] = table.get(key, 0) + 1
-        return key
 
 
 @dataclass

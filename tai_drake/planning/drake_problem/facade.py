@@ -169,14 +169,14 @@ class DrakeTaskProblem:
         cap = self._time_cap
         self.kin.set_interrupt(None if cap is None else cap.expired)
         try:
-            ok, reason, motion = self.realiser.realize(context, step)
+            motion, failure = self.realiser.realize(context, step)
         except Interrupted:
             cap.stops("realisation")
             return StepRealization(False, "the time cap ran out while realising")
         finally:
             self.kin.set_interrupt(None)
             self.counts.time_realize_s += time.perf_counter() - t0
-        if not ok:
-            label = self.counts.note(self.counts.realize_failed, reason)
-            return StepRealization(False, reason, label=label)
+        if failure is not None:
+            self.counts.count(self.counts.realize_failed, failure.label)
+            return StepRealization(False, str(failure), label=failure.label)
         return StepRealization(True, "", motion, RobotContext(motion.q[-1].copy()))

@@ -10,6 +10,7 @@ import numpy as np
 
 from tai_drake.planning.drake_problem.context import ContextPart, ProblemContext
 from tai_drake.planning.drake_problem.paths import accel_limited_times, interpolated, joint_steps, smoothstep
+from tai_drake.planning.drake_problem.step_failure import StepFailure
 from tai_drake.planning.motion_plan import StepMotion
 from tai_drake.planning.plan import PlanStep
 from tai_drake.state import BasePose, State
@@ -71,19 +72,19 @@ class StepBuilder(ContextPart):
         return StepMotion(obj, self.side, np.asarray(times), qarr, t_grasp, t_release, X_GO, self.segments,
                           grip, qarr[:, w.base_indices], {})
 
-    def check_pieces(self, before: State, after: State, obj: str, carried: Carried) -> str:
+    def check_pieces(self, before: State, after: State, obj: str, carried: Carried) -> StepFailure | None:
         """Collisions of the in-between configurations of jumps (the tracked waypoints were checked as they
-        were tracked): the first one, as a reason, or "" when every piece is free."""
+        were tracked): the first one, or None when every piece is free."""
         w, path = self.world, self.path
         for i, name in self.pieces:
             w.set_state(after if name in ("open", "release", "clear") else before, robot_base=False)
             if name == "manipulate":
-                why = self.kin.collision_reason(path[i], carried)
+                hit = self.kin.collision_failure(path[i], carried)
             else:
-                why = self.kin.collision_reason(path[i], ignore=(obj,) if name in ("reach", "release") else ())
-            if why:
-                return f"{name}: turning between waypoints: {why}"
-        return ""
+                hit = self.kin.collision_failure(path[i], ignore=(obj,) if name in ("reach", "release") else ())
+            if hit is not None:
+                return StepFailure(f"{name}: turning between waypoints", hit)
+        return None
 
     def jump_pieces(self, q_from: np.ndarray, q_to: np.ndarray) -> list[np.ndarray]:
         """A jump between two waypoints (the wrist turned over, an IK branch switch) as eased pieces at most

@@ -33,12 +33,14 @@ from tai_drake.planning.drake_problem.reach import DirectReach
 from tai_drake.planning.drake_problem.release import Release
 from tai_drake.planning.drake_problem.stands import Stands
 from tai_drake.planning.drake_problem.step_builder import StepBuilder, StepInProgress
+from tai_drake.planning.drake_problem.step_failure import RealisationFailure, StepFailure
 from tai_drake.planning.drake_problem.tracking import Tracker
 from tai_drake.planning.motion_plan import RobotContext, StepMotion
 from tai_drake.planning.plan import PlanStep
 from tai_drake.poses import invert, to_rigid_transform, to_rigid_transforms, wrap_angle
 from tai_drake.state import BasePose
 from tai_drake.world import pr2
+from tai_drake.world.failures import Failure
 from tai_drake.world.kinematics import Carried, TrackResult
 
 _PARKED_DRIVE_EXPANSIONS = 3000  # A* budget of a drive with the idle arm parked (then tucked: the default)
@@ -52,23 +54,25 @@ class StepRealiser(ContextPart):
         super().__init__(ctx)
         self.posture, self.stands, self.tracker = posture, stands, tracker
         self.reach, self.carrier, self.releaser = reach, carry, release
-        self.retracts: dict[bytes, tuple[np.ndarray, str]] = {}
+        self.retracts: dict[bytes, tuple[np.ndarray, Failure | None]] = {}
 
-    def realize(self, context: RobotContext | None, step: PlanStep) -> tuple[bool, str, StepMotion | None]:
+    def realize(self, context: RobotContext | None, step: PlanStep
+                ) -> tuple[StepMotion | None, RealisationFailure | None]:
         """Try the skill as learned (base and gripper from the motion models), then with the base standing
-        where IK says the grasp is reachable ("deviate as necessary"): the first feasible motion wins."""
-        reasons = []
+        where IK says the grasp is reachable ("deviate as necessary"): the first feasible motion wins, else
+        every strategy's failure."""
+        failures = []
         self.retracts = {}  # the retract is the same for every strategy: planned once per step
         for strategy in self.config.strategies:
             self.ctx.say(f"realising: move {step.action} relative to {step.template}, {strategy} strategy")
-            ok, reason, motion = self.realize_with(context, step, strategy)
-            if ok:
-                return ok, reason, motion
-            reasons.append(f"{strategy}: {reason}")
-        return False, "; ".join(reasons), None
+            motion, failure = self.realize_with(context, step, strategy)
+            if failure is None:
+                return motion, None
+            failures.append((strategy, failure))
+        return None, RealisationFailure(tuple(failures))
 
     def realize_with(self, context: RobotContext | None, step: PlanStep, strategy: str
-                     ) -> tuple[bool, str, StepMotion | None]:
+                     ) -> tuple[StepMotion | None, StepFailure | None]:
         w = self.world
         obj = step.action
         skill = self.ctx.learned.skills[obj]
@@ -84,57 +88,58 @@ class StepRealiser(ContextPart):
         # 1. retract the arm to the nominal carry configuration (joint interpolation, checked)
         q_ready, why = self._retract(s, q)
         if why:
-            return False, why, None
+            return None, why
         # 2. drive to where the skill starts (learned), or to a base from which IK reaches the grasp (stand)
         pre, why = self._drive_target(s, q, q_ready)
         if why:
-            return False, why, None
+            return None, why
         why = self._drive(s, q_ready, pre)
         if why:
-            return False, why, None
+            return None, why
         # 3. generate the action's motion from here
         q_here, why = self._act(s, s.builder.path[-1].copy())
         if why:
-            return False, why, None
+            return None, why
         if skill.motion.articulation is not None:
             cleared = self.posture.clear_articulated(q_here, after, obj, skill.motion.articulation)
             if cleared is not None:
                 s.builder.append("clear", cleared, np.full(len(cleared), DT))
         why = s.builder.check_pieces(before, after, obj, s.carried)
         if why:
-            return False, why, None
-        return True, "", s.builder.finish(after, obj, X_GO)
+            return None, why
+        return s.builder.finish(after, obj, X_GO), None
 
-    def _retract(self, s: StepInProgress, q: np.ndarray) -> tuple[np.ndarray, str]:
+    def _retract(self, s: StepInProgress, q: np.ndarray) -> tuple[np.ndarray, StepFailure | None]:
         """The carry configuration the arm retracts to (appended to the path), or why it cannot."""
         q_ready = self.posture.folded(q)
         if np.max(np.abs(q_ready - q)) > 1e-3:
             key = q.tobytes()
             if key not in self.retracts:
                 self.retracts[key] = self.posture.retract(q, q_ready)
-            qs, reason = self.retracts[key]
-            if reason:
-                return q_ready, f"retract: {reason}"
+            qs, failure = self.retracts[key]
+            if failure is not None:
+                return q_ready, StepFailure("retract", failure)
             s.builder.append("retract", qs, np.full(len(qs), 0.15))
             q_ready = qs[-1].copy()
-        return q_ready, ""
+        return q_ready, None
 
-    def _drive_target(self, s: StepInProgress, q: np.ndarray, q_ready: np.ndarray) -> tuple[BasePose | None, str]:
+    def _drive_target(self, s: StepInProgress, q: np.ndarray, q_ready: np.ndarray
+                      ) -> tuple[BasePose | None, StepFailure | None]:
         """The free base before the grasp the drive ends at (the stand set when the strategy has one)."""
         if s.strategy in ("stand", "direct"):
             s.stand = self.stands.shared_stand(s.before, s.after, s.O_start @ s.X_OG, s.O_goal @ s.X_OG, q,
                                                s.torso)
             if s.stand is None:
-                return None, "no stand pose reaches the grasp"
+                return None, StepFailure("no stand pose reaches the grasp")
             target = s.stand
         else:
             target = self.stands.learned_grasp_base(s.skill, s.O_start, s.O_goal, q_ready)
         pre = self.stands.pre_pose(s.before, target, q_ready)
         if pre is None:
-            return None, "drive: no collision-free base before the grasp"
-        return pre, ""
+            return None, StepFailure("drive", detail="no collision-free base before the grasp")
+        return pre, None
 
-    def _drive(self, s: StepInProgress, q_ready: np.ndarray, pre: BasePose) -> str:
+    def _drive(self, s: StepInProgress, q_ready: np.ndarray, pre: BasePose) -> StepFailure | None:
         """Drive the base to ``pre`` (the idle arm tucked if the parked one does not pass, parked again after):
         appended to the path, else why not."""
         w, before, b = self.world, s.before, s.builder
@@ -143,7 +148,7 @@ class StepRealiser(ContextPart):
         goal_base = BasePose.from_array(approach)
         if not (np.hypot(approach[0] - start_base.x, approach[1] - start_base.y) > 0.02
                 or abs(wrap_angle(approach[2] - start_base.yaw)) > np.deg2rad(2)):
-            return ""
+            return None
         idle = w.arm_indices[self.ctx.idle_side]
         tucked_already = np.allclose(q_ready[idle], pr2.TUCKED_ARM[self.ctx.idle_side])
         # with the tucked arm to fall back on, a drive with the parked arm is given a smaller search: one
@@ -157,7 +162,8 @@ class StepRealiser(ContextPart):
             if q_drive is not q_ready:
                 bp = self.ctx.paths.plan(w, before, start_base, goal_base, q_drive)
         if not bp.feasible:
-            return f"drive: {bp.reason}" + (f" (idle arm not tucked: {why})" if why else " (idle arm tucked too)")
+            return StepFailure("drive", detail=bp.reason, label_detail="no base path",
+                               also=f" (idle arm not tucked: {why})" if why else " (idle arm tucked too)")
         if q_drive is not q_ready:
             b.append("tuck", tuck, np.full(len(tuck), 0.15))
         poses = bp.sample(DRIVE_DT)
@@ -171,11 +177,12 @@ class StepRealiser(ContextPart):
             q_park[idle] = q_ready[idle]
             park, reason = self.posture.idle_arm_path(q_end, q_park, before)
             if reason:
-                return f"drive: the idle arm, tucked to pass, cannot park again ({reason})"
+                return StepFailure("drive", detail=f"the idle arm, tucked to pass, cannot park again ({reason})",
+                                   label_detail="the idle arm, tucked to pass, cannot park again")
             b.append("park", park, np.full(len(park), 0.15))
-        return ""
+        return None
 
-    def _act(self, s: StepInProgress, q_here: np.ndarray) -> tuple[np.ndarray, str]:
+    def _act(self, s: StepInProgress, q_here: np.ndarray) -> tuple[np.ndarray, StepFailure | None]:
         """Reach, carry and release from ``q_here`` (appended to the path): the configuration they end in, or
         why a phase failed."""
         w, skill = self.world, s.skill
@@ -204,10 +211,10 @@ class StepRealiser(ContextPart):
                 X, res = self.releaser.release(s, traj, X, bases, q_here)
             if not res.all_feasible:
                 i = res.first_failure
-                return q_here, f"{name} waypoint {i + 1}/{len(X)}: {res.reasons[i]}{also}"
+                return q_here, StepFailure(name, res.failures[i], where=f"waypoint {i + 1}/{len(X)}", also=also)
             s.builder.append(name, res.q, np.full(len(res.q), DT))
             q_here = res.q[-1].copy()
-        return q_here, ""
+        return q_here, None
 
     def _phase_bases(self, s: StepInProgress, name: str, traj, X: list, here: BasePose, q_here: np.ndarray
                      ) -> list[BasePose]:
