@@ -14,6 +14,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from tai_drake.improvise import make_problem
 from tai_drake.planning.plan import PlanStep
 from tai_drake.state import BasePose
+from tai_drake.world.failures import FailureKind
 
 TASK = "task1_box_lid"
 
@@ -59,10 +60,11 @@ def test_direct_reach_grasps_a_turned_small_box_without_touching_its_neighbours(
 @pytest.mark.slow
 def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_models):
     """Lid off the box onto the table (the goal Task 1's plan picked from the initial state). The realised
-    carry keeps ``transit_clearance`` (8 mm) from everything between lifting off and setting down (the
+    carry keeps ``TRANSIT_CLEARANCE`` (8 mm) from everything between lifting off and setting down (the
     middle 80 %), by an independent distance query on the planned joints. And the rule bites: with the
     small box moved to 3 mm under the lid at mid-carry the same joints are cut by then ("grazes"), with
     it where it stood they pass. (Planned to pass the box's rim at 0.04 mm, a lid was dragged across it in the simulator.)"""
+    from tai_drake.planning.drake_problem.tracking import TRANSIT_CLEARANCE
     from tai_drake.world.kinematics import Carried, TrackResult
     from tai_drake.world.shapes import geometry_bounds_in_body
 
@@ -78,7 +80,7 @@ def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_m
     a, b = m.segments["manipulate"]
     n = b - a
     X_GO = RigidTransform(m.X_GO)
-    margin = problem.config.carry.transit_clearance
+    margin = TRANSIT_CLEARANCE
 
     def lid_at(i, state):
         w.set_state(state, robot_base=False)
@@ -99,11 +101,15 @@ def test_lid_carried_clear_of_everything_in_transit(scenarios, worlds, learned_m
     box = RigidTransform(X_lid.translation()[:2].tolist() + [lid_bottom - 0.003 - 0.10])  # 0.10 m tall
     for state, cut in ((before.with_object("small_box", box), True), (before, False)):
         w.set_state(state, robot_base=False)
-        res = TrackResult(m.q[a:b].copy(), np.ones(n, bool), [""] * n)
+        res = TrackResult(m.q[a:b].copy(), np.ones(n, bool), [None] * n)
         out = problem.tracker.clear_in_transit(res, Carried("lid", X_GO))
         assert (not out.all_feasible) == cut, out.reasons[out.first_failure] if not out.all_feasible else ""
-        if cut:
-            assert "grazes small_box" in out.reasons[out.first_failure]
+        if cut:  # typed: the two bodies and the distance (3 mm gap, under the transit clearance), then "not reached"
+            f = out.failures[out.first_failure]
+            assert f.kind is FailureKind.GRAZES and f.bodies == ("lid", "small_box") and 0.0 <= f.depth < margin
+            assert str(f) == f"carried lid grazes small_box ({1e3 * f.depth:.1f} mm)" == out.reasons[out.first_failure]
+            assert f.label == "carried lid grazes small_box"
+            assert all(x.kind is FailureKind.NOT_REACHED for x in out.failures[out.first_failure + 1:])
             assert out.first_failure <= mid - a
 
 
@@ -182,7 +188,7 @@ def test_room_door_pulled_open_ends_with_the_arm_clear_of_it_and_folded(scenario
         q_fold = m.q[-1].copy()
         q_fold[arm] = w.q_nominal[arm]
         retract, why = problem.posture.retract(m.q[-1], q_fold)
-        assert why == "", why
+        assert why is None, why
         np.testing.assert_allclose(retract[-1][arm], w.q_nominal[arm], atol=1e-9)
         for qi in retract:
             assert problem.kin.collision_reason(qi) == ""

@@ -17,6 +17,12 @@ from tai_drake.state import State
 from tai_drake.world.kinematics import Kinematics
 from tai_drake.world.planning_world import PlanningWorld
 
+DT = 0.05  # s between generated waypoints
+DRIVE_DT = 0.1  # s between base-path waypoints
+APPROACH_DISTANCE = 0.08  # m: the last part of a reach comes straight in along the tool's x axis
+MAX_STRETCH = 4.0  # a generated carry longer than this x the demonstrated one has a flipped reference
+PRE_GRASP_BACKOFFS = (0.3, 0.15, 0.5, 0.0)  # m behind the grasp base the drive ends
+
 
 @dataclass
 class ProblemCounts:
@@ -29,13 +35,10 @@ class ProblemCounts:
     time_check_s: float = 0.0
     time_realize_s: float = 0.0
 
-    def note(self, table: dict[str, int], reason: str) -> str:
-        """Count a realisation's ``reason`` by kind, and return that kind: each strategy's part ("learned:
-        ...; stand: ...") without its details in parentheses (depths, the pair's other details). The
-        strategies compose their reasons as text; the goal check's are typed (``goal_check.CheckFailure``)."""
-        key = "; ".join(part.split(" (")[0] for part in reason.split("; "))
+    @staticmethod
+    def count(table: dict[str, int], key: str) -> None:
+        """One more under ``key`` (a failure's label: no numbers, so equal causes add up)."""
         table[key] = table.get(key, 0) + 1
-        return key
 
 
 @dataclass

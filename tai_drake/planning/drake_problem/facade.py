@@ -60,7 +60,7 @@ class DrakeTaskProblem:
         q_tucked = q_tucked[world.robot_position_slice].copy()
         q_tucked[world.torso_index] = q_start[world.torso_index]
         self.ctx = ProblemContext(learned, world, kin, side, config, start, q_start, q_tucked,
-                                  config.timing.speed_fraction * position_speed_limits(world),
+                                  config.speed_fraction * position_speed_limits(world),
                                   float(q_start[world.torso_index]), BasePathCache(), ProblemCounts())
         self.learned, self.world, self.side, self.kin, self.q_start = learned, world, side, kin, q_start
         self.counts, self.paths = self.ctx.counts, self.ctx.paths
@@ -169,14 +169,14 @@ class DrakeTaskProblem:
         cap = self._time_cap
         self.kin.set_interrupt(None if cap is None else cap.expired)
         try:
-            ok, reason, motion = self.realiser.realize(context, step)
+            motion, failure = self.realiser.realize(context, step)
         except Interrupted:
             cap.stops("realisation")
             return StepRealization(False, "the time cap ran out while realising")
         finally:
             self.kin.set_interrupt(None)
             self.counts.time_realize_s += time.perf_counter() - t0
-        if not ok:
-            label = self.counts.note(self.counts.realize_failed, reason)
-            return StepRealization(False, reason, label=label)
+        if failure is not None:
+            self.counts.count(self.counts.realize_failed, failure.label)
+            return StepRealization(False, str(failure), label=failure.label)
         return StepRealization(True, "", motion, RobotContext(motion.q[-1].copy()))
