@@ -51,7 +51,9 @@ def _execution_doc(execution) -> dict[str, Any] | None:
             "unplanned_contacts": [f"{c.robot_body} - {c.other}" for c in execution.contacts],
             "object_errors": {k: {"position_m": e.position, "angle_deg": e.angle_deg}
                               for k, e in execution.object_errors.items()},
-            "knocked_over": list(execution.knocked_over), "wall_time_s": execution.wall_time}
+            "knocked_over": list(execution.knocked_over), "wall_time_s": execution.wall_time,
+            "disturbances": [d.to_dict() for d in execution.disturbances],
+            "missed_grasps": list(execution.missed_grasps)}
 
 
 def _pose_doc(X) -> dict[str, list[float]]:
@@ -172,6 +174,9 @@ def summary_text(doc: dict) -> str:
     if doc["execution"] is not None:
         e = doc["execution"]
         lines.append("  execution: " + ("ok" if e["succeeded"] else f"failed ({e['reason']})"))
+        if e["disturbances"]:
+            lines.append("  disturbed (open loop): " + "; ".join(d["summary"] for d in e["disturbances"])
+                         + (f"; grasps closed on nothing: {', '.join(e['missed_grasps'])}" if e["missed_grasps"] else ""))
     rel = doc["success_relations"]
     if rel:
         lines.append("  success relations: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in rel.items()))

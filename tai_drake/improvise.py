@@ -24,6 +24,8 @@ from tai_drake.state import State
 from tai_drake.success import check_success
 from tai_drake.world.planning_world import PlanningWorld
 
+DISTURBANCE_STREAM = 7  # the disturbances' random stream, apart from the planning seed's own draws
+
 
 @dataclass
 class Outcome:
@@ -112,7 +114,8 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
               meshcat=None, progress: Callable[[int, float], None] | None = None,
               problem: DrakeTaskProblem | None = None, on_plan: Callable[[Plan], None] | None = None,
               simulation_progress: Callable[[float, float], None] | None = None,
-              status: Callable[[str], None] | None = None, realtime: bool = False) -> Outcome:
+              status: Callable[[str], None] | None = None, realtime: bool = False,
+              disturb: int = 0) -> Outcome:
     """Search, retrieve the best feasible plan, execute it if asked, and measure the result.
 
     ``on_plan`` is called with the plan as soon as it is known, before the (much longer) simulation;
@@ -123,7 +126,8 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     The budgets that decide the plan count iterations and retrieval attempts (``planner`` section), so a
     seed gives the same plan on any machine. ``time_budget`` (default ``planner.time_budget_s``, none)
     caps the whole planning in wall-clock seconds; when it cuts, the plan is the best found by then and
-    ``Outcome.time_cap_cut`` says which stages it stopped.
+    ``Outcome.time_cap_cut`` says which stages it stopped. ``disturb``: that many disturbances
+    (``execution.disturbances``) drawn from ``default_rng([seed, DISTURBANCE_STREAM])`` strike the execution.
     """
     p = scenario.planner
     problem = problem or make_problem(scenario, learned, world, start)
@@ -143,13 +147,14 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     if on_plan is not None:
         on_plan(out.plan)
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
-                                progress=simulation_progress, realtime=realtime)
+                                progress=simulation_progress, realtime=realtime,
+                                disturb=(disturb, np.random.default_rng([seed, DISTURBANCE_STREAM])))
 
 
 def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, plan: Plan, *,
                   simulate: bool = True, meshcat=None,
                   simulation_progress: Callable[[float, float], None] | None = None,
-                  realtime: bool = False) -> Outcome:
+                  realtime: bool = False, disturb: int = 0, seed: int = 0) -> Outcome:
     """A saved plan (``run``'s plan.json, an evaluation's plans/trial_NNN.json) executed again from the
     state its first step starts in, and measured as ``improvise`` measures a new one: a failing trial
     replays without searching again."""
@@ -159,7 +164,8 @@ def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask
     problem = make_problem(scenario, learned, world, start)
     out = Outcome(plan, None, problem, timings={"plan_s": 0.0})
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
-                                progress=simulation_progress, realtime=realtime)
+                                progress=simulation_progress, realtime=realtime,
+                                disturb=(disturb, np.random.default_rng([seed, DISTURBANCE_STREAM])))
 
 
 def execute_outcome(out: Outcome, scenario: Scenario, world: PlanningWorld, *, meshcat=None,
@@ -172,20 +178,25 @@ def execute_outcome(out: Outcome, scenario: Scenario, world: PlanningWorld, *, m
 
 def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld, start: State, *,
                          simulate: bool, meshcat, progress: Callable[[float, float], None] | None = None,
-                         realtime: bool = False) -> Outcome:
+                         realtime: bool = False, disturb: tuple[int, np.random.Generator] | None = None) -> Outcome:
     if simulate and out.plan.steps:
+        from tai_drake.execution.disturbances import sample_disturbances
         from tai_drake.execution.plan_conversion import execution_plan_from
         from tai_drake.visualization.replay import record_execution
 
         t = time.perf_counter()
         exec_plan = execution_plan_from(out.plan, world)
+        kw = {}
+        if disturb is not None and disturb[0] > 0:
+            kw = {"disturbances": sample_disturbances(scenario, exec_plan, disturb[0], disturb[1]),
+                  "planning_world": world}
         if meshcat is not None:
             out.execution = record_execution(scenario, exec_plan, meshcat, overlays=False, progress=progress,
-                                             realtime=realtime)
+                                             realtime=realtime, **kw)
         else:
             from tai_drake.execution.simulate import execute
 
-            out.execution = execute(scenario, exec_plan, record=False, progress=progress)
+            out.execution = execute(scenario, exec_plan, record=False, progress=progress, **kw)
         out.timings["simulate_s"] = time.perf_counter() - t
         out.psi_simulated = out.problem.score(out.execution.final_state)
     out.success_relations = check_success(scenario, out.final_state, start, world=world)

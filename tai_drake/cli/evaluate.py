@@ -46,6 +46,9 @@ def build_arg_parser(prog: str = "python -m tai_drake.evaluate"):
                    help="wall-clock cap on each trial's whole planning in s, held within 10%% (0.2 s under 2 s "
                    "caps; default: planner.time_budget_s, none); the iteration and retrieval budgets decide the "
                    "plan, a cap makes it depend on the machine's speed")
+    p.add_argument("--disturb", type=int, default=0, metavar="K",
+                   help="with --simulate: K disturbances strike each trial's execution, drawn from its seed (a "
+                   "task object moved, the held object taken, a door swung back; open loop), recorded per row")
     p.add_argument("--no-cache", action="store_true", help="relearn even if a cached model matches")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quiet", action="store_true", help="print only errors and the summary (no progress)")
@@ -79,6 +82,9 @@ def _checked_evaluation(args) -> int:
     try:
         check_positive_options(args, ("trials", "workers", "iterations", "time_budget"))
         check_seed(args.seed)
+        check_seed(args.disturb, "--disturb")
+        if args.disturb and not args.simulate:
+            raise ScenarioError("<command line>", "--disturb", "only with --simulate (disturbances strike the execution)")
         if args.ray_address and args.backend != "ray":
             raise ScenarioError("<command line>", "--ray-address", "only with --backend ray")
         if args.resume and args.overwrite:
@@ -139,7 +145,7 @@ def evaluate_cli(scenario, args) -> int:
                    simulate=args.simulate, iterations=args.iterations or scenario.planner.iterations,
                    time_budget_s=args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s,
                    trials=args.trials,
-                   backend=args.backend, workers=workers or 0, model=str(model_path.resolve()))
+                   backend=args.backend, workers=workers or 0, model=str(model_path.resolve()), disturb=args.disturb)
     setup = WorkerSetup(info.scenario_file, info.model)
     backend = make_backend(args.backend, setup, workers=workers, address=args.ray_address)
     rep.stage(f"{args.trials} trials on the {args.backend} backend"

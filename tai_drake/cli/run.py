@@ -49,6 +49,10 @@ def build_arg_parser(prog: str = "python -m tai_drake.run"):
     p.add_argument("--plan", metavar="PLAN.json",
                    help="execute this saved plan (run's OUT/plan.json, evaluate's OUT/plans/trial_NNN.json) "
                         "from its first step's start state instead of searching")
+    p.add_argument("--disturb", type=int, default=0, metavar="K",
+                   help="K disturbances strike the execution at random times, drawn from the seed: a task object "
+                        "nobody holds moved 5-20 cm, the held object taken from the gripper, a door swung back "
+                        "(open loop: the plan is not revised); result.json records each")
     p.add_argument("--html", metavar="PATH", help="write the Meshcat replay here (default: OUT/replay.html)")
     p.add_argument("--meshcat", action="store_true",
                    help="live Meshcat view: print its URL at start, draw the plan as soon as it is found, play "
@@ -88,6 +92,7 @@ def _checked_run(args) -> int:
 
     check_positive_options(args, ("iterations", "time_budget"))
     check_seed(args.seed)
+    check_seed(args.disturb, "--disturb")  # a count: an integer of at least 0
     _check_meshcat_wait(args)
     scenario = load_scenario(args.scenario)
     saved = None
@@ -223,7 +228,8 @@ def _plan_and_execute(scenario: Scenario, world, learned, start: State, args, be
                   + ("" if args.no_simulate else ", executing it in Drake's simulator"))
         draw_plan(meshcat, world, saved, learned)
         return execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat,
-                             simulation_progress=simulation_progress, realtime=args.meshcat)
+                             simulation_progress=simulation_progress, realtime=args.meshcat,
+                             disturb=args.disturb, seed=seed)
     beat.say(search_line(scenario.planner, iterations, budget))
 
     def progress(it: int, best: float) -> None:
@@ -232,7 +238,8 @@ def _plan_and_execute(scenario: Scenario, world, learned, start: State, args, be
     return improvise(scenario, world, learned, start, seed=seed, iterations=iterations, problem=problem,
                      time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,
                      progress=progress, on_plan=announce, simulation_progress=simulation_progress,
-                     status=lambda message: beat.status(f"  {message}"), realtime=args.meshcat)
+                     status=lambda message: beat.status(f"  {message}"), realtime=args.meshcat,
+                     disturb=args.disturb)
 
 
 @dataclass(frozen=True)

@@ -159,18 +159,19 @@ class RunInfo:
     backend: str = "process"
     workers: int = 1
     model: str = ""
+    disturb: int = 0  # disturbances per simulated trial (open loop)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def resume_key(self) -> dict[str, Any]:
         """The settings a resumed run must share with the original (trials may grow; workers may change)."""
         return {"scenario": self.scenario, "seed": self.seed, "simulate": self.simulate,
-                "iterations": self.iterations, "time_budget_s": self.time_budget_s}
+                "iterations": self.iterations, "time_budget_s": self.time_budget_s, "disturb": self.disturb}
 
     def to_dict(self) -> dict[str, Any]:
         return {"scenario": self.scenario, "scenario_file": self.scenario_file, "seed": self.seed,
                 "simulate": self.simulate, "iterations": self.iterations, "time_budget_s": self.time_budget_s,
                 "trials": self.trials, "backend": self.backend, "workers": self.workers, "model": self.model,
-                **self.extra}
+                "disturb": self.disturb, **self.extra}
 
 
 def results_document(info: RunInfo, rows: Sequence[TrialResult]) -> dict[str, Any]:
@@ -199,7 +200,9 @@ def markdown(info: RunInfo, rows: Sequence[TrialResult]) -> str:
     s = summarize(rows)
     out = [f"# Evaluation: {info.scenario}", "",
            f"{s['trials']} trials, seed {info.seed}, {'simulated' if info.simulate else 'planned'} final states, "
-           f"{budget_text(info.iterations, info.time_budget_s)} per search.", "",
+           f"{budget_text(info.iterations, info.time_budget_s)} per search"
+           + (f", {info.disturb} disturbance{'s' if info.disturb > 1 else ''} per trial (open loop)." if info.disturb
+              else "."), "",
            "| outcome | trials | share |", "|---|---:|---:|"]
     n = max(1, s["trials"])
     out += [f"| {o} | {s[o]} | {s[o] / n:.0%} |" for o in OUTCOMES]

@@ -13,7 +13,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +21,7 @@ from pydrake.geometry import Meshcat
 from pydrake.multibody.tree import BodyIndex
 from pydrake.trajectories import PiecewisePolynomial
 
+from tai_drake.execution.disturbances import AppliedDisturbance, Disturbance, Disturber
 from tai_drake.execution.trajectory import ExecutionPlan, GraspEvent
 from tai_drake.poses import rotation_distance
 from tai_drake.scenario import Scenario
@@ -70,6 +71,8 @@ class ExecutionResult:
     position_tol: float = 0.02
     angle_tol_deg: float = 10.0
     final_hinge_angles: dict[str, float] = field(default_factory=dict)  # door -> rad
+    disturbances: tuple[AppliedDisturbance, ...] = ()
+    missed_grasps: tuple[str, ...] = ()  # objects a grasp closed on nothing for (moved away by a disturbance)
 
     @property
     def succeeded(self) -> bool:
@@ -180,7 +183,8 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
             realtime: bool = False, expected_final: State | None = None,
             progress: Callable[[float, float], None] | None = None, world: SimulationWorld | None = None,
             check_interval: float | None = None, max_tracking_error: float = 0.1, contact_grace: float = 0.3,
-            held_grace: float = 1.0, position_tol: float = 0.02, angle_tol_deg: float = 10.0) -> ExecutionResult:
+            held_grace: float = 1.0, position_tol: float = 0.02, angle_tol_deg: float = 10.0,
+            disturbances: Sequence[Disturbance] = (), planning_world=None) -> ExecutionResult:
     """Simulate ``plan`` and report the outcome measured in the simulation.
 
     ``world``: a prebuilt ``build_simulation(scenario, plan.start_state, plan.grasps, ...)`` (it must hold the
@@ -191,7 +195,9 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
     is reported, and so is a held object touching anything but the robot more than ``held_grace`` s after
     its grasp and before its release (a box dragged along a shelf, a lid knocked against a rim; near the
     grasp and the release it rests on its support). ``progress(t, t_end)`` is called about every half second
-    of simulated time. ``check_interval`` (s) overrides the scenario's monitor period.
+    of simulated time. ``check_interval`` (s) overrides the scenario's monitor period. ``disturbances`` are
+    applied at their times (``planning_world`` judges where a displaced object may go); with any, a grasp
+    closes only on an object that is still where the plan expects it (``GRASP_CAPTURE``).
     """
     if check_interval is None:
         check_interval = scenario.simulation.monitor_period_s
@@ -200,8 +206,6 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
     _check_world_fits(world, plan)
     expected = expected_final if expected_final is not None else plan.expected_final
     traj = plan.trajectory
-    if traj.num_positions != len(world.layout.q_global):
-        raise ValueError(f"trajectory has {traj.num_positions} positions, the robot {len(world.layout.q_global)}")
     settle = scenario.simulation.settle_time_s
     t0, t_end = traj.start_time, traj.end_time + settle
     world.set_command(_hold_after(traj.polynomial, settle + 1.0),
@@ -209,31 +213,31 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
     context = world.new_context(traj.value(t0), plan.start_state)
     context.SetTime(t0)
     monitor = _Monitor(world, plan, contact_grace, held_grace)
-    start_upright = {n for n in scenario.movable_objects if n not in world.models.hinges
-                     and _tilt_deg(plan.start_state.pose(n)) < UPRIGHT_DEG}
+    start_upright = _upright(scenario, world, plan.start_state)
 
-    events = sorted([(g.t_grasp, i, True) for i, g in enumerate(plan.grasps)]
-                    + [(g.t_release, i, False) for i, g in enumerate(plan.grasps) if math.isfinite(g.t_release)])
-    viz = world.visualizer if record else None
-    diverged, reason = False, ""
-    wall0 = time.perf_counter()
+    events = _grasp_events(plan)
+    viz, (diverged, reason), wall0 = world.visualizer if record else None, (False, ""), time.perf_counter()
     simulator = world.simulator(context)
     simulator.set_target_realtime_rate(1.0 if realtime else 0.0)
     if viz is not None:
         viz.StartRecording(set_transforms_while_recording=realtime)
+    disturber = Disturber(world, plan, disturbances, planning_world) if disturbances else None
     t, next_progress, k = t0, t0, 0
-    try:
+    try:  # in segments: the grasp events, the disturbances and the checks come between them
         while t < t_end - 1e-9:
             while k < len(events) and events[k][0] <= t + 1e-9:
-                world.set_weld(context, events[k][1], events[k][2])
+                _switch_weld(world, context, plan, events[k], disturber)
                 k += 1
-            t_next = min(t + check_interval, t_end, events[k][0] if k < len(events) else math.inf)
+            t_next = min(t + check_interval, t_end, events[k][0] if k < len(events) else math.inf,
+                         disturber.next_time() if disturber is not None else math.inf)
             try:
                 simulator.AdvanceTo(t_next)
             except RuntimeError as e:
                 diverged, reason = True, f"simulator failed at t = {t:.3f} s: {str(e).splitlines()[0]}"
                 break
             t = t_next
+            if disturber is not None:
+                disturber.apply_due(context, t)
             reason = monitor.check(context, t, max_tracking_error)
             if reason:
                 diverged = True
@@ -248,15 +252,42 @@ def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None 
     wall = time.perf_counter() - wall0
 
     final = world.state(context)
-    errors = _object_errors(final, expected)
     knocked = tuple(n for n in sorted(start_upright) if _tilt_deg(final.pose(n)) > KNOCKED_OVER_DEG)
     pc = world.plant_context(context)
     hinges = {n: float(j.get_angle(pc)) for n, j in world.models.hinges.items()}
-    return ExecutionResult(final, errors, monitor.contact_events(), knocked, monitor.tracking_max(), diverged,
-                           reason, float(t - t0), wall, position_tol, angle_tol_deg, hinges)
+    return ExecutionResult(final, _object_errors(final, expected), monitor.contact_events(), knocked,
+                           monitor.tracking_max(), diverged, reason, float(t - t0), wall, position_tol,
+                           angle_tol_deg, hinges, *(_disturbed(disturber)))
+
+
+def _upright(scenario: Scenario, world: SimulationWorld, state: State) -> set[str]:
+    return {n for n in scenario.movable_objects if n not in world.models.hinges
+            and _tilt_deg(state.pose(n)) < UPRIGHT_DEG}
+
+
+def _grasp_events(plan: ExecutionPlan) -> list[tuple[float, int, bool]]:
+    """(time, grasp index, weld on?) of every grasp closing and opening, in time order."""
+    return sorted([(g.t_grasp, i, True) for i, g in enumerate(plan.grasps)]
+                  + [(g.t_release, i, False) for i, g in enumerate(plan.grasps) if math.isfinite(g.t_release)])
+
+
+def _disturbed(disturber: Disturber | None) -> tuple[tuple[AppliedDisturbance, ...], tuple[str, ...]]:
+    return ((), ()) if disturber is None else (tuple(disturber.applied), tuple(disturber.missed_grasps))
+
+
+def _switch_weld(world: SimulationWorld, context, plan: ExecutionPlan, event: tuple[float, int, bool],
+                 disturber: Disturber | None) -> None:
+    """A grasp closes (weld on) or opens (off); under disturbances only on an object still in the hand."""
+    _t, i, on = event
+    if on and disturber is not None and not disturber.grasp_closes(context, i):
+        return
+    world.set_weld(context, i, on)
 
 
 def _check_world_fits(world: SimulationWorld, plan: ExecutionPlan) -> None:
+    n = plan.trajectory.num_positions
+    if n != len(world.layout.q_global):
+        raise ValueError(f"trajectory has {n} positions, the robot {len(world.layout.q_global)}")
     if len(world.welds) != len(plan.grasps) or any(
             (w.object, w.side) != (g.object, g.side) for w, g in zip(world.welds, plan.grasps, strict=True)):
         raise ValueError("the simulation world was built for other grasps than the plan's")

@@ -39,6 +39,7 @@ from pydrake.geometry import (
     Sphere,
 )
 from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import BodyIndex, JointActuatorIndex, MultibodyConstraintId, PdControllerGains
 from pydrake.systems.analysis import Simulator
@@ -224,6 +225,27 @@ class SimulationWorld:
         q = self.robot_positions(context)
         objects = {n: self.object_pose(context, n) for n in self.object_names}
         return State(objects, BasePose.from_array(q[self.layout.base_indices]), float(q[self.layout.torso_index]))
+
+    def set_object_pose(self, context: Context, name: str, X_WO: RigidTransform) -> None:
+        """Put a free task object at ``X_WO``, at rest (a disturbance: someone moved it)."""
+        pc, body = self.plant_context(context), self.models.object_bodies[name]
+        self.plant.SetFreeBodyPose(pc, body, X_WO)
+        self.plant.SetFreeBodySpatialVelocity(pc, body, SpatialVelocity(np.zeros(6)))
+
+    def turn_hinge(self, context: Context, name: str, delta: float) -> None:
+        """Swing a door by ``delta`` rad about its hinge (within its limits), at rest."""
+        joint, pc = self.models.hinges[name], self.plant_context(context)
+        angle = float(joint.get_angle(pc)) + delta
+        joint.set_angle(pc, float(np.clip(angle, joint.position_lower_limit(), joint.position_upper_limit())))
+        joint.set_angular_rate(pc, 0.0)
+
+    def weld_gap(self, context: Context, index: int, X_GO: RigidTransform) -> float:
+        """How far (m) the weld ``index`` would pull its object: from where it is to ``X_GO`` in the tool frame
+        of its gripper (a grasp closes on an object that is there, not on one moved away)."""
+        pc, weld = self.plant_context(context), self.welds[index]
+        tool = self.plant.GetFrameByName(f"{weld.side}_gripper_tool_frame", self.robot)
+        X_target = tool.CalcPoseInWorld(pc) @ X_GO
+        return float(np.linalg.norm(self.object_pose(context, weld.object).translation() - X_target.translation()))
 
     def set_weld(self, context: Context, index: int, active: bool) -> None:
         self.plant.SetConstraintActiveStatus(self.plant_context(context), self.welds[index].constraint, active)
