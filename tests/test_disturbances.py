@@ -126,3 +126,57 @@ def test_a_disturbed_run_records_and_reports_what_struck_it(tmp_path):
     if d["kind"] == "displace":
         assert 0.05 - 1e-4 <= d["moved_m"] <= 0.20 + 1e-4
     assert f"disturbed (open loop): {d['summary']}" in out.stdout
+
+
+def test_a_door_swings_part_of_the_way_back_to_where_it_started(scenarios):
+    """Task 2's cabinet door opened 1.2 rad since the start: ``reopen_door`` with share 0.4 turns it 0.48 rad
+    back (to 0.72 rad, within 1e-9) on the real hinge; a door still where it started is left alone."""
+    from tai_drake.execution.disturbances import Disturber
+    from tai_drake.world.simulation_world import build_simulation
+
+    s = scenarios["task2_cabinet_cereal"]
+    world = build_simulation(s, s.initial(), ())
+    q = world.plant.GetPositions(world.plant.CreateDefaultContext(), world.robot)
+    plan = ExecutionPlan(JointTrajectory([0.0, 10.0], np.vstack([q, q])), (), s.initial(), s.initial())
+    context = world.new_context(q, s.initial())
+    hinge, pc = world.models.hinges["cabinet_door"], world.plant_context(context)
+    still = Disturber(world, plan, [Disturbance("reopen_door", 1.0, "cabinet_door", share=0.4)])
+    still.apply_due(context, 1.0)
+    assert not still.applied[0].applied and hinge.get_angle(pc) == 0.0
+    world.turn_hinge(context, "cabinet_door", 1.2)
+    swung = Disturber(world, plan, [Disturbance("reopen_door", 2.0, "cabinet_door", share=0.4)])
+    swung.apply_due(context, 2.0)
+    (applied,) = swung.applied
+    assert applied.applied and abs(hinge.get_angle(pc) - 0.72) < 1e-9
+    assert abs(applied.turned_deg - np.degrees(0.48)) < 1e-6
+    assert applied.summary() == "cabinet_door swung back 28 deg at t=2 s"
+
+
+def test_a_held_object_taken_goes_back_where_it_was_picked_up(scenarios):
+    """Task 1's small box grasped (weld on) where it stands, then carried 30 cm up: ``drop_held`` switches the
+    weld off and puts the box back at the pose it was picked from (to 1e-9 m)."""
+    from tai_drake.execution.disturbances import Disturber
+    from tai_drake.world.simulation_world import build_simulation
+
+    s = scenarios[TASK]
+    start = s.initial()
+    probe = build_simulation(s, start, ())
+    q = probe.plant.GetPositions(probe.plant.CreateDefaultContext(), probe.robot)
+    c0 = probe.new_context(q, start)
+    tool = probe.plant.GetFrameByName("r_gripper_tool_frame", probe.robot)
+    X_GO = tool.CalcPoseInWorld(probe.plant_context(c0)).inverse() @ probe.object_pose(c0, "small_box")
+    grasp = GraspEvent("small_box", "r", 1.0, 5.0, X_GO)
+    world = build_simulation(s, start, (grasp,))
+    plan = ExecutionPlan(JointTrajectory([0.0, 6.0], np.vstack([q, q])), (grasp,), start, start)
+    context = world.new_context(q, start)
+    d = Disturber(world, plan, [Disturbance("drop_held", 3.0, "small_box")])
+    assert d.grasp_closes(context, 0)
+    world.set_weld(context, 0, True)
+    X_picked = world.object_pose(context, "small_box")
+    world.set_object_pose(context, "small_box", RigidTransform(X_picked.rotation(), X_picked.translation() + [0, 0, 0.3]))
+    d.apply_due(context, 3.0)
+    (applied,) = d.applied
+    pc = world.plant_context(context)
+    assert applied.applied and not world.plant.GetConstraintActiveStatus(pc, world.welds[0].constraint)
+    np.testing.assert_allclose(world.object_pose(context, "small_box").translation(), X_picked.translation(), atol=1e-9)
+    assert abs(applied.moved - 0.3) < 1e-9 and applied.summary() == "small_box taken from the gripper at t=3 s"
