@@ -8,7 +8,8 @@ machine) and applied to the simulated plant at its time, between two simulation 
   turns by up to 45 deg; the move is kept only where the object stays supported and touches nothing (tried
   in four directions, else not applied and said so);
 - ``drop_held``: the object in the gripper leaves it and is set back where it was picked up from;
-- ``reopen_door``: a door nobody holds swings 30-70 % of the way back to its start angle.
+- ``reopen_door``: a door nobody holds swings 30-70 % of the way back to its start angle (less, down to a
+  quarter of that, where the full swing would meet the robot or an object; else not applied).
 
 What actually happened is an :class:`AppliedDisturbance` (the object's pose before and after).
 """
@@ -157,8 +158,8 @@ def free_displacement(planning_world, state: State, d: Disturbance, riding: Sequ
     for k in range(4):
         X = displaced(X0, d.distance, d.direction + k * math.pi / 2, d.turn)
         w.set_state(carried_along(state, d.object, X, riding))
-        if w.is_supported(d.object) and not [c for c in w.object_contacts([d.object, *riding])
-                                             if {c.a, c.b} - {d.object, *riding}]:
+        if w.is_supported(d.object) and not touches_robot(w, [d.object, *riding]) and not [
+                c for c in w.object_contacts([d.object, *riding]) if {c.a, c.b} - {d.object, *riding}]:
             return X
     return None
 
@@ -212,6 +213,8 @@ class Disturber:
     def _apply(self, context, d: Disturbance, t: float) -> AppliedDisturbance:
         w = self.world
         X0 = w.object_pose(context, d.object)
+        if self.planning_world is not None:  # the planner's robot is the simulated one, joint for joint
+            self.planning_world.set_robot_positions(w.robot_positions(context))
         if d.kind == "displace":
             now, riding = w.state(context), []
             if self.planning_world is not None:
@@ -236,7 +239,32 @@ class Disturber:
             turn = reopened_pose(X0, X_start, d.share)
             if abs(turn) < math.radians(3.0):
                 return AppliedDisturbance(d, False, X0, X0, "the door is where it started")
-            w.turn_hinge(context, d.object, turn)
-            if abs(reopened_pose(w.object_pose(context, d.object), X_start, 1.0)) > abs(reopened_pose(X0, X_start, 1.0)):
-                w.turn_hinge(context, d.object, -2.0 * turn)  # the hinge's axis points down: turn the other way
+            if not self._swing(context, d.object, turn, X0, X_start):
+                return AppliedDisturbance(d, False, X0, X0, "it would swing into the robot or an object")
         return AppliedDisturbance(d, True, X0, w.object_pose(context, d.object))
+
+    def _swing(self, context, name: str, turn: float, X0: RigidTransform, X_start: RigidTransform) -> bool:
+        """Swing the door ``turn`` back toward ``X_start`` (or a half, a quarter of it where the full swing
+        meets something); False, the door left as it was, when every swing does."""
+        w, angle0 = self.world, self.world.hinge_angle(context, name)
+        for scale in (1.0, 0.5, 0.25):
+            w.set_hinge_angle(context, name, angle0 + scale * turn)
+            X = w.object_pose(context, name)
+            if abs(reopened_pose(X, X_start, 1.0)) > abs(reopened_pose(X0, X_start, 1.0)):
+                w.set_hinge_angle(context, name, angle0 - scale * turn)  # the hinge axis points down
+                X = w.object_pose(context, name)
+            if self.planning_world is None or self._clear(w.state(context), name):
+                return True
+        w.set_hinge_angle(context, name, angle0)
+        return False
+
+    def _clear(self, state: State, name: str) -> bool:
+        """``name`` touches neither another object nor the robot in ``state``."""
+        pw = self.planning_world
+        pw.set_state(state, robot_base=False)
+        return not pw.object_contacts([name]) and not touches_robot(pw, [name])
+
+
+def touches_robot(planning_world, names: Sequence[str]) -> bool:
+    """Whether the robot, as the planning world holds it, penetrates any of the objects ``names``."""
+    return any({c.a, c.b} & set(names) for c in planning_world.robot_contacts())

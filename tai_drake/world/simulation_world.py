@@ -232,12 +232,18 @@ class SimulationWorld:
         self.plant.SetFreeBodyPose(pc, body, X_WO)
         self.plant.SetFreeBodySpatialVelocity(pc, body, SpatialVelocity(np.zeros(6)))
 
-    def turn_hinge(self, context: Context, name: str, delta: float) -> None:
-        """Swing a door by ``delta`` rad about its hinge (within its limits), at rest."""
+    def hinge_angle(self, context: Context, name: str) -> float:
+        return float(self.models.hinges[name].get_angle(self.plant_context(context)))
+
+    def set_hinge_angle(self, context: Context, name: str, angle: float) -> None:
+        """Put a door at ``angle`` rad about its hinge (within its limits), at rest."""
         joint, pc = self.models.hinges[name], self.plant_context(context)
-        angle = float(joint.get_angle(pc)) + delta
         joint.set_angle(pc, float(np.clip(angle, joint.position_lower_limit(), joint.position_upper_limit())))
         joint.set_angular_rate(pc, 0.0)
+
+    def turn_hinge(self, context: Context, name: str, delta: float) -> None:
+        """Swing a door by ``delta`` rad about its hinge (within its limits), at rest."""
+        self.set_hinge_angle(context, name, self.hinge_angle(context, name) + delta)
 
     def weld_gap(self, context: Context, index: int, X_GO: RigidTransform) -> float:
         """How far (m) the weld ``index`` would pull its object: from where it is to ``X_GO`` in the tool frame
