@@ -34,6 +34,10 @@ def test_same_seed_gives_the_same_plan_file_beside_a_cpu_burner(tmp_path):
     docs = [json.loads((tmp_path / d / "result.json").read_text()) for d in ("alone", "loaded")]
     assert docs[0]["steps"] and docs[0]["steps"] == docs[1]["steps"] and docs[0]["search"] == docs[1]["search"]
     assert docs[0]["time_cap"] is None and "time_s" not in json.loads(a)["stats"]
+    # the lazy checks' counters in the plan count queries; their seconds (which a loaded machine turned from
+    # int 0 into 1 or 2 in one plan file of an evaluation's backends) stay out of it
+    counts = json.loads(a)["stats"]["check_counts"]
+    assert counts["collision"] > 0 and not [k for k in counts if k.endswith("_s")]
 
 
 @pytest.mark.slow

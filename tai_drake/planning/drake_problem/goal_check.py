@@ -63,7 +63,7 @@ class GoalCheck(ContextPart):
         before = self.world.counts.as_dict()
         failure = self.check(parent_state, action, child_state)
         after = self.world.counts.as_dict()
-        counts = {k: after[k] - before[k] for k in after}
+        counts = {k: after[k] - before[k] for k in after if not k.endswith("_s")}  # counts, not seconds
         self.ctx.counts.time_check_s += time.perf_counter() - t0
         if failure is None:
             return FeasibilityVerdict(True, "", counts)
