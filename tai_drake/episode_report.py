@@ -52,8 +52,7 @@ def _execution_doc(execution) -> dict[str, Any] | None:
             "object_errors": {k: {"position_m": e.position, "angle_deg": e.angle_deg}
                               for k, e in execution.object_errors.items()},
             "knocked_over": list(execution.knocked_over), "wall_time_s": execution.wall_time,
-            "disturbances": [d.to_dict() for d in execution.disturbances],
-            "missed_grasps": list(execution.missed_grasps)}
+            **execution.disturbance_record()}
 
 
 def _pose_doc(X) -> dict[str, list[float]]:

@@ -147,8 +147,7 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     if on_plan is not None:
         on_plan(out.plan)
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
-                                progress=simulation_progress, realtime=realtime,
-                                disturb=(disturb, np.random.default_rng([seed, DISTURBANCE_STREAM])))
+                                progress=simulation_progress, realtime=realtime, disturb=disturb, seed=seed)
 
 
 def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, plan: Plan, *,
@@ -164,8 +163,7 @@ def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask
     problem = make_problem(scenario, learned, world, start)
     out = Outcome(plan, None, problem, timings={"plan_s": 0.0})
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
-                                progress=simulation_progress, realtime=realtime,
-                                disturb=(disturb, np.random.default_rng([seed, DISTURBANCE_STREAM])))
+                                progress=simulation_progress, realtime=realtime, disturb=disturb, seed=seed)
 
 
 def execute_outcome(out: Outcome, scenario: Scenario, world: PlanningWorld, *, meshcat=None,
@@ -178,7 +176,7 @@ def execute_outcome(out: Outcome, scenario: Scenario, world: PlanningWorld, *, m
 
 def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld, start: State, *,
                          simulate: bool, meshcat, progress: Callable[[float, float], None] | None = None,
-                         realtime: bool = False, disturb: tuple[int, np.random.Generator] | None = None) -> Outcome:
+                         realtime: bool = False, disturb: int = 0, seed: int = 0) -> Outcome:
     if simulate and out.plan.steps:
         from tai_drake.execution.disturbances import sample_disturbances
         from tai_drake.execution.plan_conversion import execution_plan_from
@@ -187,9 +185,9 @@ def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld,
         t = time.perf_counter()
         exec_plan = execution_plan_from(out.plan, world)
         kw = {}
-        if disturb is not None and disturb[0] > 0:
-            kw = {"disturbances": sample_disturbances(scenario, exec_plan, disturb[0], disturb[1]),
-                  "planning_world": world}
+        if disturb > 0:
+            rng = np.random.default_rng([seed, DISTURBANCE_STREAM])
+            kw = {"disturbances": sample_disturbances(scenario, exec_plan, disturb, rng), "planning_world": world}
         if meshcat is not None:
             out.execution = record_execution(scenario, exec_plan, meshcat, overlays=False, progress=progress,
                                              realtime=realtime, **kw)

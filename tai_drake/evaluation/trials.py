@@ -203,7 +203,7 @@ def improvise_trial(ctx: WorkerContext, spec: TrialSpec, start: State) -> TrialR
 def _execution_row(ex) -> dict[str, Any]:
     row = {"succeeded": bool(ex.succeeded), "diverged": bool(ex.diverged), "reason": ex.failure}
     if ex.disturbances or ex.missed_grasps:
-        row |= {"disturbances": [d.to_dict() for d in ex.disturbances], "missed_grasps": list(ex.missed_grasps)}
+        row |= ex.disturbance_record()
     return row
 
 

@@ -173,7 +173,7 @@ def carried_along(state: State, name: str, X: RigidTransform, riding: Sequence[s
     return out
 
 
-def reopened_pose(X_now: RigidTransform, X_start: RigidTransform, share: float) -> float:
+def turn_back(X_now: RigidTransform, X_start: RigidTransform, share: float) -> float:
     """The hinge turn (rad about the vertical) that takes a door ``share`` of the way back to its start."""
     gap = math.atan2(math.sin(yaw_of(X_start) - yaw_of(X_now)), math.cos(yaw_of(X_start) - yaw_of(X_now)))
     return share * gap
@@ -236,7 +236,7 @@ class Disturber:
             w.set_object_pose(context, d.object, self.picked_from[d.object])
         else:
             X_start = self.plan.start_state.pose(d.object)
-            turn = reopened_pose(X0, X_start, d.share)
+            turn = turn_back(X0, X_start, d.share)
             if abs(turn) < math.radians(3.0):
                 return AppliedDisturbance(d, False, X0, X0, "the door is where it started")
             if not self._swing(context, d.object, turn, X0, X_start):
@@ -250,7 +250,7 @@ class Disturber:
         for scale in (1.0, 0.5, 0.25):
             w.set_hinge_angle(context, name, angle0 + scale * turn)
             X = w.object_pose(context, name)
-            if abs(reopened_pose(X, X_start, 1.0)) > abs(reopened_pose(X0, X_start, 1.0)):
+            if abs(turn_back(X, X_start, 1.0)) > abs(turn_back(X0, X_start, 1.0)):
                 w.set_hinge_angle(context, name, angle0 - scale * turn)  # the hinge axis points down
                 X = w.object_pose(context, name)
             if self.planning_world is None or self._clear(w.state(context), name):

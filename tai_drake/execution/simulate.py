@@ -15,6 +15,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from pydrake.geometry import Meshcat
@@ -73,6 +74,10 @@ class ExecutionResult:
     final_hinge_angles: dict[str, float] = field(default_factory=dict)  # door -> rad
     disturbances: tuple[AppliedDisturbance, ...] = ()
     missed_grasps: tuple[str, ...] = ()  # objects a grasp closed on nothing for (moved away by a disturbance)
+
+    def disturbance_record(self) -> dict[str, Any]:
+        """What struck the run, as the result documents and evaluation rows keep it."""
+        return {"disturbances": [d.to_dict() for d in self.disturbances], "missed_grasps": list(self.missed_grasps)}
 
     @property
     def succeeded(self) -> bool:

@@ -54,7 +54,7 @@ class ProblemContext:
     start: State
     q_start: np.ndarray
     q_tucked: np.ndarray  # the robot tucked, the torso where it starts
-    v_max: np.ndarray  # the scaled speed limit of every robot position
+    speed_limits: np.ndarray  # the URDF speed limit of every robot position
     torso: float  # the torso stays where it starts (the PR2's lifts slowly): placing checks hold it there
     paths: BasePathCache = field(default_factory=BasePathCache)  # base paths, reused across states
     counts: ProblemCounts = field(default_factory=ProblemCounts)
@@ -63,6 +63,11 @@ class ProblemContext:
     def say(self, message: str) -> None:
         if self.status is not None:
             self.status(message)
+
+    @property
+    def v_max(self) -> np.ndarray:
+        """The speed limit a plan may use per robot position (the configured share of the URDF's)."""
+        return self.config.speed_fraction * self.speed_limits
 
     @property
     def idle_side(self) -> str:

@@ -60,11 +60,10 @@ class DrakeTaskProblem:
         q_tucked = q_tucked[world.robot_position_slice].copy()
         q_tucked[world.torso_index] = q_start[world.torso_index]
         self.ctx = ProblemContext(learned, world, kin, side, config, start, q_start, q_tucked,
-                                  config.speed_fraction * position_speed_limits(world),
-                                  float(q_start[world.torso_index]), BasePathCache(), ProblemCounts())
+                                  position_speed_limits(world), float(q_start[world.torso_index]), BasePathCache(),
+                                  ProblemCounts())
         self.learned, self.world, self.side, self.kin, self.q_start = learned, world, side, kin, q_start
         self.counts, self.paths = self.ctx.counts, self.ctx.paths
-        self._threshold = config.complete_fraction * learned.task.reference_score()
         self._excluded: set[str] = set()
         self._time_cap: TimeCap | None = None
         self.posture = ArmPosture(self.ctx)
@@ -114,7 +113,7 @@ class DrakeTaskProblem:
         own share of it (``TaskModel.object_scores``): a door opened and the cereal still on its shelf is
         the partial solution "open the cabinet", however much the door relations weigh."""
         task = self.learned.task
-        if task.score(state) < self._threshold:
+        if task.score(state) < self.config.complete_fraction * task.reference_score():
             return False
         return all(v >= self.config.complete_fraction for v in task.object_scores(state).values())
 

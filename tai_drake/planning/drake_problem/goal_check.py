@@ -67,8 +67,7 @@ class GoalCheck(ContextPart):
         self.ctx.counts.time_check_s += time.perf_counter() - t0
         if failure is None:
             return FeasibilityVerdict(True, "", counts)
-        table = self.ctx.counts.goal_infeasible
-        table[failure.check] = table.get(failure.check, 0) + 1
+        self.ctx.counts.count(self.ctx.counts.goal_infeasible, failure.check)
         return FeasibilityVerdict(False, str(failure), counts, failure.label)
 
     def check(self, parent: State, action: str, child: State) -> CheckFailure | None:
