@@ -187,12 +187,18 @@ class Disturber:
 
     def __init__(self, world, plan: ExecutionPlan, disturbances: Sequence[Disturbance], planning_world=None):
         self.world, self.plan, self.planning_world = world, plan, planning_world
+        self.episode_start = plan.start_state  # where a swung-back door returns toward
         self.pending = sorted(disturbances, key=lambda d: d.time_s)
         self.applied: list[AppliedDisturbance] = []
         self.missed_grasps: list[str] = []
         self.picked_from: dict[str, RigidTransform] = {}
         hinged = set(world.models.hinges)
         self.movable = [n for n in world.scenario.movable_objects if n not in hinged]
+
+    def rebind(self, world, plan: ExecutionPlan) -> None:
+        """Go on striking ``plan`` running in ``world`` (a closed loop's next segment): the disturbances
+        still pending, and what is held and where it was picked up from, carry over."""
+        self.world, self.plan = world, plan
 
     def next_time(self) -> float:
         return self.pending[0].time_s if self.pending else math.inf
@@ -203,7 +209,8 @@ class Disturber:
         if self.world.weld_gap(context, index, g.X_GO) > GRASP_CAPTURE:
             self.missed_grasps.append(g.object)
             return False
-        self.picked_from[g.object] = self.world.object_pose(context, g.object)
+        if g.object not in self.plan.metadata.get("held_at_start", ()):  # a hold going on keeps where it began
+            self.picked_from[g.object] = self.world.object_pose(context, g.object)
         return True
 
     def apply_due(self, context, t: float) -> None:
@@ -215,6 +222,9 @@ class Disturber:
         X0 = w.object_pose(context, d.object)
         if self.planning_world is not None:  # the planner's robot is the simulated one, joint for joint
             self.planning_world.set_robot_positions(w.robot_positions(context))
+        margin = {"displace": 1.0, "reopen_door": MARGIN_S}.get(d.kind)  # as sample_disturbances chose them
+        if margin is not None and d.object in held_at(self.plan, t, margin) | self.world.held(context):
+            return AppliedDisturbance(d, False, X0, X0, "in the gripper now")
         if d.kind == "displace":
             now, riding = w.state(context), []
             if self.planning_world is not None:
@@ -230,12 +240,12 @@ class Disturber:
         elif d.kind == "drop_held":
             active = [i for i, g in enumerate(self.plan.grasps)
                       if g.object == d.object and g.t_grasp <= t <= g.t_release and d.object in self.picked_from]
-            if not active:
+            if not active or d.object not in w.held(context):
                 return AppliedDisturbance(d, False, X0, X0, "not in the gripper")
             w.set_weld(context, active[0], False)
             w.set_object_pose(context, d.object, self.picked_from[d.object])
         else:
-            X_start = self.plan.start_state.pose(d.object)
+            X_start = self.episode_start.pose(d.object)
             turn = turn_back(X0, X_start, d.share)
             if abs(turn) < math.radians(3.0):
                 return AppliedDisturbance(d, False, X0, X0, "the door is where it started")

@@ -211,6 +211,17 @@ class SimulationWorld:
             plant.SetConstraintActiveStatus(pc, w.constraint, False)
         return context
 
+    def context_from(self, other: SimulationWorld, other_context: Context) -> Context:
+        """A context of this world in the state ``other_context`` holds in ``other``, a world of the same
+        scenario (built for other grasps): positions, velocities and time carry over, every weld is off."""
+        context = self.diagram.CreateDefaultContext()
+        x = other.plant.GetPositionsAndVelocities(other.plant_context(other_context))
+        self.plant.SetPositionsAndVelocities(self.plant_context(context), x)
+        for w in self.welds:
+            self.plant.SetConstraintActiveStatus(self.plant_context(context), w.constraint, False)
+        context.SetTime(other_context.get_time())
+        return context
+
     def plant_context(self, context: Context) -> Context:
         return self.plant.GetMyMutableContextFromRoot(context)
 
@@ -248,10 +259,19 @@ class SimulationWorld:
     def weld_gap(self, context: Context, index: int, X_GO: RigidTransform) -> float:
         """How far (m) the weld ``index`` would pull its object: from where it is to ``X_GO`` in the tool frame
         of its gripper (a grasp closes on an object that is there, not on one moved away)."""
-        pc, weld = self.plant_context(context), self.welds[index]
-        tool = self.plant.GetFrameByName(f"{weld.side}_gripper_tool_frame", self.robot)
-        X_target = tool.CalcPoseInWorld(pc) @ X_GO
+        weld = self.welds[index]
+        X_target = self.tool_pose(context, weld.side) @ X_GO
         return float(np.linalg.norm(self.object_pose(context, weld.object).translation() - X_target.translation()))
+
+    def held(self, context: Context) -> set[str]:
+        """The objects a switched-on weld holds in a gripper now."""
+        pc = self.plant_context(context)
+        return {w.object for w in self.welds if self.plant.GetConstraintActiveStatus(pc, w.constraint)}
+
+    def tool_pose(self, context: Context, side: str) -> RigidTransform:
+        """The ``side`` gripper's tool frame in the world, as simulated."""
+        return self.plant.GetFrameByName(f"{side}_gripper_tool_frame", self.robot).CalcPoseInWorld(
+            self.plant_context(context))
 
     def set_weld(self, context: Context, index: int, active: bool) -> None:
         self.plant.SetConstraintActiveStatus(self.plant_context(context), self.welds[index].constraint, active)
