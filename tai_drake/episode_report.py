@@ -96,6 +96,7 @@ def result_document(scenario: Scenario, world: PlanningWorld, outcome: Outcome, 
         "intention_match": _intention_doc(outcome.problem, plan, psi_sim),
         "success_relations": outcome.success_relations,
         "execution": _execution_doc(execution),
+        "closed_loop": None if outcome.closed_loop is None else outcome.closed_loop.record(),
         "search": plan.stats,
         "time_cap": None if time_budget is None or outcome.search is None else {
             "seconds": time_budget, "cut": outcome.time_cap_cut},
@@ -144,6 +145,11 @@ def save_replay(meshcat, scenario: Scenario, world: PlanningWorld, learned: Lear
         files = learning_inputs(scenario).task_files
         drawn = draw_demonstrations(meshcat, {f.stem: load_demonstration(f)[0] for f in files})
     legend = PLAN_LEGEND + DEMO_LEGEND if demonstrations else PLAN_LEGEND
+    if outcome.closed_loop is not None and outcome.execution is not None:
+        from tai_drake.visualization.loop_drawing import LOOP_LEGEND, draw_closed_loop
+
+        if draw_closed_loop(meshcat, world, outcome.closed_loop):
+            legend += LOOP_LEGEND
     title = f"{scenario.name}: {plan_title(outcome.plan)}"
     return write_replay(meshcat, Path(path), legend, title=title, progress=progress), drawn
 
@@ -173,9 +179,13 @@ def summary_text(doc: dict) -> str:
     if doc["execution"] is not None:
         e = doc["execution"]
         lines.append("  execution: " + ("ok" if e["succeeded"] else f"failed ({e['reason']})"))
+        loop = doc.get("closed_loop")
         if e["disturbances"]:
-            lines.append("  disturbed (open loop): " + "; ".join(d["summary"] for d in e["disturbances"])
+            lines.append(f"  disturbed ({'closed' if loop else 'open'} loop): "
+                         + "; ".join(d["summary"] for d in e["disturbances"])
                          + (f"; grasps closed on nothing: {', '.join(e['missed_grasps'])}" if e["missed_grasps"] else ""))
+        if loop:
+            lines.append(f"  closed loop: {loop['summary']}")
     rel = doc["success_relations"]
     if rel:
         lines.append("  success relations: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in rel.items()))

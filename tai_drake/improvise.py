@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from tai_drake.closed_loop import REPLAN_STREAM, ClosedLoopRun, execute_closed_loop
 from tai_drake.execution.simulate import ExecutionResult
 from tai_drake.learning.learned import LearnedTask
 from tai_drake.planning.drake_problem import DrakeTaskProblem, ProblemConfig
@@ -37,6 +38,7 @@ class Outcome:
     success_relations: dict[str, bool] = field(default_factory=dict)
     psi_simulated: float | None = None
     timings: dict[str, float] = field(default_factory=dict)
+    closed_loop: ClosedLoopRun | None = None  # the re-plans of a closed-loop execution (None: open loop)
 
     @property
     def time_cap_cut(self) -> list[str]:
@@ -115,7 +117,8 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
               problem: DrakeTaskProblem | None = None, on_plan: Callable[[Plan], None] | None = None,
               simulation_progress: Callable[[float, float], None] | None = None,
               status: Callable[[str], None] | None = None, realtime: bool = False,
-              disturb: int = 0) -> Outcome:
+              disturb: int = 0, closed_loop: bool = False,
+              on_event: Callable[[str], None] | None = None) -> Outcome:
     """Search, retrieve the best feasible plan, execute it if asked, and measure the result.
 
     ``on_plan`` is called with the plan as soon as it is known, before the (much longer) simulation;
@@ -128,6 +131,9 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     caps the whole planning in wall-clock seconds; when it cuts, the plan is the best found by then and
     ``Outcome.time_cap_cut`` says which stages it stopped. ``disturb``: that many disturbances
     (``execution.disturbances``) drawn from ``default_rng([seed, DISTURBANCE_STREAM])`` strike the execution.
+    ``closed_loop``: the execution is watched and re-planned from the observed state after a deviation
+    (``tai_drake.closed_loop``); ``Outcome.closed_loop`` keeps the re-plans, and ``on_event`` hears of each
+    deviation and re-plan as it happens.
     """
     p = scenario.planner
     problem = problem or make_problem(scenario, learned, world, start)
@@ -147,13 +153,14 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     if on_plan is not None:
         on_plan(out.plan)
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
-                                progress=simulation_progress, realtime=realtime, disturb=disturb, seed=seed)
+                                progress=simulation_progress, realtime=realtime, disturb=disturb, seed=seed,
+                                closed_loop=closed_loop, on_event=on_event)
 
 
 def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, plan: Plan, *,
                   simulate: bool = True, meshcat=None,
                   simulation_progress: Callable[[float, float], None] | None = None,
-                  realtime: bool = False, disturb: int = 0, seed: int = 0) -> Outcome:
+                  realtime: bool = False, disturb: int = 0, seed: int = 0, closed_loop: bool = False) -> Outcome:
     """A saved plan (``run``'s plan.json, an evaluation's plans/trial_NNN.json) executed again from the
     state its first step starts in, and measured as ``improvise`` measures a new one: a failing trial
     replays without searching again."""
@@ -163,7 +170,8 @@ def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask
     problem = make_problem(scenario, learned, world, start)
     out = Outcome(plan, None, problem, timings={"plan_s": 0.0})
     return _execute_and_measure(out, scenario, world, start, simulate=simulate, meshcat=meshcat,
-                                progress=simulation_progress, realtime=realtime, disturb=disturb, seed=seed)
+                                progress=simulation_progress, realtime=realtime, disturb=disturb, seed=seed,
+                                closed_loop=closed_loop)
 
 
 def execute_outcome(out: Outcome, scenario: Scenario, world: PlanningWorld, *, meshcat=None,
@@ -176,26 +184,63 @@ def execute_outcome(out: Outcome, scenario: Scenario, world: PlanningWorld, *, m
 
 def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld, start: State, *,
                          simulate: bool, meshcat, progress: Callable[[float, float], None] | None = None,
-                         realtime: bool = False, disturb: int = 0, seed: int = 0) -> Outcome:
+                         realtime: bool = False, disturb: int = 0, seed: int = 0, closed_loop: bool = False,
+                         on_event: Callable[[str], None] | None = None) -> Outcome:
     if simulate and out.plan.steps:
         from tai_drake.execution.disturbances import sample_disturbances
         from tai_drake.execution.plan_conversion import execution_plan_from
-        from tai_drake.visualization.replay import record_execution
 
         t = time.perf_counter()
         exec_plan = execution_plan_from(out.plan, world)
-        kw = {}
+        disturbances = []
         if disturb > 0:
             rng = np.random.default_rng([seed, DISTURBANCE_STREAM])
-            kw = {"disturbances": sample_disturbances(scenario, exec_plan, disturb, rng), "planning_world": world}
-        if meshcat is not None:
-            out.execution = record_execution(scenario, exec_plan, meshcat, overlays=False, progress=progress,
-                                             realtime=realtime, **kw)
+            disturbances = sample_disturbances(scenario, exec_plan, disturb, rng)
+        if closed_loop:
+            run = execute_closed_loop(scenario, world, out.problem.learned, out.plan,
+                                      _Replanner(scenario, world, out.problem.learned, seed), seed=seed,
+                                      disturbances=disturbances, meshcat=meshcat, progress=progress,
+                                      realtime=realtime, status=on_event)
+            out.closed_loop, out.execution = run, run.execution
         else:
-            from tai_drake.execution.simulate import execute
-
-            out.execution = execute(scenario, exec_plan, record=False, progress=progress, **kw)
+            out.execution = _execute_open_loop(scenario, world, exec_plan, meshcat, progress, realtime,
+                                               disturbances)
         out.timings["simulate_s"] = time.perf_counter() - t
+        if closed_loop:
+            out.timings["replan_s"] = sum(r.planning_s for r in out.closed_loop.replans)
         out.psi_simulated = out.problem.score(out.execution.final_state)
     out.success_relations = check_success(scenario, out.final_state, start, world=world)
     return out
+
+
+def _execute_open_loop(scenario: Scenario, world: PlanningWorld, exec_plan, meshcat, progress, realtime: bool,
+                       disturbances) -> ExecutionResult:
+    kw = {"disturbances": disturbances, "planning_world": world} if disturbances else {}
+    if meshcat is not None:
+        from tai_drake.visualization.replay import record_execution
+
+        return record_execution(scenario, exec_plan, meshcat, overlays=False, progress=progress,
+                                realtime=realtime, **kw)
+    from tai_drake.execution.simulate import execute
+
+    return execute(scenario, exec_plan, record=False, progress=progress, **kw)
+
+
+@dataclass(frozen=True)
+class _Replanner:
+    """The closed loop's planner: the scenario's problem from an observed state and the robot's joints,
+    solved with the scenario's budgets and the re-plan's own random stream."""
+
+    scenario: Scenario
+    world: PlanningWorld
+    learned: LearnedTask
+    seed: int
+
+    def problem(self, observed: State, q_robot: np.ndarray) -> DrakeTaskProblem:
+        return DrakeTaskProblem(self.learned, self.world, observed, config=problem_config(self.scenario),
+                                side=self.scenario.planner.arm, q_start=q_robot)
+
+    def plan(self, problem: DrakeTaskProblem, k: int) -> Plan:
+        p = self.scenario.planner
+        return solve(problem, iterations=p.iterations, rng=np.random.default_rng([self.seed, REPLAN_STREAM, k]),
+                     config=search_config(self.scenario)).plan

@@ -49,6 +49,13 @@ def build_arg_parser(prog: str = "python -m tai_drake.evaluate"):
     p.add_argument("--disturb", type=int, default=0, metavar="K",
                    help="with --simulate: K disturbances strike each trial's execution, drawn from its seed (a "
                    "task object moved, the held object taken, a door swung back; open loop), recorded per row")
+    loop = p.add_mutually_exclusive_group()
+    loop.add_argument("--closed-loop", dest="closed_loop", action="store_true", default=False,
+                      help="with --simulate: watch each execution against its plan (through tracker noise) and "
+                      "improvise again from the observed state after a deviation; rows record every re-plan")
+    loop.add_argument("--open-loop", dest="closed_loop", action="store_false",
+                      help="with --simulate: execute each plan as planned (the default); run both ways into two "
+                      "--out directories to compare the same disturbed trials")
     p.add_argument("--no-cache", action="store_true", help="relearn even if a cached model matches")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quiet", action="store_true", help="print only errors and the summary (no progress)")
@@ -85,6 +92,8 @@ def _checked_evaluation(args) -> int:
         check_seed(args.disturb, "--disturb")
         if args.disturb and not args.simulate:
             raise ScenarioError("<command line>", "--disturb", "only with --simulate (disturbances strike the execution)")
+        if args.closed_loop and not args.simulate:
+            raise ScenarioError("<command line>", "--closed-loop", "only with --simulate (it watches the execution)")
         if args.ray_address and args.backend != "ray":
             raise ScenarioError("<command line>", "--ray-address", "only with --backend ray")
         if args.resume and args.overwrite:
@@ -145,13 +154,14 @@ def evaluate_cli(scenario, args) -> int:
                    simulate=args.simulate, iterations=args.iterations or scenario.planner.iterations,
                    time_budget_s=args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s,
                    trials=args.trials,
-                   backend=args.backend, workers=workers or 0, model=str(model_path.resolve()), disturb=args.disturb)
+                   backend=args.backend, workers=workers or 0, model=str(model_path.resolve()), disturb=args.disturb,
+                   closed_loop=args.closed_loop)
     setup = WorkerSetup(info.scenario_file, info.model)
     backend = make_backend(args.backend, setup, workers=workers, address=args.ray_address)
     rep.stage(f"{args.trials} trials on the {args.backend} backend"
               + (f" ({workers} workers)" if workers else "") + f", seed {seed}, "
               f"{budget_text(info.iterations, info.time_budget_s)} per search"
-              + (", simulated" if args.simulate else ""))
+              + (", simulated" if args.simulate else "") + (", closed loop" if args.closed_loop else ""))
     result = evaluate(out, info, backend, resume=args.resume, overwrite=args.overwrite,
                       progress=not args.quiet)
     from tai_drake.evaluation import summary_text

@@ -52,7 +52,14 @@ def build_arg_parser(prog: str = "python -m tai_drake.run"):
     p.add_argument("--disturb", type=int, default=0, metavar="K",
                    help="K disturbances strike the execution at random times, drawn from the seed: a task object "
                         "nobody holds moved 5-20 cm, the held object taken from the gripper, a door swung back "
-                        "(open loop: the plan is not revised); result.json records each")
+                        "; result.json records each")
+    loop = p.add_mutually_exclusive_group()
+    loop.add_argument("--closed-loop", dest="closed_loop", action="store_true", default=False,
+                      help="watch the execution against the plan (through tracker noise); after a deviation stop "
+                           "the step safely and improvise again from the observed state (result.json records "
+                           "every re-plan)")
+    loop.add_argument("--open-loop", dest="closed_loop", action="store_false",
+                      help="execute the plan as planned, whatever happens (the default)")
     p.add_argument("--html", metavar="PATH", help="write the Meshcat replay here (default: OUT/replay.html)")
     p.add_argument("--meshcat", action="store_true",
                    help="live Meshcat view: print its URL at start, draw the plan as soon as it is found, play "
@@ -93,6 +100,8 @@ def _checked_run(args) -> int:
     check_positive_options(args, ("iterations", "time_budget"))
     check_seed(args.seed)
     check_seed(args.disturb, "--disturb")  # a count: an integer of at least 0
+    if args.closed_loop and args.no_simulate:
+        raise ScenarioError("<command line>", "--closed-loop", "watches the execution; not with --no-simulate")
     _check_meshcat_wait(args)
     scenario = load_scenario(args.scenario)
     saved = None
@@ -229,7 +238,7 @@ def _plan_and_execute(scenario: Scenario, world, learned, start: State, args, be
         draw_plan(meshcat, world, saved, learned)
         return execute_saved(scenario, world, learned, saved, simulate=not args.no_simulate, meshcat=meshcat,
                              simulation_progress=simulation_progress, realtime=args.meshcat,
-                             disturb=args.disturb, seed=seed)
+                             disturb=args.disturb, seed=seed, closed_loop=args.closed_loop)
     beat.say(search_line(scenario.planner, iterations, budget))
 
     def progress(it: int, best: float) -> None:
@@ -239,7 +248,7 @@ def _plan_and_execute(scenario: Scenario, world, learned, start: State, args, be
                      time_budget=budget, simulate=not args.no_simulate, meshcat=meshcat,
                      progress=progress, on_plan=announce, simulation_progress=simulation_progress,
                      status=lambda message: beat.status(f"  {message}"), realtime=args.meshcat,
-                     disturb=args.disturb)
+                     disturb=args.disturb, closed_loop=args.closed_loop, on_event=lambda m: beat.say(f"  {m}"))
 
 
 @dataclass(frozen=True)

@@ -94,7 +94,8 @@ def check_output_dir(out_dir: str | Path, *, resume: bool = False, overwrite: bo
 def trial_specs(info: RunInfo, indices: Iterable[int] | None = None) -> list[TrialSpec]:
     """The specs of trials ``indices`` (default: all of ``info.trials``)."""
     idx = range(info.trials) if indices is None else indices
-    return [TrialSpec(i, info.seed, info.simulate, info.iterations, info.time_budget_s, info.disturb) for i in idx]
+    return [TrialSpec(i, info.seed, info.simulate, info.iterations, info.time_budget_s, info.disturb,
+                      info.closed_loop) for i in idx]
 
 
 def _check_resumable(out_dir: Path, info: RunInfo) -> None:

@@ -159,19 +159,21 @@ class RunInfo:
     backend: str = "process"
     workers: int = 1
     model: str = ""
-    disturb: int = 0  # disturbances per simulated trial (open loop)
+    disturb: int = 0  # disturbances per simulated trial
+    closed_loop: bool = False  # executions watched and re-planned after deviations
     extra: dict[str, Any] = field(default_factory=dict)
 
     def resume_key(self) -> dict[str, Any]:
         """The settings a resumed run must share with the original (trials may grow; workers may change)."""
         return {"scenario": self.scenario, "seed": self.seed, "simulate": self.simulate,
-                "iterations": self.iterations, "time_budget_s": self.time_budget_s, "disturb": self.disturb}
+                "iterations": self.iterations, "time_budget_s": self.time_budget_s, "disturb": self.disturb,
+                "closed_loop": self.closed_loop}
 
     def to_dict(self) -> dict[str, Any]:
         return {"scenario": self.scenario, "scenario_file": self.scenario_file, "seed": self.seed,
                 "simulate": self.simulate, "iterations": self.iterations, "time_budget_s": self.time_budget_s,
                 "trials": self.trials, "backend": self.backend, "workers": self.workers, "model": self.model,
-                "disturb": self.disturb, **self.extra}
+                "disturb": self.disturb, "closed_loop": self.closed_loop, **self.extra}
 
 
 def results_document(info: RunInfo, rows: Sequence[TrialResult]) -> dict[str, Any]:
@@ -201,8 +203,9 @@ def markdown(info: RunInfo, rows: Sequence[TrialResult]) -> str:
     out = [f"# Evaluation: {info.scenario}", "",
            f"{s['trials']} trials, seed {info.seed}, {'simulated' if info.simulate else 'planned'} final states, "
            f"{budget_text(info.iterations, info.time_budget_s)} per search"
-           + (f", {info.disturb} disturbance{'s' if info.disturb > 1 else ''} per trial (open loop)." if info.disturb
-              else "."), "",
+           + (f", {info.disturb} disturbance{'s' if info.disturb > 1 else ''} per trial" if info.disturb else "")
+           + (", closed loop (re-planned after deviations)." if info.closed_loop
+              else " (open loop)." if info.disturb else "."), "",
            "| outcome | trials | share |", "|---|---:|---:|"]
     n = max(1, s["trials"])
     out += [f"| {o} | {s[o]} | {s[o] / n:.0%} |" for o in OUTCOMES]

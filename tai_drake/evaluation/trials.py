@@ -53,6 +53,7 @@ class TrialSpec:
     iterations: int | None = None  # None: the scenario's planner.iterations
     time_budget: float | None = None  # wall-clock cap; None: the scenario's planner.time_budget_s (none)
     disturb: int = 0  # disturbances striking the simulated execution (drawn from the planning seed)
+    closed_loop: bool = False  # the execution watched and re-planned after deviations
 
     @property
     def planning_seed(self) -> int:
@@ -183,7 +184,7 @@ def improvise_trial(ctx: WorkerContext, spec: TrialSpec, start: State) -> TrialR
         raise RuntimeError("improvise_trial needs a learned model (WorkerSetup.model_path)")
     out = improvise(ctx.scenario, ctx.world, ctx.learned, start, seed=spec.planning_seed,
                     iterations=spec.iterations, time_budget=spec.time_budget, simulate=spec.simulate,
-                    disturb=spec.disturb)
+                    disturb=spec.disturb, closed_loop=spec.closed_loop)
     plan, ex = out.plan, out.execution
     psi_final = out.psi_simulated if out.psi_simulated is not None else plan.psi_final
     outcome = classify(feasible=plan.feasible, n_steps=len(plan.steps), relations=out.success_relations,
@@ -193,17 +194,19 @@ def improvise_trial(ctx: WorkerContext, spec: TrialSpec, start: State) -> TrialR
         feasible=bool(plan.feasible), complete=bool(plan.complete), psi_start=_finite(plan.psi_start),
         psi_final_planned=_finite(plan.psi_final), psi_final_simulated=_finite(out.psi_simulated),
         success_relations={k: bool(v) for k, v in out.success_relations.items()},
-        execution=None if ex is None else _execution_row(ex),
+        execution=None if ex is None else _execution_row(ex, out.closed_loop),
         queries=out.queries(ctx.world), start_state=rounded_state(start),
         final_state=rounded_state(out.final_state), plan_time_s=out.timings.get("plan_s"),
         simulate_time_s=out.timings.get("simulate_s"), time_cap_cut=out.time_cap_cut,
         plan_doc=plan.to_dict() if plan.steps else None)
 
 
-def _execution_row(ex) -> dict[str, Any]:
+def _execution_row(ex, closed_loop) -> dict[str, Any]:
     row = {"succeeded": bool(ex.succeeded), "diverged": bool(ex.diverged), "reason": ex.failure}
     if ex.disturbances or ex.missed_grasps:
         row |= ex.disturbance_record()
+    if closed_loop is not None:
+        row["closed_loop"] = closed_loop.record()
     return row
 
 

@@ -1,0 +1,304 @@
+"""Closed-loop teach and improvise: execute, watch the world, and improvise again from wherever it now is.
+
+The plan runs in the simulation while an ``ExecutionMonitor`` compares the observed state (tracker noise
+on the simulated poses, ``execution.monitoring``) with the plan's expectation. A deviation stops the step
+safely (``execution.recovery``: finish it, run it backwards, or hold), then the same learned models plan
+again from the observed state and the robot's joints; a state whose Psi already matches the
+demonstrations' ends the episode. Each re-plan's segment is a new simulation world continued from the
+state the previous one stopped in (its welds are the new plan's grasps), recorded into the same Meshcat
+animation. Disturbances drawn for the first plan strike at their times whatever plan is running.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from tai_drake.execution.disturbances import Disturbance, Disturber
+from tai_drake.execution.monitoring import (
+    Deviation,
+    ExecutionMonitor,
+    MonitorTolerances,
+    Observer,
+    StepWindow,
+    step_windows,
+)
+from tai_drake.execution.plan_conversion import continuous_columns, execution_plan_from
+from tai_drake.execution.plan_run import PlanRun
+from tai_drake.execution.recovery import (
+    PATH_STRIDE,
+    Recovery,
+    choose_recovery,
+    continued,
+    hold_plan,
+    undo_plan,
+)
+from tai_drake.execution.run_watch import RunWatch
+from tai_drake.execution.simulate import ExecutionResult, Measured, check_world_fits, measure
+from tai_drake.execution.trajectory import ExecutionPlan
+from tai_drake.learning.learned import LearnedTask
+from tai_drake.planning.drake_problem import DrakeTaskProblem
+from tai_drake.planning.plan import Plan
+from tai_drake.poses import wrap_angle
+from tai_drake.scenario import Scenario
+from tai_drake.state import State
+from tai_drake.world.ik_results import Carried
+from tai_drake.world.kinematics import Kinematics
+from tai_drake.world.planning_world import PlanningWorld
+from tai_drake.world.simulation_world import SimulationWorld, build_simulation
+
+OBSERVATION_STREAM = 11  # the tracker noise's random stream, apart from the planning and disturbance ones
+REPLAN_STREAM = 13
+MAX_REPLANS = 3
+REPLAN_OUTCOMES = ("new plan", "intention met", "no plan", "limit")
+
+
+@dataclass(frozen=True)
+class Replan:
+    """One re-plan: what deviated, how the step was stopped, the state planned from, and what came of it."""
+
+    deviation: Deviation
+    recovery: Recovery
+    t: float  # s of simulated time the planning started at
+    observed: State
+    outcome: str  # REPLAN_OUTCOMES
+    planning_s: float = 0.0
+    steps: tuple[str, ...] = ()
+    intention_match: float = 0.0  # Psi of the observed state, as a share of the demonstrations'
+
+    def to_dict(self) -> dict[str, Any]:
+        from tai_drake.planning.plan import state_to_json
+
+        return {"deviation": self.deviation.to_dict(), "recovery": self.recovery.to_dict(), "t": round(self.t, 3),
+                "outcome": self.outcome, "planning_s": round(self.planning_s, 3), "steps": list(self.steps),
+                "intention_match": round(self.intention_match, 4), "observed": state_to_json(self.observed)}
+
+
+@dataclass
+class ClosedLoopRun:
+    """A closed-loop execution: the measured outcome, every re-plan, and each plan as it was run."""
+
+    execution: ExecutionResult
+    replans: list[Replan] = field(default_factory=list)
+    plans: list[Plan] = field(default_factory=list)  # the re-plans' plans, in order
+    segments: list[ExecutionPlan] = field(default_factory=list)  # every segment run, recoveries included
+
+    @property
+    def replanned(self) -> int:
+        """How many re-plans gave a new plan to execute."""
+        return sum(r.outcome == "new plan" for r in self.replans)
+
+    def summary(self) -> str:
+        """"re-planned 1 time (small_box moved 12 cm at t=42 s)", or that nothing deviated."""
+        if not self.replans:
+            return "nothing deviated from the plan"
+        n = self.replanned
+        ended = [r.outcome for r in self.replans if r.outcome != "new plan"]
+        return (f"re-planned {n} time{'s' if n != 1 else ''} ("
+                + "; ".join(r.deviation.summary() for r in self.replans) + ")"
+                + (f", then {ended[-1]}" if ended else ""))
+
+    def record(self) -> dict[str, Any]:
+        """What result.json and the evaluation rows keep of the closed loop."""
+        return {"replanned": self.replanned, "replans": [r.to_dict() for r in self.replans],
+                "segments": len(self.segments), "summary": self.summary()}
+
+
+class Replanner(Protocol):
+    """How the loop plans again: the problem from an observed state and the robot's joints (it also judges
+    whether a state already meets the intention), and its ``k``-th re-plan's plan."""
+
+    def problem(self, observed: State, q_robot: np.ndarray) -> DrakeTaskProblem: ...
+
+    def plan(self, problem: DrakeTaskProblem, k: int) -> Plan: ...
+
+
+def execute_closed_loop(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, plan: Plan,
+                        replanner: Replanner, *, seed: int, disturbances: Sequence[Disturbance] = (),
+                        meshcat=None, progress: Callable[[float, float], None] | None = None,
+                        realtime: bool = False, tolerances: MonitorTolerances | None = None,
+                        max_replans: int = MAX_REPLANS,
+                        status: Callable[[str], None] | None = None) -> ClosedLoopRun:
+    """Execute ``plan`` closed loop, planning again with ``replanner`` after each deviation (at most
+    ``max_replans`` times; then the last plan runs open loop). The observation noise is drawn from
+    ``default_rng([seed, OBSERVATION_STREAM])``."""
+    loop = _Loop(scenario, world, learned, replanner, seed, disturbances, meshcat, progress, realtime,
+                 tolerances or MonitorTolerances(), max_replans, status or (lambda _m: None))
+    return loop.run(plan)
+
+
+class _Loop:
+    def __init__(self, scenario, world, learned, replanner, seed, disturbances, meshcat, progress, realtime,
+                 tolerances, max_replans, status):
+        self.scenario, self.world, self.learned, self.replanner = scenario, world, learned, replanner
+        self.meshcat, self.progress, self.realtime, self.tol = meshcat, progress, realtime, tolerances
+        self.max_replans, self.status, self.disturbances = max_replans, status, list(disturbances)
+        movable = list(scenario.movable_objects)
+        self.observer = Observer(movable, np.random.default_rng([seed, OBSERVATION_STREAM]))
+        self.movable, self.continuous = movable, continuous_columns(world)
+        self.replans: list[Replan] = []
+        self.plans: list[Plan] = []
+        self.segments: list[ExecutionPlan] = []
+        self.diverged, self.reason = False, ""
+
+    # ------------------------------------------------------------------ the loop
+
+    def run(self, plan: Plan) -> ClosedLoopRun:
+        exec_plan = execution_plan_from(plan, self.world)
+        self.start = exec_plan.start_state
+        sim = self._world_for(exec_plan)
+        context = sim.new_context(exec_plan.trajectory.value(exec_plan.trajectory.start_time), self.start)
+        context.SetTime(exec_plan.trajectory.start_time)
+        self.watch = RunWatch(sim, exec_plan, 0.3, 1.0)
+        self.disturber = Disturber(sim, exec_plan, self.disturbances, self.world) if self.disturbances else None
+        t0, wall0 = context.get_time(), time.perf_counter()
+        self.expected = exec_plan.expected_final
+        if sim.visualizer is not None:
+            sim.visualizer.StartRecording(set_transforms_while_recording=self.realtime)
+        try:
+            sim, context = self._execute(plan, exec_plan, sim, context)
+        finally:
+            if sim.visualizer is not None:
+                sim.visualizer.StopRecording()
+                sim.visualizer.PublishRecording()
+        d = self.disturber
+        measured = Measured(self.diverged, self.reason, context.get_time() - t0, time.perf_counter() - wall0,
+                            () if d is None else tuple(d.applied), () if d is None else tuple(d.missed_grasps))
+        result = measure(self.scenario, sim, context, self.watch, self.start, self.expected, measured)
+        return ClosedLoopRun(result, self.replans, self.plans, self.segments)
+
+    def _execute(self, plan: Plan, exec_plan: ExecutionPlan, sim: SimulationWorld, context):
+        """Run plans until one ends without a deviation, a run diverges, or the loop stops re-planning."""
+        while True:
+            windows = step_windows(plan, exec_plan.trajectory.start_time)
+            monitor = ExecutionMonitor(windows, self.movable, self.tol)
+            run = self._run(sim, exec_plan, context)
+            watching = len(self.replans) < self.max_replans
+            end = run.advance(observe=self._observer(sim, monitor) if watching else None,
+                              observe_period=self.tol.period_s, progress=self.progress)
+            if end.diverged:
+                self.diverged, self.reason = True, end.reason
+                return sim, context
+            if end.observed is None:
+                return sim, context
+            deviation: Deviation = end.observed
+            w = monitor.window_at(deviation.t)
+            observed = self.observer.observe(sim.state(context), deviation.t)
+            recovery = choose_recovery(deviation, w, observed, exec_plan, self._path_checker(exec_plan, observed, w))
+            self.status(f"{deviation.summary()}: {recovery.kind} step {w.index + 1} ({recovery.why})")
+            sim, context = self._recover(recovery, run, exec_plan, w, sim, context)
+            if self.diverged:
+                return sim, context
+            nxt = self._replan(deviation, recovery, sim, context)
+            if nxt is None:
+                return sim, context
+            plan, exec_plan = nxt
+            sim, context = self._continue(sim, context, exec_plan)
+
+    def _run(self, sim: SimulationWorld, exec_plan: ExecutionPlan, context) -> PlanRun:
+        check_world_fits(sim, exec_plan)
+        self.segments.append(exec_plan)
+        self.watch.rebind(sim, exec_plan)
+        if self.disturber is not None:
+            self.disturber.rebind(sim, exec_plan)
+        return PlanRun(sim, exec_plan, context, self.watch, settle_s=self.scenario.simulation.settle_time_s,
+                       check_interval=self.scenario.simulation.monitor_period_s, disturber=self.disturber,
+                       realtime=self.realtime)
+
+    def _observer(self, sim: SimulationWorld, monitor: ExecutionMonitor):
+        def observe(context, t: float) -> Deviation | None:
+            observed = self.observer.observe(sim.state(context), t)
+            return monitor.check(observed, {s: sim.tool_pose(context, s) for s in ("r", "l")}, t)
+        return observe
+
+    # ------------------------------------------------------------------ stopping a step
+
+    def _recover(self, recovery: Recovery, run: PlanRun, exec_plan: ExecutionPlan, w: StepWindow,
+                 sim: SimulationWorld, context):
+        """Carry out ``recovery``; returns the world and context the robot stands still in."""
+        t, q = context.get_time(), sim.robot_positions(context)
+        held = next(iter(sim.held(context)), None)
+        if recovery.kind == "finish":
+            end = run.advance(w.t_end, progress=self.progress)
+            if end.diverged:
+                self.diverged, self.reason = True, end.reason
+            t, q, held = context.get_time(), sim.robot_positions(context), next(iter(sim.held(context)), None)
+            stop = hold_plan(exec_plan, t, q, held, w)
+        elif recovery.kind == "undo":
+            q_cmd = exec_plan.trajectory.value(t)
+            stop = undo_plan(exec_plan, w, t, q_cmd, held if held == w.object else None)
+        else:
+            stop = hold_plan(exec_plan, t, q, held, w)
+        if self.diverged:
+            return sim, context
+        sim, context = self._continue(sim, context, stop)
+        end = self._run(sim, stop, context).advance(progress=self.progress)
+        if end.diverged:
+            self.diverged, self.reason = True, end.reason
+        return sim, context
+
+    def _path_checker(self, exec_plan: ExecutionPlan, observed: State, w: StepWindow):
+        """``path_clear(t_from, t_to, name, held)``: the plan's knots between those times, checked in the
+        planning world (objects as observed, ``held`` in the hand) against object ``name`` alone."""
+        kin = Kinematics(self.world, w.side)
+
+        def path_clear(t_from: float, t_to: float, name: str, held: str | None) -> bool:
+            traj = exec_plan.trajectory
+            ts = traj.times[(traj.times >= t_from) & (traj.times <= t_to)][::PATH_STRIDE]
+            ignore = [n for n in self.scenario.object_names if n not in (name, held)]
+            self.world.set_state(observed, robot_base=False)
+            carried = Carried(held, w.X_GO) if held is not None else None
+            for q in traj.sample(ts):
+                c = kin.deepest_collision(q, carried, ignore)
+                if c is not None and name in (c.a, c.b):
+                    return False
+            return True
+
+        return path_clear
+
+    # ------------------------------------------------------------------ planning again
+
+    def _replan(self, deviation: Deviation, recovery: Recovery, sim: SimulationWorld, context):
+        """Plan from the state observed now; the next plan and its execution plan, or None to stop."""
+        t = context.get_time()
+        observed = self.observer.observe(sim.state(context), t)
+        q = sim.robot_positions(context)
+        q_plan = q.copy()
+        q_plan[self.continuous] = wrap_angle(q_plan[self.continuous])
+        wall = time.perf_counter()
+        problem = self.replanner.problem(observed, q_plan)
+        match = problem.intention_match(problem.score(observed))
+        if problem.is_complete(observed):
+            self.replans.append(Replan(deviation, recovery, t, observed, "intention met", 0.0, (), match))
+            self.status("the observed state already meets the intention")
+            return None
+        plan = self.replanner.plan(problem, len(self.replans))
+        planning_s = time.perf_counter() - wall
+        steps = tuple(f"{s.action}/{s.template}" for s in plan.steps)
+        outcome = "new plan" if plan.steps else "no plan"
+        self.replans.append(Replan(deviation, recovery, t, observed, outcome, planning_s, steps, match))
+        self.status(f"re-planned in {planning_s:.1f} s: " + (", ".join(steps) or "no plan"))
+        if not plan.steps:
+            return None
+        self.plans.append(plan)
+        exec_plan = continued(execution_plan_from(plan, self.world), t, q, self.continuous)
+        self.expected = exec_plan.expected_final
+        return plan, exec_plan
+
+    # ------------------------------------------------------------------ worlds
+
+    def _world_for(self, exec_plan: ExecutionPlan) -> SimulationWorld:
+        return build_simulation(self.scenario, exec_plan.start_state, exec_plan.grasps, meshcat=self.meshcat)
+
+    def _continue(self, sim: SimulationWorld, context, exec_plan: ExecutionPlan):
+        """A world for ``exec_plan``'s grasps, in the state ``context`` holds (recording into the same
+        Meshcat animation)."""
+        nxt = self._world_for(exec_plan)
+        ctx = nxt.context_from(sim, context)
+        if nxt.visualizer is not None:
+            nxt.visualizer.StartRecording(set_transforms_while_recording=self.realtime)
+        return nxt, ctx
