@@ -9,11 +9,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 
-from tai_drake.closed_loop import REPLAN_STREAM, ClosedLoopRun, execute_closed_loop
+from tai_drake.execution.closed_loop import REPLAN_STREAM, ClosedLoopRun, execute_closed_loop
 from tai_drake.execution.simulate import ExecutionResult
 from tai_drake.learning.learned import LearnedTask
 from tai_drake.planning.drake_problem import DrakeTaskProblem, ProblemConfig
@@ -26,6 +27,10 @@ from tai_drake.success import check_success
 from tai_drake.world.planning_world import PlanningWorld
 
 DISTURBANCE_STREAM = 7  # the disturbances' random stream, apart from the planning seed's own draws
+# A re-plan stops retrieving after this many attempts (the first plan may take up to the scenario's
+# retrieve_attempts_max): the robot stands waiting meanwhile, and a re-plan that falls short is followed
+# by another one once its partial plan has run.
+REPLAN_ATTEMPTS_MAX = 10
 
 
 @dataclass
@@ -132,7 +137,7 @@ def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, st
     ``Outcome.time_cap_cut`` says which stages it stopped. ``disturb``: that many disturbances
     (``execution.disturbances``) drawn from ``default_rng([seed, DISTURBANCE_STREAM])`` strike the execution.
     ``closed_loop``: the execution is watched and re-planned from the observed state after a deviation
-    (``tai_drake.closed_loop``); ``Outcome.closed_loop`` keeps the re-plans, and ``on_event`` hears of each
+    (``tai_drake.execution.closed_loop``); ``Outcome.closed_loop`` keeps the re-plans, and ``on_event`` hears of each
     deviation and re-plan as it happens.
     """
     p = scenario.planner
@@ -198,7 +203,7 @@ def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld,
             disturbances = sample_disturbances(scenario, exec_plan, disturb, rng)
         if closed_loop:
             run = execute_closed_loop(scenario, world, out.problem.learned, out.plan,
-                                      _Replanner(scenario, world, out.problem.learned, seed), seed=seed,
+                                      ScenarioReplanner(scenario, world, out.problem.learned, seed), seed=seed,
                                       disturbances=disturbances, meshcat=meshcat, progress=progress,
                                       realtime=realtime, status=on_event)
             out.closed_loop, out.execution = run, run.execution
@@ -226,8 +231,8 @@ def _execute_open_loop(scenario: Scenario, world: PlanningWorld, exec_plan, mesh
     return execute(scenario, exec_plan, record=False, progress=progress, **kw)
 
 
-@dataclass(frozen=True)
-class _Replanner:
+@dataclass
+class ScenarioReplanner:
     """The closed loop's planner: the scenario's problem from an observed state and the robot's joints,
     solved with the scenario's budgets and the re-plan's own random stream."""
 
@@ -240,7 +245,21 @@ class _Replanner:
         return DrakeTaskProblem(self.learned, self.world, observed, config=problem_config(self.scenario),
                                 side=self.scenario.planner.arm, q_start=q_robot)
 
+    @cached_property
+    def _judge(self) -> DrakeTaskProblem:
+        return DrakeTaskProblem(self.learned, self.world, self.scenario.initial(),
+                                config=problem_config(self.scenario), side=self.scenario.planner.arm)
+
+    def is_complete(self, state: State) -> bool:
+        return self._judge.is_complete(state)
+
+    def intention_match(self, state: State) -> float:
+        return self._judge.intention_match(self._judge.score(state))
+
     def plan(self, problem: DrakeTaskProblem, k: int) -> Plan:
-        p = self.scenario.planner
+        p, config = self.scenario.planner, search_config(self.scenario)
+        cap = min(REPLAN_ATTEMPTS_MAX, config.retrieve_attempts_max or REPLAN_ATTEMPTS_MAX)
+        config = replace(config, retrieve_attempts_max=cap,
+                         retrieve_attempts=min(cap, config.retrieve_attempts or cap))
         return solve(problem, iterations=p.iterations, rng=np.random.default_rng([self.seed, REPLAN_STREAM, k]),
-                     config=search_config(self.scenario)).plan
+                     config=config).plan

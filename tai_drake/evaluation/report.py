@@ -228,6 +228,14 @@ def markdown(info: RunInfo, rows: Sequence[TrialResult]) -> str:
         err = (r.error or "").replace("|", "\\|").replace("\n", " ")[:120]
         out.append(f"| {r.index} | {r.outcome} | {_plan_text(r)} | {_fmt(r.psi_start)} | {_fmt(r.psi_final)} | "
                    f"{_fmt(r.plan_time_s, 2)} | {held} | {err} |")
+    if info.disturb or info.closed_loop:
+        out += ["", "| # | disturbances | " + ("closed loop" if info.closed_loop else "execution") + " |",
+                "|---:|---|---|"]
+        for r in rows:
+            ex = r.execution or {}
+            struck = "; ".join(d["summary"] for d in ex.get("disturbances", [])) or "-"
+            what = (ex.get("closed_loop") or {}).get("summary") if info.closed_loop else ex.get("reason")
+            out.append(f"| {r.index} | {struck} | {(what or '-').replace('|', '/')} |")
     return "\n".join(out) + "\n"
 
 

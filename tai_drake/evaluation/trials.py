@@ -112,6 +112,10 @@ class TrialResult:
         """The row without timings and host: what must agree between backends, resumes and reruns."""
         row = {k: v for k, v in self.to_dict().items() if k not in TIMING_FIELDS + HOST_FIELDS}
         row["queries"] = {k: v for k, v in self.queries.items() if not k.endswith("_s")}  # time_check_s, ...
+        loop = (row.get("execution") or {}).get("closed_loop")
+        if loop:  # the re-plans' planning seconds depend on the machine
+            row["execution"] = {**row["execution"], "closed_loop": {
+                **loop, "replans": [{k: v for k, v in r.items() if k != "planning_s"} for r in loop["replans"]]}}
         return row
 
 

@@ -26,7 +26,7 @@ from tai_drake.planning.plan import Plan
 from tai_drake.poses import rotation_distance
 from tai_drake.state import State
 
-DEVIATION_KINDS = ("moved", "grasp_lost", "place_missed")
+DEVIATION_KINDS = ("moved", "grasp_lost", "place_missed", "unfinished")
 GRASP_GRACE_S = 0.3  # s after a grasp closes before the object must sit at its grasp pose in the hand
 SETTLE_S = 0.5  # s after a release before the placed object must rest at its planned place
 
@@ -37,14 +37,15 @@ class MonitorTolerances:
     tracker's noise (3 mm, 1 deg per axis, plus a 1.5 mm wander), well below the smallest disturbance."""
 
     position_m: float = 0.03
-    angle_deg: float = 12.0
+    angle_deg: float = 8.0
     grasp_m: float = 0.03  # the held object from its grasp pose in the tool frame
     period_s: float = 0.1  # how often the state is observed during a step
 
 
 @dataclass(frozen=True)
 class Deviation:
-    """What the monitor saw differ from the plan: which object, how (``DEVIATION_KINDS``), when, how much."""
+    """What the monitor saw differ from the plan: which object, how (``DEVIATION_KINDS``; ``unfinished``: the
+    plan ran to its end and the observed state falls short of the intention), when, how much."""
 
     kind: str
     object: str
@@ -54,9 +55,12 @@ class Deviation:
     angle_deg: float
 
     def summary(self) -> str:
-        what = {"moved": f"{self.object} moved {100 * self.offset_m:.0f} cm",
+        turned = self.offset_m < 0.01  # a door swung on its hinge: its origin barely moves
+        what = {"moved": f"{self.object} {'turned' if turned else 'moved'} "
+                         + (f"{self.angle_deg:.0f} deg" if turned else f"{100 * self.offset_m:.0f} cm"),
                 "grasp_lost": f"{self.object} lost from the gripper",
-                "place_missed": f"{self.object} placed {100 * self.offset_m:.0f} cm off"}[self.kind]
+                "place_missed": f"{self.object} placed {100 * self.offset_m:.0f} cm off",
+                "unfinished": "the plan ended short of the intention"}[self.kind]
         return f"{what} at t={self.t:.0f} s"
 
     def to_dict(self) -> dict[str, Any]:
@@ -98,20 +102,36 @@ def step_windows(plan: Plan, t0: float = 0.0) -> list[StepWindow]:
 
 
 class Observer:
-    """The robot's view of the scene: each movable object's simulated pose through the tracker's noise."""
+    """The robot's view of the scene: each movable object's simulated pose through the tracker's noise. A
+    door is seen on its hinge (the robot knows where its hinges are): its noise is an angle about it."""
 
     def __init__(self, movable: Sequence[str], rng: np.random.Generator,
                  settings: TeacherSettings = DEFAULT_SETTINGS):
         self.movable, self.rng, self.s = tuple(movable), rng, settings
 
-    def observe(self, truth: State, t: float) -> State:
-        s, objects = self.s, dict(truth.objects)
+    def observe(self, truth: State, t: float,
+                hinges: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> State:
+        """``truth`` as tracked at ``t``; ``hinges``: door -> (a point on its hinge, its axis), world frame."""
+        s, objects, hinges = self.s, dict(truth.objects), hinges or {}
         for name in self.movable:
+            if name in hinges:
+                objects[name] = _turned_about(truth.pose(name), *hinges[name],
+                                              float(self.rng.normal(0.0, math.radians(s.sigma_rot_object_deg))))
+                continue
             T = noisy(truth.pose(name).GetAsMatrix4()[None], np.array([t]), s.sigma_object,
                       math.radians(s.sigma_rot_object_deg), s.drift_position, math.radians(s.drift_rotation_deg),
                       self.rng)[0]
             objects[name] = RigidTransform(T)
         return State(objects, truth.base, truth.torso)
+
+
+def _turned_about(X: RigidTransform, point: np.ndarray, axis: np.ndarray, angle: float) -> RigidTransform:
+    """``X`` turned by ``angle`` about the line through ``point`` along ``axis``."""
+    from pydrake.common.eigen_geometry import AngleAxis
+    from pydrake.math import RotationMatrix
+
+    R = RotationMatrix(AngleAxis(angle, axis / np.linalg.norm(axis)))
+    return RigidTransform(R @ X.rotation(), point + R.multiply(X.translation() - point))
 
 
 def pose_offset(a: RigidTransform, b: RigidTransform) -> tuple[float, float]:
@@ -127,6 +147,11 @@ class ExecutionMonitor:
                  tolerances: MonitorTolerances | None = None):
         self.windows, self.movable = list(windows), tuple(movable)
         self.tol = tolerances or MonitorTolerances()
+        self.accepted: dict[str, RigidTransform] = {}
+
+    def accept(self, name: str, X_WO: RigidTransform) -> None:
+        """Expect ``name`` resting at ``X_WO`` from now on (a deviation the plan can live with)."""
+        self.accepted[name] = X_WO
 
     def window_at(self, t: float) -> StepWindow | None:
         """The step under way at ``t`` (the last one after the plan's end; None before a plan with no step)."""
@@ -157,12 +182,12 @@ class ExecutionMonitor:
         if name == w.object and t >= w.t_release:
             if t < w.t_release + SETTLE_S:
                 return None
-            dp, da = pose_offset(X, w.after.pose(name))
+            dp, da = pose_offset(X, self.accepted.get(name, w.after.pose(name)))
             kind = "place_missed"
         else:
             if name != w.object and _moves_in_step(w, name):
                 return None  # it rides along with the step's object (a lid on its box)
-            dp, da = pose_offset(X, w.before.pose(name))
+            dp, da = pose_offset(X, self.accepted.get(name, w.before.pose(name)))
             kind = "moved"
         if dp > self.tol.position_m or da > self.tol.angle_deg:
             return Deviation(kind, name, t, w.index, dp, da)

@@ -44,8 +44,9 @@ class Recovery:
 
 def choose_recovery(d: Deviation, w: StepWindow, observed: State, exec_plan: ExecutionPlan,
                     path_clear) -> Recovery:
-    """The safe stop for deviation ``d`` seen during step ``w``; ``path_clear(t_from, t_to, name, held)``
-    says whether the plan's path between those times keeps clear of object ``name`` as observed."""
+    """The safe stop for deviation ``d`` seen during step ``w``; ``path_clear(t_from, t_to, name)`` says
+    whether the plan's path between those times (with what it holds) keeps clear of object ``name`` as
+    observed."""
     if d.kind == "grasp_lost":
         return Recovery("undo", w.index, f"{d.object} is no longer in the gripper")
     if d.t >= w.t_end:
@@ -59,11 +60,11 @@ def choose_recovery(d: Deviation, w: StepWindow, observed: State, exec_plan: Exe
                    np.linalg.norm(w.before.pose(d.object).translation() - goal))
         if near < PLACE_NEIGHBOURHOOD_M:
             return Recovery("undo", w.index, f"{d.object} is {100 * near:.0f} cm from where {held} goes")
-        if not path_clear(d.t, w.t_end, d.object, held):
+        if not path_clear(d.t, w.t_end, d.object):
             return Recovery("undo", w.index, f"the rest of the carry meets {d.object}")
         return Recovery("finish", w.index, f"{held}'s place is clear of {d.object}")
     if d.t >= w.t_release:
-        if path_clear(d.t, w.t_end, d.object, None):
+        if path_clear(d.t, w.t_end, d.object):
             return Recovery("finish", w.index, "retreating from the place")
         return Recovery("hold", w.index, f"the retreat meets {d.object}")
     return Recovery("undo", w.index, f"{d.object} moved before the step's grasp")

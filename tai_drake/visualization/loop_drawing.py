@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.geometry import Meshcat, Rgba, Role
 
-from tai_drake.closed_loop import ClosedLoopRun
+from tai_drake.execution.closed_loop import ClosedLoopRun
 from tai_drake.planning.motion_plan import StepMotion
 from tai_drake.visualization.replay import draw_ghost, draw_path, object_shapes
 from tai_drake.visualization.replay_page import LegendEntry

@@ -243,6 +243,14 @@ class SimulationWorld:
         self.plant.SetFreeBodyPose(pc, body, X_WO)
         self.plant.SetFreeBodySpatialVelocity(pc, body, SpatialVelocity(np.zeros(6)))
 
+    def hinge_axes(self, context: Context) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Each door's hinge as a line in the world: a point on it and its unit axis."""
+        pc, out = self.plant_context(context), {}
+        for name, joint in self.models.hinges.items():
+            X_WF = joint.frame_on_parent().CalcPoseInWorld(pc)
+            out[name] = (X_WF.translation().copy(), X_WF.rotation().matrix() @ joint.revolute_axis())
+        return out
+
     def hinge_angle(self, context: Context, name: str) -> float:
         return float(self.models.hinges[name].get_angle(self.plant_context(context)))
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any, Protocol
 
 import numpy as np
@@ -54,7 +55,7 @@ from tai_drake.world.simulation_world import SimulationWorld, build_simulation
 OBSERVATION_STREAM = 11  # the tracker noise's random stream, apart from the planning and disturbance ones
 REPLAN_STREAM = 13
 MAX_REPLANS = 3
-REPLAN_OUTCOMES = ("new plan", "intention met", "no plan", "limit")
+REPLAN_OUTCOMES = ("new plan", "plan kept", "intention met", "no plan")
 
 
 @dataclass(frozen=True)
@@ -62,20 +63,23 @@ class Replan:
     """One re-plan: what deviated, how the step was stopped, the state planned from, and what came of it."""
 
     deviation: Deviation
-    recovery: Recovery
+    recovery: Recovery | None  # None: the plan went on (outcome "plan kept")
     t: float  # s of simulated time the planning started at
     observed: State
     outcome: str  # REPLAN_OUTCOMES
     planning_s: float = 0.0
     steps: tuple[str, ...] = ()
     intention_match: float = 0.0  # Psi of the observed state, as a share of the demonstrations'
+    q_robot: tuple[float, ...] = ()  # the robot's joints planned from (robot-instance layout)
 
     def to_dict(self) -> dict[str, Any]:
         from tai_drake.planning.plan import state_to_json
 
-        return {"deviation": self.deviation.to_dict(), "recovery": self.recovery.to_dict(), "t": round(self.t, 3),
+        return {"deviation": self.deviation.to_dict(),
+                "recovery": None if self.recovery is None else self.recovery.to_dict(), "t": round(self.t, 3),
                 "outcome": self.outcome, "planning_s": round(self.planning_s, 3), "steps": list(self.steps),
-                "intention_match": round(self.intention_match, 4), "observed": state_to_json(self.observed)}
+                "intention_match": round(self.intention_match, 4), "observed": state_to_json(self.observed),
+                "q_robot": [round(v, 6) for v in self.q_robot]}
 
 
 @dataclass
@@ -93,14 +97,20 @@ class ClosedLoopRun:
         return sum(r.outcome == "new plan" for r in self.replans)
 
     def summary(self) -> str:
-        """"re-planned 1 time (small_box moved 12 cm at t=42 s)", or that nothing deviated."""
+        """"re-planned 1 time (small_box moved 12 cm at t=42 s)", the deviations the plan lived with, and
+        how a loop that stopped planning ended; or that nothing deviated."""
         if not self.replans:
             return "nothing deviated from the plan"
         n = self.replanned
-        ended = [r.outcome for r in self.replans if r.outcome != "new plan"]
-        return (f"re-planned {n} time{'s' if n != 1 else ''} ("
-                + "; ".join(r.deviation.summary() for r in self.replans) + ")"
-                + (f", then {ended[-1]}" if ended else ""))
+        made = [r.deviation.summary() for r in self.replans if r.outcome == "new plan"]
+        text = f"re-planned {n} time{'s' if n != 1 else ''}" + (f" ({'; '.join(made)})" if made else "")
+        kept = [r.deviation.summary() for r in self.replans if r.outcome == "plan kept"]
+        if kept:
+            text += f"; kept the plan after {'; '.join(kept)}"
+        ended = [r for r in self.replans if r.outcome in ("intention met", "no plan")]
+        if ended:
+            text += f"; then {ended[-1].outcome} after {ended[-1].deviation.summary()}"
+        return text
 
     def record(self) -> dict[str, Any]:
         """What result.json and the evaluation rows keep of the closed loop."""
@@ -115,6 +125,10 @@ class Replanner(Protocol):
     def problem(self, observed: State, q_robot: np.ndarray) -> DrakeTaskProblem: ...
 
     def plan(self, problem: DrakeTaskProblem, k: int) -> Plan: ...
+
+    def is_complete(self, state: State) -> bool: ...
+
+    def intention_match(self, state: State) -> float: ...
 
 
 def execute_closed_loop(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, plan: Plan,
@@ -144,6 +158,7 @@ class _Loop:
         self.plans: list[Plan] = []
         self.segments: list[ExecutionPlan] = []
         self.diverged, self.reason = False, ""
+        self.kinematics: dict[str, Kinematics] = {}
 
     # ------------------------------------------------------------------ the loop
 
@@ -177,18 +192,28 @@ class _Loop:
             windows = step_windows(plan, exec_plan.trajectory.start_time)
             monitor = ExecutionMonitor(windows, self.movable, self.tol)
             run = self._run(sim, exec_plan, context)
-            watching = len(self.replans) < self.max_replans
-            end = run.advance(observe=self._observer(sim, monitor) if watching else None,
-                              observe_period=self.tol.period_s, progress=self.progress)
+            end = self._watch(run, monitor, exec_plan, sim, context)
             if end.diverged:
                 self.diverged, self.reason = True, end.reason
                 return sim, context
-            if end.observed is None:
-                return sim, context
+            if end.observed is None:  # the plan ran to its end: improvise on if it fell short of the intention
+                if self._stops() >= self.max_replans or not windows:
+                    return sim, context
+                observed = self._observe(sim, context)
+                if self.replanner.is_complete(observed):
+                    return sim, context
+                deviation = Deviation("unfinished", windows[-1].object, end.t, windows[-1].index, 0.0, 0.0)
+                nxt = self._replan(deviation, Recovery("hold", windows[-1].index, "the plan is over"), sim, context)
+                if nxt is None:
+                    return sim, context
+                plan, exec_plan = nxt
+                sim, context = self._continue(sim, context, exec_plan)
+                continue
             deviation: Deviation = end.observed
             w = monitor.window_at(deviation.t)
-            observed = self.observer.observe(sim.state(context), deviation.t)
-            recovery = choose_recovery(deviation, w, observed, exec_plan, self._path_checker(exec_plan, observed, w))
+            observed = self._observe(sim, context)
+            recovery = choose_recovery(deviation, w, observed, exec_plan,
+                                       partial(self._clear_of, exec_plan, windows, observed=observed))
             self.status(f"{deviation.summary()}: {recovery.kind} step {w.index + 1} ({recovery.why})")
             sim, context = self._recover(recovery, run, exec_plan, w, sim, context)
             if self.diverged:
@@ -198,6 +223,72 @@ class _Loop:
                 return sim, context
             plan, exec_plan = nxt
             sim, context = self._continue(sim, context, exec_plan)
+
+    def _watch(self, run: PlanRun, monitor: ExecutionMonitor, exec_plan: ExecutionPlan, sim: SimulationWorld,
+               context):
+        """Advance ``run`` to its end, going on past deviations the plan can live with; returns where it
+        stopped (a deviation that needs a new plan, a divergence, or the end)."""
+        while True:
+            watching = self._stops() < self.max_replans
+            end = run.advance(observe=self._observer(sim, monitor) if watching else None,
+                              observe_period=self.tol.period_s, progress=self.progress)
+            if end.diverged or end.observed is None:
+                return end
+            d: Deviation = end.observed
+            observed = self._observe(sim, context)
+            if not self._plan_holds(d, monitor.windows, exec_plan, observed):
+                return end
+            monitor.accept(d.object, observed.pose(d.object))
+            self.replans.append(Replan(d, None, d.t, observed, "plan kept", 0.0, (),
+                                       self.replanner.intention_match(observed)))
+            self.status(f"{d.summary()}: the plan still holds, going on")
+
+    def _stops(self) -> int:
+        """How many times the loop stopped a plan to plan again."""
+        return sum(r.recovery is not None for r in self.replans)
+
+    def _plan_holds(self, d: Deviation, windows: Sequence[StepWindow], exec_plan: ExecutionPlan,
+                    observed: State) -> bool:
+        """Whether the plan can go on as it is: nothing left of it handles the moved object, its final state
+        with the object where it is now still meets the intention, and its path keeps clear of it."""
+        if d.kind == "grasp_lost":
+            return False
+        rest = [w for w in windows if w.t_end > d.t]
+        if any(w.object == d.object and d.t < w.t_release for w in rest):
+            return False
+        final = windows[-1].after.with_object(d.object, observed.pose(d.object))
+        if not self.replanner.is_complete(final):
+            return False
+        return self._clear_of(exec_plan, windows, d.t, windows[-1].t_end, d.object, observed=observed)
+
+    def _clear_of(self, exec_plan: ExecutionPlan, windows: Sequence[StepWindow], t_from: float, t_to: float,
+                  name: str, *, observed: State) -> bool:
+        """The plan's knots between ``t_from`` and ``t_to`` (every ``PATH_STRIDE``-th, each with what the
+        robot then holds), checked in the planning world against object ``name`` where it is observed."""
+        traj = exec_plan.trajectory
+        self.world.set_state(observed, robot_base=False)
+        for w in windows:
+            lo, hi = max(t_from, w.t_start), min(t_to, w.t_end)
+            if hi < lo:
+                continue
+            ts = traj.times[(traj.times >= lo) & (traj.times <= hi)][::PATH_STRIDE]
+            kin = self._kinematics(w.side)
+            for t, q in zip(ts, traj.sample(ts), strict=True):
+                held = w.object if w.holds(t) and w.object != name else None
+                carried = Carried(held, w.X_GO) if held is not None else None
+                ignore = [n for n in self.scenario.object_names if n not in (name, held)]
+                c = kin.deepest_collision(q, carried, ignore)
+                if c is not None and name in (c.a, c.b):
+                    return False
+        return True
+
+    def _kinematics(self, side: str) -> Kinematics:
+        if side not in self.kinematics:
+            self.kinematics[side] = Kinematics(self.world, side)
+        return self.kinematics[side]
+
+    def _observe(self, sim: SimulationWorld, context) -> State:
+        return self.observer.observe(sim.state(context), context.get_time(), sim.hinge_axes(context))
 
     def _run(self, sim: SimulationWorld, exec_plan: ExecutionPlan, context) -> PlanRun:
         check_world_fits(sim, exec_plan)
@@ -211,8 +302,7 @@ class _Loop:
 
     def _observer(self, sim: SimulationWorld, monitor: ExecutionMonitor):
         def observe(context, t: float) -> Deviation | None:
-            observed = self.observer.observe(sim.state(context), t)
-            return monitor.check(observed, {s: sim.tool_pose(context, s) for s in ("r", "l")}, t)
+            return monitor.check(self._observe(sim, context), {s: sim.tool_pose(context, s) for s in ("r", "l")}, t)
         return observe
 
     # ------------------------------------------------------------------ stopping a step
@@ -241,46 +331,28 @@ class _Loop:
             self.diverged, self.reason = True, end.reason
         return sim, context
 
-    def _path_checker(self, exec_plan: ExecutionPlan, observed: State, w: StepWindow):
-        """``path_clear(t_from, t_to, name, held)``: the plan's knots between those times, checked in the
-        planning world (objects as observed, ``held`` in the hand) against object ``name`` alone."""
-        kin = Kinematics(self.world, w.side)
-
-        def path_clear(t_from: float, t_to: float, name: str, held: str | None) -> bool:
-            traj = exec_plan.trajectory
-            ts = traj.times[(traj.times >= t_from) & (traj.times <= t_to)][::PATH_STRIDE]
-            ignore = [n for n in self.scenario.object_names if n not in (name, held)]
-            self.world.set_state(observed, robot_base=False)
-            carried = Carried(held, w.X_GO) if held is not None else None
-            for q in traj.sample(ts):
-                c = kin.deepest_collision(q, carried, ignore)
-                if c is not None and name in (c.a, c.b):
-                    return False
-            return True
-
-        return path_clear
-
     # ------------------------------------------------------------------ planning again
 
     def _replan(self, deviation: Deviation, recovery: Recovery, sim: SimulationWorld, context):
         """Plan from the state observed now; the next plan and its execution plan, or None to stop."""
         t = context.get_time()
-        observed = self.observer.observe(sim.state(context), t)
+        observed = self._observe(sim, context)
         q = sim.robot_positions(context)
         q_plan = q.copy()
         q_plan[self.continuous] = wrap_angle(q_plan[self.continuous])
         wall = time.perf_counter()
-        problem = self.replanner.problem(observed, q_plan)
-        match = problem.intention_match(problem.score(observed))
-        if problem.is_complete(observed):
-            self.replans.append(Replan(deviation, recovery, t, observed, "intention met", 0.0, (), match))
+        match = self.replanner.intention_match(observed)
+        if self.replanner.is_complete(observed):
+            self.replans.append(Replan(deviation, recovery, t, observed, "intention met", 0.0, (), match,
+                                       tuple(q_plan)))
             self.status("the observed state already meets the intention")
             return None
-        plan = self.replanner.plan(problem, len(self.replans))
+        plan = self.replanner.plan(self.replanner.problem(observed, q_plan), len(self.replans))
         planning_s = time.perf_counter() - wall
         steps = tuple(f"{s.action}/{s.template}" for s in plan.steps)
         outcome = "new plan" if plan.steps else "no plan"
-        self.replans.append(Replan(deviation, recovery, t, observed, outcome, planning_s, steps, match))
+        self.replans.append(Replan(deviation, recovery, t, observed, outcome, planning_s, steps, match,
+                                   tuple(q_plan)))
         self.status(f"re-planned in {planning_s:.1f} s: " + (", ".join(steps) or "no plan"))
         if not plan.steps:
             return None

@@ -1,0 +1,173 @@
+"""The closed loop on real Drake simulations: a lost grasp is seen within 0.2 s of simulated time, and a
+disturbance at a fixed time on a fixed plan gives the same re-plan for the same seed, which leaves alone
+a disturbed object the task no longer needs moved."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tai_drake.execution import ExecutionPlan, GraspEvent, JointTrajectory
+from tai_drake.execution.disturbances import Disturbance, Disturber
+from tai_drake.execution.monitoring import ExecutionMonitor, MonitorTolerances, Observer, StepWindow
+from tai_drake.execution.plan_run import PlanRun
+from tai_drake.execution.run_watch import RunWatch
+from tai_drake.state import BasePose
+from tai_drake.world.kinematics import Kinematics
+from tai_drake.world.simulation_world import build_simulation
+
+TASK = "task1_box_lid"
+
+
+def _clear_start(world):
+    """Task 1's start with the robot backed off until its ready arm clears the table."""
+    kin, state = Kinematics(world, "r"), world.scenario.initial()
+    for dx in (0.0, -0.05, -0.1, -0.15, -0.2):
+        base = BasePose(state.base.x + dx, state.base.y, state.base.yaw)
+        if not kin.collision_reason(world.robot_q(base, state.torso)):
+            return state.with_base(base)
+    raise AssertionError("no clear start")
+
+
+def test_a_grasp_lost_in_the_simulation_is_seen_within_0_2_s(scenarios, worlds):
+    """The small box welded to the gripper at 0.5 s, lifted 10 cm with the torso, then taken from the hand at
+    3.0 s (``drop_held``): the monitor, observing through tracker noise every 0.1 s, reports the grasp lost
+    between 3.0 and 3.2 s of simulated time."""
+    s, w = scenarios[TASK], worlds[TASK]
+    start = _clear_start(w)
+    start = start.with_base(start.base, torso=start.torso - 0.1)  # room to lift by 10 cm
+    q0 = w.robot_q(start.base, start.torso)
+    q1 = q0.copy()
+    q1[w.torso_index] += 0.1
+    probe = build_simulation(s, start, ())
+    c0 = probe.new_context(q0, start)
+    X_GO = probe.tool_pose(c0, "r").inverse() @ probe.object_pose(c0, "small_box")
+    grasp = GraspEvent("small_box", "r", 0.5, 5.5, X_GO)
+    plan = ExecutionPlan(JointTrajectory([0.0, 1.0, 2.5, 6.0], np.vstack([q0, q0, q1, q1])), (grasp,), start, start)
+    sim = build_simulation(s, start, plan.grasps)
+    context = sim.new_context(q0, start)
+    disturber = Disturber(sim, plan, [Disturbance("drop_held", 3.0, "small_box")])
+    run = PlanRun(sim, plan, context, RunWatch(sim, plan, 0.3, 1.0), settle_s=0.5,
+                  check_interval=s.simulation.monitor_period_s, disturber=disturber)
+    window = StepWindow(0, "small_box", "r", 0.0, 6.0, 0.5, 5.5, X_GO, start, start)
+    monitor, observer = ExecutionMonitor([window], s.movable_objects), Observer(s.movable_objects,
+                                                                               np.random.default_rng(0))
+
+    def observe(ctx, t):
+        return monitor.check(observer.observe(sim.state(ctx), t), {"r": sim.tool_pose(ctx, "r"),
+                                                                    "l": sim.tool_pose(ctx, "l")}, t)
+
+    end = run.advance(observe=observe, observe_period=MonitorTolerances().period_s)
+    d = end.observed
+    assert d is not None and (d.kind, d.object) == ("grasp_lost", "small_box"), end
+    assert 3.0 - 1e-6 <= d.t <= 3.2 + 1e-6
+    assert abs(d.offset_m - 0.1) < 0.02  # the box is back on the table, 10 cm below the hand's grasp pose
+    assert [a.applied for a in disturber.applied] == [True]
+
+
+@pytest.fixture(scope="module")
+def planned(scenarios, worlds, learned_models):
+    """Task 1's plan from its start with seed 0, and a disturbance after its first step: the lid, already
+    beside the box, slid 8 cm along the box's side (still beside it) 1 s into the second step."""
+    from tai_drake.execution.monitoring import step_windows
+    from tai_drake.improvise import improvise
+
+    s, w, learned = scenarios[TASK], worlds[TASK], learned_models(TASK)
+    out = improvise(s, w, learned, s.initial(), seed=0)
+    assert [st.action for st in out.plan.steps] == ["lid", "small_box"]
+    second = step_windows(out.plan)[1]
+    lid, box = second.before.pose("lid").translation(), second.before.pose("box").translation()
+    along_side = math.atan2(lid[1] - box[1], lid[0] - box[0]) + math.pi / 2
+    d = Disturbance("displace", second.t_start + 1.0, "lid", 0.08, along_side, 0.0)
+    return s, w, learned, out.plan, d
+
+
+def _closed_loop(planned, seed: int):
+    from tai_drake.execution.closed_loop import execute_closed_loop
+    from tai_drake.improvise import ScenarioReplanner
+
+    s, w, learned, plan, d = planned
+    return execute_closed_loop(s, w, learned, plan, ScenarioReplanner(s, w, learned, seed), seed=seed,
+                               disturbances=[d])
+
+
+@pytest.mark.slow
+def test_a_fixed_disturbance_gives_the_same_replan_and_leaves_the_lid_alone(planned):
+    """Twice the same plan, disturbance and seed: the same deviation, safe stop, observed state and re-plan,
+    and the same final state to 1e-9 m. The re-plan moves only the small box; the lid stays within 1 cm of
+    where it was pushed, and every success relation holds."""
+    from tai_drake.success import check_success
+
+    s, w, _learned, plan, _d = planned
+    a, b = _closed_loop(planned, 5), _closed_loop(planned, 5)
+
+    def record(run):
+        return [{k: v for k, v in r.to_dict().items() if k != "planning_s"} for r in run.replans]
+
+    assert record(a) == record(b)
+    for name in s.movable_objects:
+        np.testing.assert_allclose(a.execution.final_state.pose(name).translation(),
+                                   b.execution.final_state.pose(name).translation(), atol=1e-9)
+    (replan,) = a.replans
+    assert replan.deviation.kind == "moved" and replan.deviation.object == "lid"
+    assert replan.outcome == "new plan" and [st.split("/")[0] for st in replan.steps] == ["small_box"]
+    (pushed,) = a.execution.disturbances
+    assert pushed.applied and abs(pushed.moved - 0.08) < 1e-6
+    lid_end = a.execution.final_state.pose("lid").translation()
+    assert np.linalg.norm(lid_end - pushed.after.translation()) < 0.01
+    relations = check_success(s, a.execution.final_state, plan.steps[0].state_before, world=w)
+    assert all(relations.values()), relations
+
+
+def test_closed_loop_options_are_checked_before_any_work(tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import ROOT, scenario_path
+
+    run = subprocess.run([sys.executable, "-m", "tai_drake.run", str(scenario_path(TASK)), "--closed-loop",
+                          "--no-simulate", "--out", str(tmp_path / "a")], capture_output=True, text=True, cwd=ROOT,
+                         timeout=120)
+    assert run.returncode == 2 and "--closed-loop: watches the execution; not with --no-simulate" in run.stderr
+    assert "Traceback" not in run.stderr and not (tmp_path / "a").exists()
+    ev = subprocess.run([sys.executable, "-m", "tai_drake.evaluate", str(scenario_path(TASK)), "--trials", "1",
+                         "--closed-loop", "--out", str(tmp_path / "b")], capture_output=True, text=True, cwd=ROOT,
+                        timeout=120)
+    assert ev.returncode == 2 and "--closed-loop: only with --simulate" in ev.stderr
+    both = subprocess.run([sys.executable, "-m", "tai_drake.run", str(scenario_path(TASK)), "--closed-loop",
+                           "--open-loop", "--check"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert both.returncode == 2 and "not allowed with argument" in both.stderr
+
+
+@pytest.mark.slow
+def test_run_closed_loop_recovers_a_trial_the_open_loop_loses(tmp_path):
+    """``run --disturb 1 --seed 3`` on Task 1: the small box is moved 13 cm at 42 s, before its grasp; open
+    loop that trial ends with the small box 62 cm off. Closed loop the step is undone, one re-plan puts the
+    small box into the box, every success relation holds; result.json, the summary and the replay say so."""
+    import base64
+    import json
+    import re
+    import subprocess
+    import sys
+
+    from conftest import ROOT, scenario_path
+
+    out = subprocess.run([sys.executable, "-m", "tai_drake.run", str(scenario_path(TASK)), "--disturb", "1",
+                          "--seed", "3", "--closed-loop", "--out", str(tmp_path / "run")], capture_output=True,
+                         text=True, cwd=ROOT, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    doc = json.loads((tmp_path / "run" / "result.json").read_text())
+    loop = doc["closed_loop"]
+    assert loop["replanned"] == 1
+    (r,) = loop["replans"]
+    assert (r["deviation"]["kind"], r["deviation"]["object"], r["recovery"]["kind"], r["outcome"]) == (
+        "moved", "small_box", "undo", "new plan")
+    assert [s.split("/")[0] for s in r["steps"]] == ["small_box"] and r["planning_s"] > 0
+    assert all(doc["success_relations"].values()) and doc["execution"]["succeeded"]
+    assert "closed loop: re-planned 1 time (small_box moved" in out.stdout
+    assert "disturbed (closed loop): small_box moved" in out.stdout
+    html = (tmp_path / "run" / "replay.html").read_text()
+    blobs = b"".join(base64.b64decode(b) for b in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))
+    assert b"/loop/replan1" in blobs and b"/loop/disturbance1_small_box" in blobs
