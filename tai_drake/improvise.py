@@ -180,11 +180,15 @@ def execute_saved(scenario: Scenario, world: PlanningWorld, learned: LearnedTask
 
 
 def execute_outcome(out: Outcome, scenario: Scenario, world: PlanningWorld, *, meshcat=None,
-                    simulation_progress: Callable[[float, float], None] | None = None) -> Outcome:
+                    simulation_progress: Callable[[float, float], None] | None = None, disturb: int = 0,
+                    seed: int = 0, closed_loop: bool = False,
+                    on_event: Callable[[str], None] | None = None) -> Outcome:
     """An episode planned without the simulator (``improvise(simulate=False)``) executed now and measured as
-    ``improvise(simulate=True)`` would have measured it: planning and execution can be separate calls."""
+    ``improvise(simulate=True)`` would have measured it: planning and execution can be separate calls
+    (``seed``: the planning seed, from which the disturbances and the observation noise are drawn)."""
     return _execute_and_measure(out, scenario, world, out.problem.initial_state, simulate=True, meshcat=meshcat,
-                                progress=simulation_progress)
+                                progress=simulation_progress, disturb=disturb, seed=seed, closed_loop=closed_loop,
+                                on_event=on_event)
 
 
 def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld, start: State, *,
@@ -202,7 +206,7 @@ def _execute_and_measure(out: Outcome, scenario: Scenario, world: PlanningWorld,
             rng = np.random.default_rng([seed, DISTURBANCE_STREAM])
             disturbances = sample_disturbances(scenario, exec_plan, disturb, rng)
         if closed_loop:
-            run = execute_closed_loop(scenario, world, out.problem.learned, out.plan,
+            run = execute_closed_loop(scenario, world, out.plan,
                                       ScenarioReplanner(scenario, world, out.problem.learned, seed), seed=seed,
                                       disturbances=disturbances, meshcat=meshcat, progress=progress,
                                       realtime=realtime, status=on_event)

@@ -222,14 +222,20 @@ class Episode:
             self._meshcat = Meshcat()
         return self._meshcat
 
-    def simulate(self) -> ExecutionResult | None:
+    def simulate(self, *, disturb: int = 0, closed_loop: bool = False) -> ExecutionResult | None:
         """Execute the plan in Drake's simulator (once; later calls return the same result), recorded into
-        ``meshcat``, and measure the final state; None when the plan has no steps to execute."""
+        ``meshcat``, and measure the final state; None when the plan has no steps to execute. ``disturb``
+        disturbances drawn from the episode's seed strike it (as ``run --disturb``); ``closed_loop`` watches
+        it and improvises again after deviations (``outcome.closed_loop`` keeps the re-plans)."""
+        where = "Episode.simulate()"
+        check_seed(disturb, "disturb", where)
         if self.outcome.execution is None and self.plan.steps:
             with Heartbeat(_rep.stage) as beat:
-                beat.say("executing the plan in Drake's simulator")
+                beat.say("executing the plan in Drake's simulator" + (", closed loop" if closed_loop else ""))
                 execute_outcome(self.outcome, self.task.scenario, self.task.world, meshcat=self.meshcat,
-                                simulation_progress=lambda t, t_end: beat.status(simulated_line(t, t_end)))
+                                simulation_progress=lambda t, t_end: beat.status(simulated_line(t, t_end)),
+                                disturb=disturb, seed=self.seed, closed_loop=closed_loop,
+                                on_event=lambda message: beat.say(f"  {message}"))
             _rep.detail(self.outcome.execution.summary())
         return self.outcome.execution
 

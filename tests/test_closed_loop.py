@@ -89,7 +89,7 @@ def _closed_loop(planned, seed: int):
     from tai_drake.improvise import ScenarioReplanner
 
     s, w, learned, plan, d = planned
-    return execute_closed_loop(s, w, learned, plan, ScenarioReplanner(s, w, learned, seed), seed=seed,
+    return execute_closed_loop(s, w, plan, ScenarioReplanner(s, w, learned, seed), seed=seed,
                                disturbances=[d])
 
 

@@ -130,11 +130,14 @@ def test_bad_input_raises_scenario_errors_naming_the_field(task, tmp_path):
 @pytest.mark.slow
 def test_simulate_executes_the_plan_and_the_replay_records_it(episode, tmp_path):
     """The notebook's five lines: improvise, simulate, save the replay (about 40 s of simulation)."""
+    import tai_drake as tai
     from tai_drake.visualization.replay import html_has_animation
 
     execution = episode.simulate()
     assert execution is not None and execution.succeeded, execution.summary()
     assert episode.simulate() is execution  # simulated once
+    with pytest.raises(tai.ScenarioError, match="Episode.simulate\\(\\): disturb: must be an integer of at least 0"):
+        episode.simulate(disturb=-1)
     assert all(episode.success_relations.values()), episode.success_relations
     doc = episode.to_dict()
     assert doc["execution"]["succeeded"] and doc["psi_final_simulated"] > doc["psi_start"]

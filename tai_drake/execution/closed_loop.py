@@ -38,10 +38,9 @@ from tai_drake.execution.recovery import (
     hold_plan,
     undo_plan,
 )
-from tai_drake.execution.run_watch import RunWatch
+from tai_drake.execution.run_watch import CONTACT_GRACE_S, HELD_GRACE_S, RunWatch
 from tai_drake.execution.simulate import ExecutionResult, Measured, check_world_fits, measure
 from tai_drake.execution.trajectory import ExecutionPlan
-from tai_drake.learning.learned import LearnedTask
 from tai_drake.planning.drake_problem import DrakeTaskProblem
 from tai_drake.planning.plan import Plan
 from tai_drake.poses import wrap_angle
@@ -131,8 +130,7 @@ class Replanner(Protocol):
     def intention_match(self, state: State) -> float: ...
 
 
-def execute_closed_loop(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, plan: Plan,
-                        replanner: Replanner, *, seed: int, disturbances: Sequence[Disturbance] = (),
+def execute_closed_loop(scenario: Scenario, world: PlanningWorld, plan: Plan, replanner: Replanner, *, seed: int, disturbances: Sequence[Disturbance] = (),
                         meshcat=None, progress: Callable[[float, float], None] | None = None,
                         realtime: bool = False, tolerances: MonitorTolerances | None = None,
                         max_replans: int = MAX_REPLANS,
@@ -140,15 +138,15 @@ def execute_closed_loop(scenario: Scenario, world: PlanningWorld, learned: Learn
     """Execute ``plan`` closed loop, planning again with ``replanner`` after each deviation (at most
     ``max_replans`` times; then the last plan runs open loop). The observation noise is drawn from
     ``default_rng([seed, OBSERVATION_STREAM])``."""
-    loop = _Loop(scenario, world, learned, replanner, seed, disturbances, meshcat, progress, realtime,
+    loop = _Loop(scenario, world, replanner, seed, disturbances, meshcat, progress, realtime,
                  tolerances or MonitorTolerances(), max_replans, status or (lambda _m: None))
     return loop.run(plan)
 
 
 class _Loop:
-    def __init__(self, scenario, world, learned, replanner, seed, disturbances, meshcat, progress, realtime,
+    def __init__(self, scenario, world, replanner, seed, disturbances, meshcat, progress, realtime,
                  tolerances, max_replans, status):
-        self.scenario, self.world, self.learned, self.replanner = scenario, world, learned, replanner
+        self.scenario, self.world, self.replanner = scenario, world, replanner
         self.meshcat, self.progress, self.realtime, self.tol = meshcat, progress, realtime, tolerances
         self.max_replans, self.status, self.disturbances = max_replans, status, list(disturbances)
         movable = list(scenario.movable_objects)
@@ -168,7 +166,7 @@ class _Loop:
         sim = self._world_for(exec_plan)
         context = sim.new_context(exec_plan.trajectory.value(exec_plan.trajectory.start_time), self.start)
         context.SetTime(exec_plan.trajectory.start_time)
-        self.watch = RunWatch(sim, exec_plan, 0.3, 1.0)
+        self.watch = RunWatch(sim, exec_plan, CONTACT_GRACE_S, HELD_GRACE_S)
         self.disturber = Disturber(sim, exec_plan, self.disturbances, self.world) if self.disturbances else None
         t0, wall0 = context.get_time(), time.perf_counter()
         self.expected = exec_plan.expected_final
@@ -239,6 +237,8 @@ class _Loop:
             if not self._plan_holds(d, monitor.windows, exec_plan, observed):
                 return end
             monitor.accept(d.object, observed.pose(d.object))
+            if self.expected is not None:  # the outcome is measured against where the object now belongs
+                self.expected = self.expected.with_object(d.object, observed.pose(d.object))
             self.replans.append(Replan(d, None, d.t, observed, "plan kept", 0.0, (),
                                        self.replanner.intention_match(observed)))
             self.status(f"{d.summary()}: the plan still holds, going on")

@@ -16,6 +16,9 @@ from pydrake.multibody.tree import BodyIndex
 from tai_drake.execution.trajectory import ExecutionPlan
 from tai_drake.world.simulation_world import SIDES, SimulationWorld
 
+CONTACT_GRACE_S = 0.3  # s round a grasp interval in which the gripper touching its object is planned
+HELD_GRACE_S = 1.0  # s after a grasp and before a release in which a held object may touch its support
+
 
 @dataclass(frozen=True)
 class ContactEvent:

@@ -21,7 +21,7 @@ from pydrake.geometry import Meshcat
 
 from tai_drake.execution.disturbances import AppliedDisturbance, Disturbance, Disturber
 from tai_drake.execution.plan_run import PlanRun
-from tai_drake.execution.run_watch import ContactEvent, RunWatch
+from tai_drake.execution.run_watch import CONTACT_GRACE_S, HELD_GRACE_S, ContactEvent, RunWatch
 from tai_drake.execution.trajectory import ExecutionPlan
 from tai_drake.poses import rotation_distance
 from tai_drake.scenario import Scenario
@@ -118,8 +118,8 @@ class ExecutionResult:
 def execute(scenario: Scenario, plan: ExecutionPlan, *, meshcat: Meshcat | None = None, record: bool = True,
             realtime: bool = False, expected_final: State | None = None,
             progress: Callable[[float, float], None] | None = None, world: SimulationWorld | None = None,
-            check_interval: float | None = None, max_tracking_error: float = 0.1, contact_grace: float = 0.3,
-            held_grace: float = 1.0, position_tol: float = 0.02, angle_tol_deg: float = 10.0,
+            check_interval: float | None = None, max_tracking_error: float = 0.1,
+            contact_grace: float = CONTACT_GRACE_S, held_grace: float = HELD_GRACE_S, position_tol: float = 0.02, angle_tol_deg: float = 10.0,
             disturbances: Sequence[Disturbance] = (), planning_world=None) -> ExecutionResult:
     """Simulate ``plan`` and report the outcome measured in the simulation.
 
