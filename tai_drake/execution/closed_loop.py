@@ -78,7 +78,7 @@ class Replan:
                 "recovery": None if self.recovery is None else self.recovery.to_dict(), "t": round(self.t, 3),
                 "outcome": self.outcome, "planning_s": round(self.planning_s, 3), "steps": list(self.steps),
                 "intention_match": round(self.intention_match, 4), "observed": state_to_json(self.observed),
-                "q_robot": [round(v, 6) for v in self.q_robot]}
+                "q_robot": [float(v) for v in self.q_robot]}
 
 
 @dataclass
@@ -197,7 +197,7 @@ class _Loop:
             if end.observed is None:  # the plan ran to its end: improvise on if it fell short of the intention
                 if self._stops() >= self.max_replans or not windows:
                     return sim, context
-                observed = self._observe(sim, context)
+                observed = self._estimate(sim, context)
                 if self.replanner.is_complete(observed):
                     return sim, context
                 deviation = Deviation("unfinished", windows[-1].object, end.t, windows[-1].index, 0.0, 0.0)
@@ -209,7 +209,7 @@ class _Loop:
                 continue
             deviation: Deviation = end.observed
             w = monitor.window_at(deviation.t)
-            observed = self._observe(sim, context)
+            observed = self._estimate(sim, context)
             recovery = choose_recovery(deviation, w, observed, exec_plan,
                                        partial(self._clear_of, exec_plan, windows, observed=observed))
             self.status(f"{deviation.summary()}: {recovery.kind} step {w.index + 1} ({recovery.why})")
@@ -233,7 +233,7 @@ class _Loop:
             if end.diverged or end.observed is None:
                 return end
             d: Deviation = end.observed
-            observed = self._observe(sim, context)
+            observed = self._estimate(sim, context)
             if not self._plan_holds(d, monitor.windows, exec_plan, observed):
                 return end
             monitor.accept(d.object, observed.pose(d.object))
@@ -288,7 +288,12 @@ class _Loop:
         return self.kinematics[side]
 
     def _observe(self, sim: SimulationWorld, context) -> State:
+        """One tracker frame of the scene now (what the monitor checks every period)."""
         return self.observer.observe(sim.state(context), context.get_time(), sim.hinge_axes(context))
+
+    def _estimate(self, sim: SimulationWorld, context) -> State:
+        """The scene as the robot standing still sees it over a second of frames (what it plans from)."""
+        return self.observer.estimate(sim.state(context), context.get_time(), sim.hinge_axes(context))
 
     def _run(self, sim: SimulationWorld, exec_plan: ExecutionPlan, context) -> PlanRun:
         check_world_fits(sim, exec_plan)
@@ -336,7 +341,7 @@ class _Loop:
     def _replan(self, deviation: Deviation, recovery: Recovery, sim: SimulationWorld, context):
         """Plan from the state observed now; the next plan and its execution plan, or None to stop."""
         t = context.get_time()
-        observed = self._observe(sim, context)
+        observed = self._estimate(sim, context)
         q = sim.robot_positions(context)
         q_plan = q.copy()
         q_plan[self.continuous] = wrap_angle(q_plan[self.continuous])

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
+from scipy.spatial.transform import Rotation
 
 from tai_drake.demos.teacher_settings import DEFAULT_SETTINGS, TeacherSettings
 from tai_drake.demos.tracker_noise import noisy
@@ -125,10 +126,23 @@ class Observer:
         return State(objects, truth.base, truth.torso)
 
 
+    def estimate(self, truth: State, t: float, hinges: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                 frames: int = 30) -> State:
+        """The state to plan from, seen while the robot stands still: ``frames`` tracker frames (30 Hz) of
+        the same scene averaged (positions by their mean, orientations by ``Rotation.mean``). One frame's
+        tilt of a degree or two puts a lid into its box for the planner's collision and support checks."""
+        seen = [self.observe(truth, t + i / 30.0, hinges) for i in range(frames)]
+        objects = dict(truth.objects)
+        for name in self.movable:
+            poses = [x.pose(name) for x in seen]
+            R = Rotation.from_matrix([X.rotation().matrix() for X in poses]).mean().as_matrix()
+            objects[name] = RigidTransform(RotationMatrix(R), np.mean([X.translation() for X in poses], axis=0))
+        return State(objects, truth.base, truth.torso)
+
+
 def _turned_about(X: RigidTransform, point: np.ndarray, axis: np.ndarray, angle: float) -> RigidTransform:
     """``X`` turned by ``angle`` about the line through ``point`` along ``axis``."""
     from pydrake.common.eigen_geometry import AngleAxis
-    from pydrake.math import RotationMatrix
 
     R = RotationMatrix(AngleAxis(angle, axis / np.linalg.norm(axis)))
     return RigidTransform(R @ X.rotation(), point + R.multiply(X.translation() - point))
