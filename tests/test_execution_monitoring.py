@@ -125,7 +125,6 @@ def test_the_safe_stop_fits_what_the_robot_is_doing(scenarios, step):
     near the place, or in the path: undo. Retreating: finish. A lost grasp: undo."""
     s = scenarios[TASK]
     mon = ExecutionMonitor([step], s.movable_objects)
-    plan = _line_plan(step)
     X = step.before.pose("small_box")
 
     def moved_by(dx, dy):
@@ -136,7 +135,7 @@ def test_the_safe_stop_fits_what_the_robot_is_doing(scenarios, step):
 
     def recovery(state, t, clear=True):
         d = mon.check(state, X_tool, t)
-        return choose_recovery(d, step, state, plan, lambda *_: clear).kind
+        return choose_recovery(d, step, state, lambda *_: clear).kind
 
     assert recovery(far, 1.0) == "undo"
     assert recovery(far, 4.0) == "finish"

@@ -13,7 +13,9 @@ def test_task1_learned_from_scratch_matches_the_shipped_model(scenarios, worlds)
     (SNOPT, numpy's BLAS) whose last bits can differ from machine to machine: on 2026-12-17's machine (AMD
     EPYC, same packages) one node of the lid's fifth demonstration (of 40) adapted that had failed where the
     shipped model was made (share 1.0 vs 0.975), and the approach bases moved by up to 5 mm / 0.006 rad;
-    on one machine the result is the same run to run. So those are compared to one node and 2 cm."""
+    on one machine the result is the same run to run. On 2026-12-21's packages (numpy 2.4.6, scipy 1.17.1)
+    one node of the small box's third demonstration (of 26: share 1.0 vs 0.962) adapted that had failed.
+    So those are compared to one node of the shortest demonstration (26 nodes) and 2 cm."""
     s, w = scenarios["task1_box_lid"], worlds["task1_box_lid"]
     shipped = shipped_models_dir(s) / f"{s.name}-{learning_inputs(s).digest()}.json"
     assert shipped.is_file(), "the shipped Task 1 model is stale: regenerate scenarios/models (see its README)"
@@ -28,7 +30,7 @@ def test_task1_learned_from_scratch_matches_the_shipped_model(scenarios, worlds)
         assert np.allclose(fresh.skills[name].approach_base, ref.skills[name].approach_base, atol=0.02)
     for name in fresh.skills:  # per demonstration, as the shipped model records them (issue 5: all >= 0.95)
         assert fresh.report["adaptation"][name]["shares"] == pytest.approx(
-            ref.report["adaptation"][name]["shares"], abs=0.026)
+            ref.report["adaptation"][name]["shares"], abs=1.0 / 26 + 1e-9)
         assert min(fresh.report["adaptation"][name]["shares"]) >= 0.95
 
 

@@ -210,8 +210,8 @@ class _Loop:
             deviation: Deviation = end.observed
             w = monitor.window_at(deviation.t)
             observed = self._estimate(sim, context)
-            recovery = choose_recovery(deviation, w, observed, exec_plan,
-                                       partial(self._clear_of, exec_plan, windows, observed=observed))
+            clear = partial(self._clear_of, exec_plan, windows, observed=observed)
+            recovery = choose_recovery(deviation, w, observed, clear)
             self.status(f"{deviation.summary()}: {recovery.kind} step {w.index + 1} ({recovery.why})")
             sim, context = self._recover(recovery, run, exec_plan, w, sim, context)
             if self.diverged:

@@ -42,8 +42,7 @@ class Recovery:
         return {"kind": self.kind, "step": self.step, "why": self.why}
 
 
-def choose_recovery(d: Deviation, w: StepWindow, observed: State, exec_plan: ExecutionPlan,
-                    path_clear) -> Recovery:
+def choose_recovery(d: Deviation, w: StepWindow, observed: State, path_clear) -> Recovery:
     """The safe stop for deviation ``d`` seen during step ``w``; ``path_clear(t_from, t_to, name)`` says
     whether the plan's path between those times (with what it holds) keeps clear of object ``name`` as
     observed."""
