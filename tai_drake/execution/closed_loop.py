@@ -54,7 +54,7 @@ from tai_drake.world.simulation_world import SimulationWorld, build_simulation
 OBSERVATION_STREAM = 11  # the tracker noise's random stream, apart from the planning and disturbance ones
 REPLAN_STREAM = 13
 MAX_REPLANS = 3
-REPLAN_OUTCOMES = ("new plan", "plan kept", "intention met", "no plan")
+REPLAN_OUTCOMES = ("new plan", "plan kept", "intention met", "no plan", "stop failed")
 
 
 @dataclass(frozen=True)
@@ -106,7 +106,7 @@ class ClosedLoopRun:
         kept = [r.deviation.summary() for r in self.replans if r.outcome == "plan kept"]
         if kept:
             text += f"; kept the plan after {'; '.join(kept)}"
-        ended = [r for r in self.replans if r.outcome in ("intention met", "no plan")]
+        ended = [r for r in self.replans if r.outcome in ("intention met", "no plan", "stop failed")]
         if ended:
             text += f"; then {ended[-1].outcome} after {ended[-1].deviation.summary()}"
         return text
@@ -214,7 +214,9 @@ class _Loop:
             recovery = choose_recovery(deviation, w, observed, clear)
             self.status(f"{deviation.summary()}: {recovery.kind} step {w.index + 1} ({recovery.why})")
             sim, context = self._recover(recovery, run, exec_plan, w, sim, context)
-            if self.diverged:
+            if self.diverged:  # the safe stop itself failed: recorded, and the run ends there
+                self.replans.append(Replan(deviation, recovery, context.get_time(), observed, "stop failed", 0.0,
+                                           (), self.replanner.intention_match(observed)))
                 return sim, context
             nxt = self._replan(deviation, recovery, sim, context)
             if nxt is None:
