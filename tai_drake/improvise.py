@@ -111,9 +111,12 @@ def search_config(scenario: Scenario) -> SearchConfig:
                 tau_decay=s.tau_decay, tau_min=s.tau_min, repeat_actions=s.repeat_actions)
 
 
-def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld, start: State) -> DrakeTaskProblem:
-    """The Drake task problem the search solves from ``start``, configured by the scenario's planner section."""
-    return DrakeTaskProblem(learned, world, start, config=problem_config(scenario), side=scenario.planner.arm)
+def make_problem(scenario: Scenario, learned: LearnedTask, world: PlanningWorld, start: State,
+                 q_start: np.ndarray | None = None) -> DrakeTaskProblem:
+    """The Drake task problem the search solves from ``start`` (the robot at ``q_start``, default: standing
+    at the state's base and torso), configured by the scenario's planner section."""
+    return DrakeTaskProblem(learned, world, start, config=problem_config(scenario), side=scenario.planner.arm,
+                            q_start=q_start)
 
 
 def improvise(scenario: Scenario, world: PlanningWorld, learned: LearnedTask, start: State, *, seed: int,
@@ -246,13 +249,11 @@ class ScenarioReplanner:
     seed: int
 
     def problem(self, observed: State, q_robot: np.ndarray) -> DrakeTaskProblem:
-        return DrakeTaskProblem(self.learned, self.world, observed, config=problem_config(self.scenario),
-                                side=self.scenario.planner.arm, q_start=q_robot)
+        return make_problem(self.scenario, self.learned, self.world, observed, q_robot)
 
     @cached_property
     def _judge(self) -> DrakeTaskProblem:
-        return DrakeTaskProblem(self.learned, self.world, self.scenario.initial(),
-                                config=problem_config(self.scenario), side=self.scenario.planner.arm)
+        return make_problem(self.scenario, self.learned, self.world, self.scenario.initial())
 
     def is_complete(self, state: State) -> bool:
         return self._judge.is_complete(state)

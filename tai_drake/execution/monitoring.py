@@ -85,6 +85,7 @@ class StepWindow:
     X_GO: RigidTransform
     before: State
     after: State
+    riders: frozenset[str] = frozenset()  # other objects the step moves along with its own (a lid on its box)
 
     def holds(self, t: float) -> bool:
         return self.t_grasp <= t < self.t_release
@@ -97,8 +98,10 @@ def step_windows(plan: Plan, t0: float = 0.0) -> list[StepWindow]:
     out = []
     for i, (step, (m, t)) in enumerate(zip(steps, starts, strict=True)):
         a = t0 + t
+        riders = frozenset(n for n in step.state_before.names if n != m.object
+                           and _moved(step.state_before.pose(n), step.state_after.pose(n)))
         out.append(StepWindow(i, m.object, m.side, a, a + m.duration, a + m.t_grasp, a + m.t_release,
-                              RigidTransform(m.X_GO), step.state_before, step.state_after))
+                              RigidTransform(m.X_GO), step.state_before, step.state_after, riders))
     return out
 
 
@@ -199,7 +202,7 @@ class ExecutionMonitor:
             dp, da = pose_offset(X, self.accepted.get(name, w.after.pose(name)))
             kind = "place_missed"
         else:
-            if name != w.object and _moves_in_step(w, name):
+            if name in w.riders:
                 return None  # it rides along with the step's object (a lid on its box)
             dp, da = pose_offset(X, self.accepted.get(name, w.before.pose(name)))
             kind = "moved"
@@ -208,6 +211,6 @@ class ExecutionMonitor:
         return None
 
 
-def _moves_in_step(w: StepWindow, name: str) -> bool:
-    dp, da = pose_offset(w.before.pose(name), w.after.pose(name))
+def _moved(a: RigidTransform, b: RigidTransform) -> bool:
+    dp, da = pose_offset(a, b)
     return dp > 1e-4 or da > 0.01
