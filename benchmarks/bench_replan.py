@@ -5,9 +5,10 @@ An evaluation's rows keep each re-plan's observed state, the robot's joints and 
 the re-plan can be repeated exactly (``ScenarioReplanner`` with the trial's planning seed) on a quiet
 machine, away from the simulations that ran beside it. Prints per re-plan the trial, the deviation, the
 seconds and whether the steps are the ones the evaluation got (they must be: the budgets count attempts),
-then median, p90 and max.
+then median, p90 and max. ``--compare-search`` plans each re-plan both ways in one run, alternately: plan
+repair first (as the loop does now) and tree search alone (the loop before plan repair).
 
-    python benchmarks/bench_replan.py OUT_CLOSED [--limit N]
+    python benchmarks/bench_replan.py OUT_CLOSED [--limit N] [--compare-search]
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from tai_drake.execution.monitoring import MonitorTolerances  # noqa: E402
 from tai_drake.improvise import ScenarioReplanner  # noqa: E402
 from tai_drake.learning.learned import LearnedTask  # noqa: E402
-from tai_drake.planning.plan import state_from_json  # noqa: E402
+from tai_drake.planning.plan import Plan, state_from_json  # noqa: E402
+from tai_drake.planning.search.repair import RepairStep, steps_to_redo  # noqa: E402
 from tai_drake.scenario import load_scenario  # noqa: E402
 from tai_drake.world.planning_world import PlanningWorld  # noqa: E402
 
@@ -34,32 +37,57 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("out", type=Path, help="a closed-loop evaluation's output directory")
     p.add_argument("--limit", type=int, default=None, help="at most this many re-plans")
+    p.add_argument("--compare-search", action="store_true",
+                   help="also plan each re-plan by tree search alone (no plan repair), alternately in one run")
     args = p.parse_args()
     run = json.loads((args.out / "run.json").read_text())
     scenario = load_scenario(run["scenario_file"])
     world = PlanningWorld(scenario)
     learned = LearnedTask.load(args.out / "model.json")
     rows = [json.loads(line) for line in (args.out / "trials.jsonl").read_text().splitlines() if line]
-    times, same = [], 0
+    ways = [("repair", True), ("search", False)] if args.compare_search else [("as now", True)]
+    times: dict[str, list[float]] = {name: [] for name, _ in ways}
+    same = {name: 0 for name, _ in ways}
     for row in sorted(rows, key=lambda r: r["index"]):
         replans = ((row.get("execution") or {}).get("closed_loop") or {}).get("replans", [])
         for k, r in enumerate(replans):
-            if r["outcome"] not in ("new plan", "no plan") or (args.limit and len(times) >= args.limit):
+            if r["outcome"] not in ("new plan", "no plan") or (args.limit and len(times[ways[0][0]]) >= args.limit):
                 continue
-            planner = ScenarioReplanner(scenario, world, learned, row["planning_seed"])
             observed = state_from_json(r["observed"])
-            t = time.perf_counter()
-            plan = planner.plan(planner.problem(observed, np.array(r["q_robot"])), k)
-            times.append(time.perf_counter() - t)
-            steps = [f"{s.action}/{s.template}" for s in plan.steps]
-            same += steps == r["steps"]
-            print(f"trial {row['index']:2d} re-plan {k}: {r['deviation']['summary']:45s} {times[-1]:6.2f} s "
-                  f"{', '.join(steps) or 'no plan'}{'' if steps == r['steps'] else '  (the evaluation got ' + str(r['steps']) + ')'}",
-                  flush=True)
-    if times:
-        print(f"{len(times)} re-plans: median {np.median(times):.2f} s, p90 {np.percentile(times, 90):.2f} s, "
-              f"max {max(times):.2f} s; the same steps as in the evaluation: {same}/{len(times)}")
+            redo = _redo(args.out, row, k, r, observed)
+            cells = []
+            for name, use_repair in ways:
+                planner = ScenarioReplanner(scenario, world, learned, row["planning_seed"], use_repair=use_repair)
+                t = time.perf_counter()
+                plan = planner.plan(planner.problem(observed, np.array(r["q_robot"])), k, redo)
+                times[name].append(time.perf_counter() - t)
+                steps = [f"{s.action}/{s.template}" for s in plan.steps]
+                same[name] += steps == r["steps"]
+                how = "repaired" if plan.stats.get("repaired") else "searched"
+                cells.append(f"{name} {times[name][-1]:6.2f} s {how}: {', '.join(steps) or 'no plan'}")
+            print(f"trial {row['index']:2d} re-plan {k}: {r['deviation']['summary']:45s} " + " | ".join(cells)
+                  + f"  (the evaluation: {', '.join(r['steps']) or 'no plan'})", flush=True)
+    for name, _ in ways:
+        ts = times[name]
+        if ts:
+            print(f"{name}: {len(ts)} re-plans: median {np.median(ts):.2f} s, p90 {np.percentile(ts, 90):.2f} s, "
+                  f"max {max(ts):.2f} s; the same steps as in the evaluation: {same[name]}/{len(ts)}")
+    if len(ways) == 2 and times["repair"]:
+        print(f"median ratio search / repair: {np.median(times['search']) / np.median(times['repair']):.2f}x")
 
+
+def _redo(out: Path, row: dict, k: int, r: dict, observed) -> tuple[RepairStep, ...]:
+    """The old plan's steps the loop offered for repair: as recorded, else (evaluations from before plan
+    repair) worked out for a trial's first re-plan from its saved plan, as the loop does."""
+    if "redo" in r:
+        return tuple(RepairStep.from_dict(d) for d in r["redo"])
+    if k > 0 or not row.get("plan_file"):
+        return ()
+    plan = Plan.from_dict(json.loads((out / "plans" / Path(row["plan_file"]).name).read_text()))
+    kind, step = (r["recovery"] or {}).get("kind"), (r["recovery"] or {}).get("step", 0)
+    first = len(plan.steps) if r["deviation"]["kind"] == "unfinished" else step + (kind == "finish")
+    tol = MonitorTolerances()
+    return steps_to_redo(plan.steps, first, observed, tol.position_m, tol.angle_deg)
 
 if __name__ == "__main__":
     main()

@@ -7,7 +7,7 @@ measurement of the outcome (Psi, the scenario's success relations, read here and
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any
@@ -20,6 +20,7 @@ from tai_drake.learning.learned import LearnedTask
 from tai_drake.planning.drake_problem import DrakeTaskProblem, ProblemConfig
 from tai_drake.planning.plan import Plan
 from tai_drake.planning.search import SearchConfig, SearchResult, solve
+from tai_drake.planning.search.repair import RepairStep, repair
 from tai_drake.planning.time_cap import TimeCap
 from tai_drake.scenario import Scenario
 from tai_drake.state import State
@@ -247,6 +248,7 @@ class ScenarioReplanner:
     world: PlanningWorld
     learned: LearnedTask
     seed: int
+    use_repair: bool = True  # False: every re-plan searches (the loop before plan repair)
 
     def problem(self, observed: State, q_robot: np.ndarray) -> DrakeTaskProblem:
         return make_problem(self.scenario, self.learned, self.world, observed, q_robot)
@@ -261,7 +263,13 @@ class ScenarioReplanner:
     def intention_match(self, state: State) -> float:
         return self._judge.intention_match(self._judge.score(state))
 
-    def plan(self, problem: DrakeTaskProblem, k: int) -> Plan:
+    def plan(self, problem: DrakeTaskProblem, k: int, redo: Sequence[RepairStep] = ()) -> Plan:
+        """The old plan's steps ``redo`` repaired when that gives a complete plan (``repair``), else the
+        tree search from the observed state."""
+        if self.use_repair and redo:
+            repaired = repair(problem, redo).plan
+            if repaired is not None:
+                return repaired
         p, config = self.scenario.planner, search_config(self.scenario)
         cap = min(REPLAN_ATTEMPTS_MAX, config.retrieve_attempts_max or REPLAN_ATTEMPTS_MAX)
         config = replace(config, retrieve_attempts_max=cap,

@@ -43,6 +43,7 @@ from tai_drake.execution.simulate import ExecutionResult, Measured, check_world_
 from tai_drake.execution.trajectory import ExecutionPlan
 from tai_drake.planning.drake_problem import DrakeTaskProblem
 from tai_drake.planning.plan import Plan
+from tai_drake.planning.search.repair import RepairStep, steps_to_redo
 from tai_drake.poses import wrap_angle
 from tai_drake.scenario import Scenario
 from tai_drake.state import State
@@ -70,6 +71,8 @@ class Replan:
     steps: tuple[str, ...] = ()
     intention_match: float = 0.0  # Psi of the observed state, as a share of the demonstrations'
     q_robot: tuple[float, ...] = ()  # the robot's joints planned from (robot-instance layout)
+    redo: tuple[RepairStep, ...] = ()  # the old plan's steps offered for repair
+    method: str = ""  # how the new plan was found: "repair" (the old plan's steps again) or "search"
 
     def to_dict(self) -> dict[str, Any]:
         from tai_drake.planning.plan import state_to_json
@@ -78,7 +81,8 @@ class Replan:
                 "recovery": None if self.recovery is None else self.recovery.to_dict(), "t": round(self.t, 3),
                 "outcome": self.outcome, "planning_s": round(self.planning_s, 3), "steps": list(self.steps),
                 "intention_match": round(self.intention_match, 4), "observed": state_to_json(self.observed),
-                "q_robot": [float(v) for v in self.q_robot]}
+                "q_robot": [float(v) for v in self.q_robot], "method": self.method,
+                "redo": [r.to_dict() for r in self.redo]}
 
 
 @dataclass
@@ -123,7 +127,7 @@ class Replanner(Protocol):
 
     def problem(self, observed: State, q_robot: np.ndarray) -> DrakeTaskProblem: ...
 
-    def plan(self, problem: DrakeTaskProblem, k: int) -> Plan: ...
+    def plan(self, problem: DrakeTaskProblem, k: int, redo: Sequence[RepairStep] = ()) -> Plan: ...
 
     def is_complete(self, state: State) -> bool: ...
 
@@ -201,7 +205,8 @@ class _Loop:
                 if self.replanner.is_complete(observed):
                     return sim, context
                 deviation = Deviation("unfinished", windows[-1].object, end.t, windows[-1].index, 0.0, 0.0)
-                nxt = self._replan(deviation, Recovery("hold", windows[-1].index, "the plan is over"), sim, context)
+                nxt = self._replan(deviation, Recovery("hold", windows[-1].index, "the plan is over"), sim, context,
+                                   plan, len(plan.steps))
                 if nxt is None:
                     return sim, context
                 plan, exec_plan = nxt
@@ -218,7 +223,8 @@ class _Loop:
                 self.replans.append(Replan(deviation, recovery, context.get_time(), observed, "stop failed", 0.0,
                                            (), self.replanner.intention_match(observed)))
                 return sim, context
-            nxt = self._replan(deviation, recovery, sim, context)
+            first = w.index + 1 if recovery.kind == "finish" else w.index
+            nxt = self._replan(deviation, recovery, sim, context, plan, first)
             if nxt is None:
                 return sim, context
             plan, exec_plan = nxt
@@ -340,8 +346,10 @@ class _Loop:
 
     # ------------------------------------------------------------------ planning again
 
-    def _replan(self, deviation: Deviation, recovery: Recovery, sim: SimulationWorld, context):
-        """Plan from the state observed now; the next plan and its execution plan, or None to stop."""
+    def _replan(self, deviation: Deviation, recovery: Recovery, sim: SimulationWorld, context, old: Plan,
+                first: int):
+        """Plan from the state observed now, first by repairing ``old``'s steps from ``first`` on (and any
+        earlier one undone since); the next plan and its execution plan, or None to stop."""
         t = context.get_time()
         observed = self._estimate(sim, context)
         q = sim.robot_positions(context)
@@ -354,13 +362,16 @@ class _Loop:
                                        tuple(q_plan)))
             self.status("the observed state already meets the intention")
             return None
-        plan = self.replanner.plan(self.replanner.problem(observed, q_plan), len(self.replans))
+        redo = steps_to_redo(old.steps, first, observed, self.tol.position_m, self.tol.angle_deg)
+        plan = self.replanner.plan(self.replanner.problem(observed, q_plan), len(self.replans), redo)
         planning_s = time.perf_counter() - wall
         steps = tuple(f"{s.action}/{s.template}" for s in plan.steps)
         outcome = "new plan" if plan.steps else "no plan"
+        method = "repair" if plan.stats.get("repaired") else "search"
         self.replans.append(Replan(deviation, recovery, t, observed, outcome, planning_s, steps, match,
-                                   tuple(q_plan)))
-        self.status(f"re-planned in {planning_s:.1f} s: " + (", ".join(steps) or "no plan"))
+                                   tuple(q_plan), tuple(redo), method))
+        how = " (the old plan's steps, repaired)" if method == "repair" else ""
+        self.status(f"re-planned in {planning_s:.1f} s{how}: " + (", ".join(steps) or "no plan"))
         if not plan.steps:
             return None
         self.plans.append(plan)

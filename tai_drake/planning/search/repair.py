@@ -1,0 +1,112 @@
+"""Plan repair: the steps a plan still owes, done again from wherever the world now is.
+
+When execution is disturbed, the plan's own remaining steps usually still say what to do: put the small box
+into the box, wherever the box now stands. Each step's goal is kept in its template's frame, carried along
+with the template's observed pose, checked lazily and realised in order; when the repaired plan realises
+whole and ends in a complete state it is the answer, found in a few realisations instead of a tree
+search. Anything less (a goal in collision, a step that does not realise, an end short of the intention)
+returns None, and the caller searches as usual.
+
+Only ``TaskProblem`` is called, as in the rest of the search.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from tai_drake.planning.plan import Plan, PlanStep, pose_from_json, pose_to_json
+from tai_drake.planning.problem import TaskProblem
+from tai_drake.poses import rotation_distance
+from tai_drake.state import State
+
+
+@dataclass(frozen=True)
+class RepairStep:
+    """A step to do again: move ``action`` relative to ``template`` to ``X_TG``, the goal in the template's
+    frame as the plan had it. The self template's frame is the object where the step found it, which
+    does not move with the object: its goal stays in the world frame."""
+
+    action: str
+    template: str
+    X_TG: RigidTransform
+
+    @staticmethod
+    def of(step: PlanStep) -> RepairStep:
+        if step.template == step.action:
+            return RepairStep(step.action, step.template, step.goal_pose)
+        X_T = step.state_before.pose(step.template)
+        return RepairStep(step.action, step.template, X_T.inverse() @ step.goal_pose)
+
+    def to_dict(self) -> dict:
+        return {"action": self.action, "template": self.template, "goal_in_template": pose_to_json(self.X_TG)}
+
+    @staticmethod
+    def from_dict(d: dict) -> RepairStep:
+        return RepairStep(str(d["action"]), str(d["template"]), pose_from_json(d["goal_in_template"]))
+
+    def goal(self, state: State) -> RigidTransform:
+        """The goal with the template where ``state`` has it."""
+        if self.template == self.action:
+            return self.X_TG
+        return state.pose(self.template) @ self.X_TG
+
+
+def steps_to_redo(steps: Sequence[PlanStep], first: int, observed: State, position_m: float,
+                  angle_deg: float) -> tuple[RepairStep, ...]:
+    """A disturbed plan's steps to do again: every step from ``first`` on, and each earlier one whose object
+    ``observed`` no longer has where that step put it (in its template's frame, beyond ``position_m`` or
+    ``angle_deg``) and that no later step moves."""
+    redo = []
+    for i, step in enumerate(steps):
+        r = RepairStep.of(step)
+        if i >= first:
+            redo.append(r)
+        elif not any(s.action == step.action for s in steps[i + 1:]):
+            X, X_goal = observed.pose(step.action), r.goal(observed)
+            dp = float(np.linalg.norm(X.translation() - X_goal.translation()))
+            da = float(np.degrees(rotation_distance(X.rotation().matrix(), X_goal.rotation().matrix())))
+            if dp > position_m or da > angle_deg:
+                redo.append(r)
+    return tuple(redo)
+
+
+@dataclass(frozen=True)
+class RepairOutcome:
+    """What a repair came to: the plan (None when it failed) and, if it failed, at which step and why."""
+
+    plan: Plan | None
+    failed_step: int | None = None
+    reason: str = ""
+
+
+def repair(problem: TaskProblem, skeleton: Sequence[RepairStep]) -> RepairOutcome:
+    """Check, then realise ``skeleton`` from the problem's start; a complete plan, or why not."""
+    states = [problem.initial_state]
+    steps: list[PlanStep] = []
+    for r in skeleton:
+        before = states[-1]
+        X = r.goal(before)
+        after = before.with_object(r.action, X)
+        verdict = problem.check_goal(before, r.action, r.template, after)
+        if not verdict.feasible:
+            return RepairOutcome(None, len(steps), verdict.reason or "infeasible goal")
+        steps.append(PlanStep(r.action, r.template, X, before, after))
+        states.append(after)
+    if not steps or not problem.is_complete(states[-1]):
+        return RepairOutcome(None, None, "the repaired plan does not meet the intention")
+    context, realised = None, []
+    for i, step in enumerate(steps):
+        real = problem.realize_step(context, step)
+        if not real.feasible:
+            return RepairOutcome(None, i, real.reason or "infeasible trajectory")
+        realised.append(PlanStep(step.action, step.template, step.goal_pose, step.state_before,
+                                 step.state_after, real.payload))
+        context = real.end_context
+    psi_start, psi_final = problem.score(states[0]), problem.score(states[-1])
+    plan = Plan(tuple(realised), psi_start, psi_final, problem.action_cost * len(realised), True, True,
+                {"repaired": len(realised)})
+    return RepairOutcome(plan)

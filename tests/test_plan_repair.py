@@ -1,0 +1,112 @@
+"""Plan repair on Task 1's real Drake world: a disturbed plan's remaining steps, their goals carried along
+with their templates, are checked and realised from where the world now is; which steps are done again;
+a repair that cannot work says where and why, so that the re-planner searches instead."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from tai_drake.planning.motion_plan import StepMotion
+from tai_drake.planning.search.repair import RepairStep, repair, steps_to_redo
+
+TASK = "task1_box_lid"
+TOL_M, TOL_DEG = 0.03, 8.0  # the monitor's default tolerances
+
+
+@pytest.fixture(scope="module")
+def planned(scenarios, worlds, learned_models):
+    """Task 1's plan from its start with seed 0: the lid, then the small box."""
+    from tai_drake.improvise import improvise
+
+    s, w, learned = scenarios[TASK], worlds[TASK], learned_models(TASK)
+    plan = improvise(s, w, learned, s.initial(), seed=0).plan
+    assert [st.action for st in plan.steps] == ["lid", "small_box"]
+    return s, w, learned, plan
+
+
+def _shifted(X: RigidTransform, dx: float, dy: float, yaw: float = 0.0) -> RigidTransform:
+    R = RotationMatrix.MakeZRotation(yaw) @ X.rotation()
+    return RigidTransform(R, X.translation() + np.array([dx, dy, 0.0]))
+
+
+def test_a_goal_is_kept_in_its_templates_frame_and_a_self_templates_in_the_world(planned):
+    _s, _w, _learned, plan = planned
+    for step in plan.steps:
+        r = RepairStep.of(step)
+        assert np.allclose(r.goal(step.state_before).GetAsMatrix4(), step.goal_pose.GetAsMatrix4(), atol=1e-12)
+        moved = step.state_before.with_object(step.template, _shifted(step.state_before.pose(step.template),
+                                                                      0.1, 0.0))
+        if step.template == step.action:  # the frame is where the step found the object: it stays put
+            assert np.allclose(r.goal(moved).translation(), step.goal_pose.translation(), atol=1e-12)
+        elif step.template not in ("table",):
+            assert np.allclose(r.goal(moved).translation() - step.goal_pose.translation(), [0.1, 0, 0], atol=1e-12)
+        assert RepairStep.from_dict(r.to_dict()).goal(step.state_before).IsNearlyEqualTo(step.goal_pose, 1e-12)
+
+
+def test_steps_to_redo_are_the_rest_and_any_done_step_undone_since(planned):
+    """From step 1 on the small box's step is redone, the lid's (still where it went) is not; the plan over,
+    a lid pushed 5 cm from its goal is redone and one nudged 1 cm (inside the 3 cm tolerance) is not."""
+    _s, _w, _learned, plan = planned
+    lid, small = plan.steps
+    final = small.state_after
+    names = lambda redo: [r.action for r in redo]  # noqa: E731
+    assert names(steps_to_redo(plan.steps, 1, small.state_before, TOL_M, TOL_DEG)) == ["small_box"]
+    assert names(steps_to_redo(plan.steps, 0, lid.state_before, TOL_M, TOL_DEG)) == ["lid", "small_box"]
+    assert names(steps_to_redo(plan.steps, 2, final, TOL_M, TOL_DEG)) == []
+    pushed = final.with_object("lid", _shifted(final.pose("lid"), 0.05, 0.0))
+    assert names(steps_to_redo(plan.steps, 2, pushed, TOL_M, TOL_DEG)) == ["lid"]
+    nudged = final.with_object("lid", _shifted(final.pose("lid"), 0.01, 0.0))
+    assert names(steps_to_redo(plan.steps, 2, nudged, TOL_M, TOL_DEG)) == []
+    turned = final.with_object("lid", _shifted(final.pose("lid"), 0.0, 0.0, math.radians(12.0)))
+    assert names(steps_to_redo(plan.steps, 2, turned, TOL_M, TOL_DEG)) == ["lid"]
+
+
+def test_a_displaced_small_box_is_repaired_in_one_step_to_the_same_place_in_its_templates_frame(planned):
+    """The small box pushed 8 cm along the table before its step: the repair realises that one step from
+    where the robot stands (at most its three strategies), with the goal where the template puts it (to
+    1e-9 m), the end complete; done twice, the same goal and motion."""
+    from tai_drake.improvise import make_problem
+
+    s, w, learned, plan = planned
+    lid, small = plan.steps
+    before = small.state_before
+    observed = before.with_object("small_box", _shifted(before.pose("small_box"), -0.08, 0.0))
+    q = lid.payload.q[-1]
+    redo = steps_to_redo(plan.steps, 1, observed, TOL_M, TOL_DEG)
+    outs = []
+    for _ in range(2):
+        problem = make_problem(s, learned, w, observed, q)
+        out = repair(problem, redo)
+        assert out.plan is not None, out.reason
+        assert problem.counts.realize <= 3
+        outs.append(out.plan)
+    p = outs[0]
+    assert p.complete and p.feasible and p.stats == {"repaired": 1}
+    (step,) = p.steps
+    assert (step.action, step.template) == ("small_box", small.template)
+    expected = redo[0].goal(observed)
+    assert np.linalg.norm(step.goal_pose.translation() - expected.translation()) < 1e-9
+    assert isinstance(step.payload, StepMotion) and step.payload.object == "small_box"
+    assert np.allclose(step.payload.q[0], q, atol=1e-9)  # it starts where the robot stands
+    assert np.array_equal(step.payload.q, outs[1].steps[0].payload.q)
+
+
+def test_a_repair_whose_goal_is_taken_fails_at_that_step_without_realising(planned):
+    """The lid put where the small box is to go: the repair stops at its goal check (step 0, a collision)
+    and realises nothing, so the re-planner goes on to search."""
+    from tai_drake.improvise import make_problem
+
+    s, w, learned, plan = planned
+    lid, small = plan.steps
+    redo = steps_to_redo(plan.steps, 1, small.state_before, TOL_M, TOL_DEG)
+    goal = redo[0].goal(small.state_before)
+    blocked = small.state_before.with_object("lid", RigidTransform(small.state_before.pose("lid").rotation(),
+                                                                   goal.translation() + [0, 0, 0.01]))
+    problem = make_problem(s, learned, w, blocked, lid.payload.q[-1])
+    out = repair(problem, redo)
+    assert out.plan is None and out.failed_step == 0 and problem.counts.realize == 0
+    assert "collision" in out.reason or "unsupported" in out.reason, out.reason
