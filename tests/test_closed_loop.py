@@ -1,6 +1,6 @@
 """The closed loop on real Drake simulations: a lost grasp is seen within 0.2 s of simulated time, and a
-disturbance at a fixed time on a fixed plan gives the same re-plan for the same seed, which leaves alone
-a disturbed object the task no longer needs moved."""
+disturbed object the task no longer needs moved is left alone. (The same re-plan for the same seed, end to
+end through ``run --closed-loop``: ``test_closed_loop_run``.)"""
 
 from __future__ import annotations
 
@@ -91,32 +91,6 @@ def _closed_loop(planned, seed: int, disturbance):
 
 
 @pytest.mark.slow
-def test_a_fixed_disturbance_on_a_fixed_plan_gives_the_same_replan_for_the_same_seed(planned):
-    """The small box pushed 10 cm 1 s into the step that is to grasp it, twice with the same plan and seed:
-    the same deviation, safe stop (the step undone), observed state and re-plan, and the same final state
-    to 1e-9 m; the re-plan puts the small box into the box and every success relation holds."""
-    from tai_drake.success import check_success
-
-    s, w, _learned, plan, second = planned
-    d = Disturbance("displace", second.t_start + 1.0, "small_box", 0.10, math.pi, 0.0)
-    a, b = _closed_loop(planned, 5, d), _closed_loop(planned, 5, d)
-
-    def record(run):
-        return [{k: v for k, v in r.to_dict().items() if k != "planning_s"} for r in run.replans]
-
-    assert record(a) == record(b) and a.replans
-    for name in s.movable_objects:
-        np.testing.assert_allclose(a.execution.final_state.pose(name).translation(),
-                                   b.execution.final_state.pose(name).translation(), atol=1e-9)
-    first = a.replans[0]
-    assert (first.deviation.kind, first.deviation.object, first.recovery.kind, first.outcome) == (
-        "moved", "small_box", "undo", "new plan")
-    assert "small_box" in [st.split("/")[0] for st in first.steps]
-    relations = check_success(s, a.execution.final_state, plan.steps[0].state_before, world=w)
-    assert all(relations.values()), relations
-
-
-@pytest.mark.slow
 def test_a_disturbed_object_the_task_no_longer_needs_moved_is_left_alone(planned):
     """The lid, already beside the box, pushed 4-6 cm (the first push among a few that the learned
     intention still accepts) 1 s into the second step: the loop sees it move, keeps its plan (nothing left
@@ -166,36 +140,3 @@ def test_closed_loop_options_are_checked_before_any_work(tmp_path):
     both = subprocess.run([sys.executable, "-m", "tai_drake.run", str(scenario_path(TASK)), "--closed-loop",
                            "--open-loop", "--check"], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert both.returncode == 2 and "not allowed with argument" in both.stderr
-
-
-@pytest.mark.slow
-def test_run_closed_loop_recovers_a_trial_the_open_loop_loses(tmp_path):
-    """``run --disturb 1 --seed 3`` on Task 1: the small box is moved 13 cm at 42 s, before its grasp; open
-    loop that trial ends with the small box 62 cm off. Closed loop the step is undone, one re-plan puts the
-    small box into the box, every success relation holds; result.json, the summary and the replay say so."""
-    import base64
-    import json
-    import re
-    import subprocess
-    import sys
-
-    from conftest import ROOT, scenario_path
-
-    out = subprocess.run([sys.executable, "-m", "tai_drake.run", str(scenario_path(TASK)), "--disturb", "1",
-                          "--seed", "3", "--closed-loop", "--out", str(tmp_path / "run")], capture_output=True,
-                         text=True, cwd=ROOT, timeout=900)
-    assert out.returncode == 0, out.stderr[-2000:]
-    doc = json.loads((tmp_path / "run" / "result.json").read_text())
-    loop = doc["closed_loop"]
-    assert loop["replanned"] == 1
-    (r,) = loop["replans"]
-    assert (r["deviation"]["kind"], r["deviation"]["object"], r["recovery"]["kind"], r["outcome"]) == (
-        "moved", "small_box", "undo", "new plan")
-    assert [s.split("/")[0] for s in r["steps"]] == ["small_box"] and r["planning_s"] > 0
-    assert all(doc["success_relations"].values()), doc["success_relations"]
-    assert not doc["execution"]["diverged"] and not doc["execution"]["knocked_over"], doc["execution"]["reason"]
-    assert "closed loop: re-planned 1 time (small_box moved" in out.stdout
-    assert "disturbed (closed loop): small_box moved" in out.stdout
-    html = (tmp_path / "run" / "replay.html").read_text()
-    blobs = b"".join(base64.b64decode(b) for b in re.findall(r"base64,([A-Za-z0-9+/=]+)", html))
-    assert b"/loop/replan1" in blobs and b"/loop/disturbance1_small_box" in blobs
