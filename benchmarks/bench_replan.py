@@ -28,7 +28,7 @@ from tai_drake.execution.monitoring import MonitorTolerances  # noqa: E402
 from tai_drake.improvise import ScenarioReplanner  # noqa: E402
 from tai_drake.learning.learned import LearnedTask  # noqa: E402
 from tai_drake.planning.plan import Plan, state_from_json  # noqa: E402
-from tai_drake.planning.search.repair import RepairStep, steps_to_redo  # noqa: E402
+from tai_drake.planning.plan_repair import RepairStep, steps_to_redo  # noqa: E402
 from tai_drake.scenario import load_scenario  # noqa: E402
 from tai_drake.world.planning_world import PlanningWorld  # noqa: E402
 

@@ -34,13 +34,10 @@ def _loop(row: dict) -> str:
     return ((row.get("execution") or {}).get("closed_loop") or {}).get("summary", "-")
 
 
-def _replan_times(rows: dict[int, dict]) -> list[float]:
-    out = []
-    for r in rows.values():
-        for p in ((r.get("execution") or {}).get("closed_loop") or {}).get("replans", []):
-            if p["outcome"] in ("new plan", "no plan"):
-                out.append(p["planning_s"])
-    return out
+def _replans(rows: dict[int, dict]) -> list[dict]:
+    """The re-plans that planned (a new plan or none), as recorded."""
+    return [p for r in rows.values() for p in ((r.get("execution") or {}).get("closed_loop") or {}).get("replans", [])
+            if p["outcome"] in ("new plan", "no plan")]
 
 
 def main() -> None:
@@ -59,10 +56,13 @@ def main() -> None:
               for name, rows in (("open loop", a), ("closed loop", b))}
     lines += ["", f"{len(both)} trials run both ways:", ""]
     lines += [f"- {name}: " + ", ".join(f"{o} {n}" for o, n in c.items()) for name, c in counts.items()]
-    times = _replan_times({i: b[i] for i in both})
+    replans = _replans({i: b[i] for i in both})
+    times = [p["planning_s"] for p in replans]
     if times:
-        lines.append(f"- re-planning ({len(times)} re-plans): median {np.median(times):.2f} s, "
-                     f"p90 {np.percentile(times, 90):.2f} s, max {max(times):.2f} s")
+        methods = {m: sum(p.get("method", "search") == m for p in replans) for m in ("repair", "search")}
+        lines.append(f"- re-planning ({len(times)} re-plans, {methods['repair']} by plan repair, "
+                     f"{methods['search']} by search; the evaluation's own timings): median "
+                     f"{np.median(times):.2f} s, p90 {np.percentile(times, 90):.2f} s, max {max(times):.2f} s")
     text = "\n".join(lines)
     print(text)
     if args.markdown:

@@ -19,8 +19,8 @@ from tai_drake.execution.simulate import ExecutionResult
 from tai_drake.learning.learned import LearnedTask
 from tai_drake.planning.drake_problem import DrakeTaskProblem, ProblemConfig
 from tai_drake.planning.plan import Plan
+from tai_drake.planning.plan_repair import RepairStep, repair
 from tai_drake.planning.search import SearchConfig, SearchResult, solve
-from tai_drake.planning.search.repair import RepairStep, repair
 from tai_drake.planning.time_cap import TimeCap
 from tai_drake.scenario import Scenario
 from tai_drake.state import State

@@ -11,7 +11,7 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
 from tai_drake.planning.motion_plan import StepMotion
-from tai_drake.planning.search.repair import RepairStep, repair, steps_to_redo
+from tai_drake.planning.plan_repair import RepairStep, repair, steps_to_redo
 
 TASK = "task1_box_lid"
 TOL_M, TOL_DEG = 0.03, 8.0  # the monitor's default tolerances

@@ -43,7 +43,7 @@ from tai_drake.execution.simulate import ExecutionResult, Measured, check_world_
 from tai_drake.execution.trajectory import ExecutionPlan
 from tai_drake.planning.drake_problem import DrakeTaskProblem
 from tai_drake.planning.plan import Plan
-from tai_drake.planning.search.repair import RepairStep, steps_to_redo
+from tai_drake.planning.plan_repair import RepairStep, steps_to_redo
 from tai_drake.poses import wrap_angle
 from tai_drake.scenario import Scenario
 from tai_drake.state import State

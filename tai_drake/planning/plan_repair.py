@@ -7,7 +7,7 @@ whole and ends in a complete state it is the answer, found in a few realisations
 search. Anything less (a goal in collision, a step that does not realise, an end short of the intention)
 returns None, and the caller searches as usual.
 
-Only ``TaskProblem`` is called, as in the rest of the search.
+Only ``TaskProblem`` is called, as by the search; poses are Drake's (outside ``search/``, which imports no Drake).
 """
 
 from __future__ import annotations
