@@ -266,8 +266,8 @@ class ScenarioReplanner:
     def plan(self, problem: DrakeTaskProblem, k: int, redo: Sequence[RepairStep] = ()) -> Plan:
         """The old plan's steps ``redo`` repaired when that gives a complete plan (``repair``), else the
         tree search from the observed state."""
-        if self.use_repair and redo:
-            repaired = repair(problem, redo).plan
+        if self.use_repair and redo:  # on a problem of its own: a failed repair leaves no trace on the search
+            repaired = repair(self.problem(problem.initial_state, problem.ctx.q_start), redo).plan
             if repaired is not None:
                 return repaired
         p, config = self.scenario.planner, search_config(self.scenario)
