@@ -59,7 +59,7 @@ def main() -> None:
             for name, use_repair in ways:
                 planner = ScenarioReplanner(scenario, world, learned, row["planning_seed"], use_repair=use_repair)
                 t = time.perf_counter()
-                plan = planner.plan(planner.problem(observed, np.array(r["q_robot"])), k, redo)
+                plan = planner.plan(observed, np.array(r["q_robot"]), k, redo)
                 times[name].append(time.perf_counter() - t)
                 steps = [f"{s.action}/{s.template}" for s in plan.steps]
                 same[name] += steps == r["steps"]

@@ -263,13 +263,15 @@ class ScenarioReplanner:
     def intention_match(self, state: State) -> float:
         return self._judge.intention_match(self._judge.score(state))
 
-    def plan(self, problem: DrakeTaskProblem, k: int, redo: Sequence[RepairStep] = ()) -> Plan:
+    def plan(self, observed: State, q_robot: np.ndarray, k: int, redo: Sequence[RepairStep] = ()) -> Plan:
         """The old plan's steps ``redo`` repaired when that gives a complete plan (``repair``), else the
-        tree search from the observed state."""
-        if self.use_repair and redo:  # on a problem of its own: a failed repair leaves no trace on the search
-            repaired = repair(self.problem(problem.initial_state, problem.ctx.q_start), redo).plan
+        tree search from the observed state; each on a problem of its own, so a failed repair leaves no
+        trace on the search."""
+        if self.use_repair and redo:
+            repaired = repair(self.problem(observed, q_robot), redo).plan
             if repaired is not None:
                 return repaired
+        problem = self.problem(observed, q_robot)
         p, config = self.scenario.planner, search_config(self.scenario)
         cap = min(REPLAN_ATTEMPTS_MAX, config.retrieve_attempts_max or REPLAN_ATTEMPTS_MAX)
         config = replace(config, retrieve_attempts_max=cap,

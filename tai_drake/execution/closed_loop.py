@@ -41,7 +41,6 @@ from tai_drake.execution.recovery import (
 from tai_drake.execution.run_watch import CONTACT_GRACE_S, HELD_GRACE_S, RunWatch
 from tai_drake.execution.simulate import ExecutionResult, Measured, check_world_fits, measure
 from tai_drake.execution.trajectory import ExecutionPlan
-from tai_drake.planning.drake_problem import DrakeTaskProblem
 from tai_drake.planning.plan import Plan
 from tai_drake.planning.plan_repair import RepairStep, steps_to_redo
 from tai_drake.poses import wrap_angle
@@ -122,12 +121,10 @@ class ClosedLoopRun:
 
 
 class Replanner(Protocol):
-    """How the loop plans again: the problem from an observed state and the robot's joints (it also judges
-    whether a state already meets the intention), and its ``k``-th re-plan's plan."""
+    """How the loop plans again: its ``k``-th re-plan's plan from an observed state and the robot's joints,
+    first by repairing the old plan's steps ``redo``; it also judges whether a state meets the intention."""
 
-    def problem(self, observed: State, q_robot: np.ndarray) -> DrakeTaskProblem: ...
-
-    def plan(self, problem: DrakeTaskProblem, k: int, redo: Sequence[RepairStep] = ()) -> Plan: ...
+    def plan(self, observed: State, q_robot: np.ndarray, k: int, redo: Sequence[RepairStep] = ()) -> Plan: ...
 
     def is_complete(self, state: State) -> bool: ...
 
@@ -363,7 +360,7 @@ class _Loop:
             self.status("the observed state already meets the intention")
             return None
         redo = steps_to_redo(old.steps, first, observed, self.tol.position_m, self.tol.angle_deg)
-        plan = self.replanner.plan(self.replanner.problem(observed, q_plan), len(self.replans), redo)
+        plan = self.replanner.plan(observed, q_plan, len(self.replans), redo)
         planning_s = time.perf_counter() - wall
         steps = tuple(f"{s.action}/{s.template}" for s in plan.steps)
         outcome = "new plan" if plan.steps else "no plan"

@@ -13,7 +13,7 @@ Only ``TaskProblem`` is called, as by the search; poses are Drake's (outside ``s
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -85,28 +85,26 @@ class RepairOutcome:
 
 def repair(problem: TaskProblem, skeleton: Sequence[RepairStep]) -> RepairOutcome:
     """Check, then realise ``skeleton`` from the problem's start; a complete plan, or why not."""
-    states = [problem.initial_state]
+    state = problem.initial_state
     steps: list[PlanStep] = []
     for r in skeleton:
-        before = states[-1]
-        X = r.goal(before)
-        after = before.with_object(r.action, X)
-        verdict = problem.check_goal(before, r.action, r.template, after)
+        X = r.goal(state)
+        after = state.with_object(r.action, X)
+        verdict = problem.check_goal(state, r.action, r.template, after)
         if not verdict.feasible:
             return RepairOutcome(None, len(steps), verdict.reason or "infeasible goal")
-        steps.append(PlanStep(r.action, r.template, X, before, after))
-        states.append(after)
-    if not steps or not problem.is_complete(states[-1]):
+        steps.append(PlanStep(r.action, r.template, X, state, after))
+        state = after
+    if not steps or not problem.is_complete(state):
         return RepairOutcome(None, None, "the repaired plan does not meet the intention")
     context, realised = None, []
     for i, step in enumerate(steps):
         real = problem.realize_step(context, step)
         if not real.feasible:
             return RepairOutcome(None, i, real.reason or "infeasible trajectory")
-        realised.append(PlanStep(step.action, step.template, step.goal_pose, step.state_before,
-                                 step.state_after, real.payload))
+        realised.append(replace(step, payload=real.payload))
         context = real.end_context
-    psi_start, psi_final = problem.score(states[0]), problem.score(states[-1])
+    psi_start, psi_final = problem.score(problem.initial_state), problem.score(state)
     plan = Plan(tuple(realised), psi_start, psi_final, problem.action_cost * len(realised), True, True,
                 {"repaired": len(realised)})
     return RepairOutcome(plan)
