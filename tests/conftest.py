@@ -76,8 +76,8 @@ def one_step_plan(scenario):
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(items):
-    """The evaluations are slow too: the fast lane's ``-m "not slow"`` replaces addopts' ``-m 'not evaluation'``
-    and must still leave them out."""
+    """The evaluations and the episodes are slow too: the fast lane's ``-m "not slow"`` replaces addopts'
+    ``-m 'not evaluation and not episode'`` and must still leave them out."""
     for item in items:
-        if item.get_closest_marker("evaluation"):
+        if item.get_closest_marker("evaluation") or item.get_closest_marker("episode"):
             item.add_marker(pytest.mark.slow)

@@ -1,8 +1,8 @@
 """``run --closed-loop`` end to end on Task 1, and the same disturbed episode again through the Python API
 in this process: a disturbance at a fixed time on a fixed plan gives the same re-plan for the same seed.
 
-One file of its own, so that the test runner's file-wise split puts this long simulation beside the other
-closed-loop ones rather than after them."""
+Two whole episodes in simulation (minutes): an ``episode`` test, which CI runs in a step of its own
+(``python -m pytest -q -m episode``), beside the open-loop disturbed run of ``test_disturbances``."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ def _replans(replans: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if k != "planning_s"} for r in replans]
 
 
-@pytest.mark.slow
+@pytest.mark.episode
 def test_run_closed_loop_recovers_a_trial_the_open_loop_loses_and_replans_the_same_again(
         tmp_path, scenarios, worlds, learned_models):
     """``run --disturb 1 --seed 3``: the small box is moved 13 cm at 42 s, before its grasp (open loop that

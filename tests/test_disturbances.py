@@ -107,10 +107,11 @@ def test_disturb_counts_are_checked_before_any_work(tmp_path):
     assert planned.returncode == 2 and "--disturb: only with --simulate" in planned.stderr
 
 
-@pytest.mark.slow
+@pytest.mark.episode
 def test_a_disturbed_run_records_and_reports_what_struck_it(tmp_path):
     """``run --disturb 1`` on Task 1 (seed 0): the disturbance drawn from the seed strikes the simulation
-    and is in result.json with the pose before and after, and in the summary (about 35 s)."""
+    and is in result.json with the pose before and after, and in the summary (a minute or two: an ``episode``
+    test)."""
     import json
     import subprocess
     import sys
