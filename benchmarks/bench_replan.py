@@ -7,8 +7,11 @@ machine, away from the simulations that ran beside it. Prints per re-plan the tr
 seconds and whether the steps are the ones the evaluation got (they must be: the budgets count attempts),
 then median, p90 and max. ``--compare-search`` plans each re-plan both ways in one run, alternately: plan
 repair first (as the loop does now) and tree search alone (the loop before plan repair).
+``--compare-memory``: each object's step trying first the strategy that realised it in the disturbed plan
+(as the loop does now) against the scenario's order. Evaluations that did not record the strategies get
+them for a trial's first re-plan by realising its saved plan again (checked against the saved motion).
 
-    python benchmarks/bench_replan.py OUT_CLOSED [--limit N] [--compare-search]
+    python benchmarks/bench_replan.py OUT_CLOSED [--limit N] [--compare-search | --compare-memory]
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,8 +29,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tai_drake.execution.monitoring import MonitorTolerances  # noqa: E402
-from tai_drake.improvise import ScenarioReplanner  # noqa: E402
+from tai_drake.improvise import ScenarioReplanner, make_problem  # noqa: E402
 from tai_drake.learning.learned import LearnedTask  # noqa: E402
+from tai_drake.planning.motion_plan import StepMotion  # noqa: E402
 from tai_drake.planning.plan import Plan, state_from_json  # noqa: E402
 from tai_drake.planning.plan_repair import RepairStep, steps_to_redo  # noqa: E402
 from tai_drake.scenario import load_scenario  # noqa: E402
@@ -39,13 +44,19 @@ def main() -> None:
     p.add_argument("--limit", type=int, default=None, help="at most this many re-plans")
     p.add_argument("--compare-search", action="store_true",
                    help="also plan each re-plan by tree search alone (no plan repair), alternately in one run")
+    p.add_argument("--compare-memory", action="store_true",
+                   help="also plan each re-plan with the scenario's strategy order (no strategy memory)")
     args = p.parse_args()
     run = json.loads((args.out / "run.json").read_text())
     scenario = load_scenario(run["scenario_file"])
     world = PlanningWorld(scenario)
     learned = LearnedTask.load(args.out / "model.json")
     rows = [json.loads(line) for line in (args.out / "trials.jsonl").read_text().splitlines() if line]
-    ways = [("repair", True), ("search", False)] if args.compare_search else [("as now", True)]
+    ways = [("as now", {})]
+    if args.compare_search:
+        ways = [("repair", {}), ("search", {"use_repair": False})]
+    elif args.compare_memory:
+        ways = [("memory", {}), ("no memory", {"strategy_memory": False})]
     times: dict[str, list[float]] = {name: [] for name, _ in ways}
     same = {name: 0 for name, _ in ways}
     for row in sorted(rows, key=lambda r: r["index"]):
@@ -55,9 +66,12 @@ def main() -> None:
                 continue
             observed = state_from_json(r["observed"])
             redo = _redo(args.out, row, k, r, observed)
+            if args.compare_memory and redo and not any(s.strategy for s in redo) and k == 0:
+                redo = _redo(args.out, row, k, {**r, "redo": None}, observed,
+                             realised=(scenario, world, learned))
             cells = []
-            for name, use_repair in ways:
-                planner = ScenarioReplanner(scenario, world, learned, row["planning_seed"], use_repair=use_repair)
+            for name, options in ways:
+                planner = ScenarioReplanner(scenario, world, learned, row["planning_seed"], **options)
                 t = time.perf_counter()
                 plan = planner.plan(observed, np.array(r["q_robot"]), k, redo)
                 times[name].append(time.perf_counter() - t)
@@ -72,22 +86,48 @@ def main() -> None:
         if ts:
             print(f"{name}: {len(ts)} re-plans: median {np.median(ts):.2f} s, p90 {np.percentile(ts, 90):.2f} s, "
                   f"max {max(ts):.2f} s; the same steps as in the evaluation: {same[name]}/{len(ts)}")
-    if len(ways) == 2 and times["repair"]:
-        print(f"median ratio search / repair: {np.median(times['search']) / np.median(times['repair']):.2f}x")
+    if len(ways) == 2 and times[ways[0][0]]:
+        (a, _), (b, _) = ways
+        print(f"median ratio {b} / {a}: {np.median(times[b]) / np.median(times[a]):.2f}x")
 
 
-def _redo(out: Path, row: dict, k: int, r: dict, observed) -> tuple[RepairStep, ...]:
+def _redo(out: Path, row: dict, k: int, r: dict, observed, realised=None) -> tuple[RepairStep, ...]:
     """The old plan's steps the loop offered for repair: as recorded, else (evaluations from before plan
-    repair) worked out for a trial's first re-plan from its saved plan, as the loop does."""
-    if "redo" in r:
+    repair) worked out for a trial's first re-plan from its saved plan, as the loop does; ``realised``
+    (scenario, world, learned): with the strategies of the saved plan's steps realised again."""
+    if r.get("redo") is not None:
         return tuple(RepairStep.from_dict(d) for d in r["redo"])
     if k > 0 or not row.get("plan_file"):
         return ()
-    plan = Plan.from_dict(json.loads((out / "plans" / Path(row["plan_file"]).name).read_text()))
+    doc = json.loads((out / "plans" / Path(row["plan_file"]).name).read_text())
+    plan = Plan.from_dict(doc, payload_loader=StepMotion.from_dict) if realised else Plan.from_dict(doc)
+    if realised:
+        plan = _with_strategies(plan, *realised)
     kind, step = (r["recovery"] or {}).get("kind"), (r["recovery"] or {}).get("step", 0)
     first = len(plan.steps) if r["deviation"]["kind"] == "unfinished" else step + (kind == "finish")
     tol = MonitorTolerances()
     return steps_to_redo(plan.steps, first, observed, tol.position_m, tol.angle_deg)
+
+
+def _with_strategies(plan: Plan, scenario, world, learned) -> Plan:
+    """The saved plan with each step's strategy: its steps realised again in order from its start by this
+    checkout (a step realised otherwise than saved, by an older checkout, is said so; one that does not
+    realise keeps no strategy)."""
+    problem = make_problem(scenario, learned, world, plan.steps[0].state_before)
+    context, steps = None, []
+    for step in plan.steps:
+        real = problem.realize_step(context, replace(step, payload=None))
+        if not real.feasible:
+            print(f"  (the saved step {step.action}/{step.template} does not realise here: no strategy)")
+            steps.append(step)
+            continue
+        if real.payload.q.shape != step.payload.q.shape or not np.allclose(real.payload.q, step.payload.q,
+                                                                            atol=1e-5):
+            print(f"  (the saved step {step.action}/{step.template} realises otherwise here: "
+                  f"{real.payload.strategy} strategy)")
+        steps.append(replace(step, payload=real.payload))
+        context = real.end_context
+    return replace(plan, steps=tuple(steps))
 
 if __name__ == "__main__":
     main()

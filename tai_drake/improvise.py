@@ -249,9 +249,16 @@ class ScenarioReplanner:
     learned: LearnedTask
     seed: int
     use_repair: bool = True  # False: every re-plan searches (the loop before plan repair)
+    # each object's step tries first the strategy that realised it in the disturbed plan (False: the
+    # scenario's order, as a first plan)
+    strategy_memory: bool = True
 
-    def problem(self, observed: State, q_robot: np.ndarray) -> DrakeTaskProblem:
-        return make_problem(self.scenario, self.learned, self.world, observed, q_robot)
+    def problem(self, observed: State, q_robot: np.ndarray, redo: Sequence[RepairStep] = ()) -> DrakeTaskProblem:
+        problem = make_problem(self.scenario, self.learned, self.world, observed, q_robot)
+        first = tuple((r.action, r.strategy) for r in redo if r.strategy) if self.strategy_memory else ()
+        if first:
+            problem.config = replace(problem.config, first_strategies=first)
+        return problem
 
     @cached_property
     def _judge(self) -> DrakeTaskProblem:
@@ -268,10 +275,10 @@ class ScenarioReplanner:
         tree search from the observed state; each on a problem of its own, so a failed repair leaves no
         trace on the search."""
         if self.use_repair and redo:
-            repaired = repair(self.problem(observed, q_robot), redo).plan
+            repaired = repair(self.problem(observed, q_robot, redo), redo).plan
             if repaired is not None:
                 return repaired
-        problem = self.problem(observed, q_robot)
+        problem = self.problem(observed, q_robot, redo)
         p, config = self.scenario.planner, search_config(self.scenario)
         cap = min(REPLAN_ATTEMPTS_MAX, config.retrieve_attempts_max or REPLAN_ATTEMPTS_MAX)
         config = replace(config, retrieve_attempts_max=cap,

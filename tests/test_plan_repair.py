@@ -110,3 +110,37 @@ def test_a_repair_whose_goal_is_taken_fails_at_that_step_without_realising(plann
     out = repair(problem, redo)
     assert out.plan is None and out.failed_step == 0 and problem.counts.realize == 0
     assert "collision" in out.reason or "unsupported" in out.reason, out.reason
+
+
+def test_a_repaired_step_tries_first_the_strategy_that_realised_it_before(planned):
+    """Each realised step names its strategy (kept through plan.json). A re-plan's problem tries for each
+    object the strategy its redone step was realised by first: the displaced small box remembered as
+    realised "direct" is repaired by the direct strategy, where the scenario's order realises it by
+    another; without the memory (``strategy_memory=False``) the order is the scenario's."""
+    from dataclasses import replace
+
+    from tai_drake.improvise import ScenarioReplanner
+    from tai_drake.planning.plan import Plan
+
+    s, w, learned, plan = planned
+    lid, small = plan.steps
+    assert {st.payload.strategy for st in plan.steps} <= set(s.planner.motion.strategies or ("learned", "stand",
+                                                                                               "direct"))
+    loaded = Plan.from_dict(plan.to_dict(), payload_loader=StepMotion.from_dict)
+    assert [st.payload.strategy for st in loaded.steps] == [st.payload.strategy for st in plan.steps]
+    assert RepairStep.of(small).strategy == small.payload.strategy != ""
+    observed = small.state_before.with_object("small_box", _shifted(small.state_before.pose("small_box"), -0.08, 0))
+    q = lid.payload.q[-1]
+    redo = steps_to_redo(plan.steps, 1, observed, TOL_M, TOL_DEG)
+    plain = repair(ScenarioReplanner(s, w, learned, 0, strategy_memory=False).problem(observed, q, redo), redo)
+    assert plain.plan is not None and plain.plan.steps[0].payload.strategy != "direct"
+    remembered = tuple(replace(r, strategy="direct") for r in redo)
+    replanner = ScenarioReplanner(s, w, learned, 0)
+    problem = replanner.problem(observed, q, remembered)
+    assert problem.config.first_strategies == (("small_box", "direct"),)
+    assert problem.realiser.order("small_box")[0] == "direct" and problem.realiser.order("lid")[0] == "learned"
+    out = repair(problem, remembered)
+    assert out.plan is not None and out.plan.steps[0].payload.strategy == "direct", out.reason
+    assert problem.counts.realize == 1
+    off = ScenarioReplanner(s, w, learned, 0, strategy_memory=False).problem(observed, q, remembered)
+    assert off.config.first_strategies == () and off.realiser.order("small_box")[0] == "learned"

@@ -41,6 +41,7 @@ class StepMotion:
     gripper_path: np.ndarray  # (N, 3) tool positions, for drawing
     base_path: np.ndarray  # (N, 3) x, y, yaw
     checks: Mapping[str, int] = field(default_factory=dict)
+    strategy: str = ""  # the realisation strategy that gave this motion ("" when not recorded)
 
     @property
     def duration(self) -> float:
@@ -54,7 +55,7 @@ class StepMotion:
             "segments": {k: list(v) for k, v in self.segments.items()},
             "gripper_path": np.round(self.gripper_path, 5).tolist(),
             "base_path": np.round(self.base_path, 5).tolist(),
-            "checks": dict(self.checks),
+            "checks": dict(self.checks), "strategy": self.strategy,
         }
 
     @staticmethod
@@ -74,7 +75,7 @@ class StepMotion:
             float(d["t_grasp"]), float(d["t_release"]), np.asarray(d["X_GO"], float).reshape(4, 4),
             {k: (int(v[0]), int(v[1])) for k, v in d["segments"].items()},
             np.asarray(d["gripper_path"], float).reshape(-1, 3), np.asarray(d["base_path"], float).reshape(-1, 3),
-            dict(d.get("checks", {})),
+            dict(d.get("checks", {})), str(d.get("strategy", "")),
         )
         if not (times[0] <= motion.t_grasp <= motion.t_release <= times[-1]):
             raise ValueError("t_grasp and t_release must lie in order within the step's times")

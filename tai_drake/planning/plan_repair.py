@@ -28,25 +28,30 @@ from tai_drake.state import State
 class RepairStep:
     """A step to do again: move ``action`` relative to ``template`` to ``X_TG``, the goal in the template's
     frame as the plan had it. The self template's frame is the object where the step found it, which
-    does not move with the object: its goal stays in the world frame."""
+    does not move with the object: its goal stays in the world frame. ``strategy``: the realisation
+    strategy that realised the step ("" when its motion does not say)."""
 
     action: str
     template: str
     X_TG: RigidTransform
+    strategy: str = ""
 
     @staticmethod
     def of(step: PlanStep) -> RepairStep:
+        strategy = str(getattr(step.payload, "strategy", "") or "")
         if step.template == step.action:
-            return RepairStep(step.action, step.template, step.goal_pose)
+            return RepairStep(step.action, step.template, step.goal_pose, strategy)
         X_T = step.state_before.pose(step.template)
-        return RepairStep(step.action, step.template, X_T.inverse() @ step.goal_pose)
+        return RepairStep(step.action, step.template, X_T.inverse() @ step.goal_pose, strategy)
 
     def to_dict(self) -> dict:
-        return {"action": self.action, "template": self.template, "goal_in_template": pose_to_json(self.X_TG)}
+        return {"action": self.action, "template": self.template, "goal_in_template": pose_to_json(self.X_TG),
+                "strategy": self.strategy}
 
     @staticmethod
     def from_dict(d: dict) -> RepairStep:
-        return RepairStep(str(d["action"]), str(d["template"]), pose_from_json(d["goal_in_template"]))
+        return RepairStep(str(d["action"]), str(d["template"]), pose_from_json(d["goal_in_template"]),
+                          str(d.get("strategy", "")))
 
     def goal(self, state: State) -> RigidTransform:
         """The goal with the template where ``state`` has it."""

@@ -30,6 +30,9 @@ class ProblemConfig:
     # learned: the skill's base and hand motion; stand: the base where IK reaches the grasp, the learned hand
     # motion; direct: that base, a joint-space move to a pre-grasp and a straight approach (reach only)
     strategies: tuple[str, ...] = ("learned", "stand", "direct")
+    # (object, strategy) pairs: that object's steps try that strategy first. A re-plan names the strategies
+    # that realised the disturbed plan's steps: what worked for an object a moment ago is the likeliest to work
+    first_strategies: tuple[tuple[str, str], ...] = ()
     ik: str = "closed_form"  # the IK solver behind every query (``Kinematics``: "closed_form" or "drake")
     # tool paths tracked waypoint by waypoint ("newton") or solved whole in closed form ("closed_form")
     tracking: str = "newton"

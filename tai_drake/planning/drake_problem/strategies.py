@@ -63,13 +63,22 @@ class StepRealiser(ContextPart):
         every strategy's failure."""
         failures = []
         self.retracts = {}  # the retract is the same for every strategy: planned once per step
-        for strategy in self.config.strategies:
+        for strategy in self.order(step.action):
             self.ctx.say(f"realising: move {step.action} relative to {step.template}, {strategy} strategy")
             motion, failure = self.realize_with(context, step, strategy)
             if failure is None:
                 return motion, None
             failures.append((strategy, failure))
         return None, RealisationFailure(tuple(failures))
+
+    def order(self, obj: str) -> tuple[str, ...]:
+        """The strategies in the order tried for ``obj``: the configured order, with the one named first
+        for this object (``first_strategies``) moved ahead."""
+        strategies = self.config.strategies
+        first = dict(self.config.first_strategies).get(obj)
+        if first not in strategies:
+            return strategies
+        return (first,) + tuple(s for s in strategies if s != first)
 
     def realize_with(self, context: RobotContext | None, step: PlanStep, strategy: str
                      ) -> tuple[StepMotion | None, StepFailure | None]:
@@ -107,7 +116,7 @@ class StepRealiser(ContextPart):
         why = s.builder.check_pieces(before, after, obj, s.carried)
         if why:
             return None, why
-        return s.builder.finish(after, obj, X_GO), None
+        return s.builder.finish(after, obj, X_GO, strategy), None
 
     def _retract(self, s: StepInProgress, q: np.ndarray) -> tuple[np.ndarray, StepFailure | None]:
         """The carry configuration the arm retracts to (appended to the path), or why it cannot."""
