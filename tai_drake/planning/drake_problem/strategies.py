@@ -12,6 +12,7 @@ from dataclasses import replace
 import numpy as np
 from pydrake.math import RigidTransform
 
+from tai_drake.learning.motion import phase_frames
 from tai_drake.planning.base_path import BaseMotionConfig
 from tai_drake.planning.drake_problem.arm_posture import ArmPosture
 from tai_drake.planning.drake_problem.carry import Carry
@@ -43,6 +44,8 @@ from tai_drake.world import pr2
 from tai_drake.world.failures import Failure
 from tai_drake.world.kinematics import Carried, TrackResult
 
+# the hand's orientation along each generated phase (``PhaseMotionModel.generate``)
+_ORIENTATIONS = {"reach": "slerp", "manipulate": "learned", "release": "hold"}
 _PARKED_DRIVE_EXPANSIONS = 3000  # A* budget of a drive with the idle arm parked (then tucked: the default)
 
 
@@ -194,20 +197,15 @@ class StepRealiser(ContextPart):
     def _act(self, s: StepInProgress, q_here: np.ndarray) -> tuple[np.ndarray, StepFailure | None]:
         """Reach, carry and release from ``q_here`` (appended to the path): the configuration they end in, or
         why a phase failed."""
-        w, skill = self.world, s.skill
-        start_gripper = w.tool_pose(self.side, q_here).GetAsMatrix4()
-        orientations = {"reach": "slerp", "release": "hold"}
-        phases = skill.motion.generate_action(s.O_start, s.O_goal, start_gripper, q_here[w.base_indices],
-                                              dt=DT, orientations=orientations)
-        if flipped(phases["manipulate"], skill.motion.phases["manipulate"], MAX_STRETCH):
-            phases = skill.motion.generate_action(s.O_start, s.O_goal, start_gripper, q_here[w.base_indices],
-                                                  dt=DT, orientations={**orientations, "manipulate": "slerp"})
+        w = self.world
+        g, b = w.tool_pose(self.side, q_here).GetAsMatrix4(), q_here[w.base_indices]
         # keep the base at the stand pose where the place is reachable from it too
         s.stand_place = self.stands.placeable_from(s.stand, s.after, s.obj, s.O_goal @ s.X_OG, s.torso, q_here)
         s.carried = Carried(s.obj, RigidTransform(s.X_GO))
         for name in ("reach", "manipulate", "release"):
             self.ctx.say(f"realising: move {s.obj} relative to {s.step.template}, {s.strategy} strategy, {name}")
-            traj = phases[name]
+            traj = self._generated(s, name, g, b)
+            g, b = traj.gripper[-1], traj.base[-1]
             also = ""  # why the fall-backs failed too
             X = to_rigid_transforms(traj.gripper[1:])
             here = BasePose.from_array(q_here[w.base_indices])
@@ -224,6 +222,16 @@ class StepRealiser(ContextPart):
             s.builder.append(name, res.q, np.full(len(res.q), DT))
             q_here = res.q[-1].copy()
         return q_here, None
+
+    def _generated(self, s: StepInProgress, name: str, g: np.ndarray, b: np.ndarray):
+        """Phase ``name`` of the skill's motion from where the generated phase before it ended, made only once
+        the phases before it are tracked (a reach that fails costs no carry); the carry along the geodesic
+        when the learned one flips."""
+        motion = s.skill.motion
+        traj = _phase_motion(motion, name, s.O_start, s.O_goal, g, b, _ORIENTATIONS[name])
+        if name == "manipulate" and flipped(traj, motion.phases["manipulate"], MAX_STRETCH):
+            traj = _phase_motion(motion, name, s.O_start, s.O_goal, g, b, "slerp")
+        return traj
 
     def _phase_bases(self, s: StepInProgress, name: str, traj, X: list, here: BasePose, q_here: np.ndarray
                      ) -> list[BasePose]:
@@ -256,3 +264,18 @@ class StepRealiser(ContextPart):
         w.set_state(s.before, robot_base=False)
         res = self.tracker.track_with_contact_window(X, bases, s.torso, q_here, s.obj, at_end=True)
         return X, res
+
+
+def _phase_motion(motion, name: str, O_start: np.ndarray, O_goal: np.ndarray, g: np.ndarray, b: np.ndarray,
+                  orientation: str):
+    """One phase as ``ActionMotionModel.generate_action`` makes it in turn (target, frames, a door's carry
+    kept on its arc), from gripper ``g`` and base ``b``. Here rather than there: ``learning.motion`` is in
+    the learner's code fingerprint, and the shipped models would all be renamed."""
+    O_g = motion.on_arc(O_start, O_goal)
+    target = {"reach": O_start @ motion.grasp_, "manipulate": O_g @ motion.grasp_, "release": None}[name]
+    traj = motion.phases[name].generate(g, b, phase_frames(name, O_start, O_g), target, dt=DT,
+                                        orientation=orientation)
+    if name == "manipulate" and motion.articulation is not None:
+        carried = motion.articulation.project_path(O_start, traj.gripper @ invert(motion.grasp_))
+        traj = replace(traj, gripper=carried @ motion.grasp_)
+    return traj
