@@ -9,7 +9,7 @@ then median, p90 and max. ``--compare-search`` plans each re-plan both ways in o
 repair first (as the loop does now) and tree search alone (the loop before plan repair).
 ``--compare-memory``: each object's step trying first the strategy that realised it in the disturbed plan
 (as the loop does now) against the scenario's order. Evaluations that did not record the strategies get
-them for a trial's first re-plan by realising its saved plan again (checked against the saved motion).
+them for a trial's first re-plan by realising its saved plan again (a step realised otherwise is said so).
 
     python benchmarks/bench_replan.py OUT_CLOSED [--limit N] [--compare-search | --compare-memory]
 """
@@ -128,6 +128,7 @@ def _with_strategies(plan: Plan, scenario, world, learned) -> Plan:
         steps.append(replace(step, payload=real.payload))
         context = real.end_context
     return replace(plan, steps=tuple(steps))
+
 
 if __name__ == "__main__":
     main()

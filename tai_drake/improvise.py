@@ -253,7 +253,10 @@ class ScenarioReplanner:
     # scenario's order, as a first plan)
     strategy_memory: bool = True
 
-    def problem(self, observed: State, q_robot: np.ndarray, redo: Sequence[RepairStep] = ()) -> DrakeTaskProblem:
+    def problem(self, observed: State, q_robot: np.ndarray, redo: Sequence[RepairStep] = ()
+                ) -> DrakeTaskProblem:
+        """The scenario's problem from ``observed``, the robot at ``q_robot``; each object of ``redo`` tries
+        first the strategy that realised its step before (with ``strategy_memory``)."""
         problem = make_problem(self.scenario, self.learned, self.world, observed, q_robot)
         first = tuple((r.action, r.strategy) for r in redo if r.strategy) if self.strategy_memory else ()
         if first:

@@ -1,6 +1,7 @@
 """The closed loop on real Drake simulations: a lost grasp is seen within 0.2 s of simulated time, and a
-disturbed object the task no longer needs moved is left alone. (The same re-plan for the same seed, end to
-end through ``run --closed-loop``: ``test_closed_loop_run``.)"""
+disturbed object the task no longer needs moved is left alone (a whole closed-loop episode, a minute: an
+``episode`` test, CI's step of its own). (The same re-plan for the same seed, end to end through ``run
+--closed-loop``: ``test_closed_loop_run``.)"""
 
 from __future__ import annotations
 
@@ -90,7 +91,7 @@ def _closed_loop(planned, seed: int, disturbance):
                                disturbances=[disturbance])
 
 
-@pytest.mark.slow
+@pytest.mark.episode
 def test_a_disturbed_object_the_task_no_longer_needs_moved_is_left_alone(planned):
     """The lid, already beside the box, pushed 4-6 cm (the first push among a few that the learned
     intention still accepts) 1 s into the second step: the loop sees it move, keeps its plan (nothing left

@@ -20,9 +20,10 @@ class GoalConfig:
 @dataclass(frozen=True)
 class ProblemConfig:
     """The problem's knobs: the ones the scenario's ``planner`` section reaches (``improvise.problem_config``:
-    ``action_cost``, ``ik``, ``goal_samples``, ``planner.goals``, ``planner.motion``) and the experiments'
-    switches (``tracking``, ``place_failure_radius``). A knob is here because a user tunes it per task or an
-    experiment compares its values; a setting nobody varies is a constant where it is used."""
+    ``action_cost``, ``ik``, ``goal_samples``, ``planner.goals``, ``planner.motion``), the experiments'
+    switches (``tracking``, ``place_failure_radius``) and what a re-plan carries over from the plan it
+    replaces (``first_strategies``). A knob is here because a user tunes it per task, an experiment compares
+    its values or a re-plan sets it; a setting nobody varies is a constant where it is used."""
 
     action_cost: float = 0.02  # constant cost per action (Psi is in [0, 1])
     # complete plan: Psi(s_T) >= this x the demonstrations' own median Psi, and each moved object's part too
