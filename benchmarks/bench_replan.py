@@ -65,10 +65,8 @@ def main() -> None:
             if r["outcome"] not in ("new plan", "no plan") or (args.limit and len(times[ways[0][0]]) >= args.limit):
                 continue
             observed = state_from_json(r["observed"])
-            redo = _redo(args.out, row, k, r, observed)
-            if args.compare_memory and redo and not any(s.strategy for s in redo) and k == 0:
-                redo = _redo(args.out, row, k, {**r, "redo": None}, observed,
-                             realised=(scenario, world, learned))
+            redo = _redo(args.out, row, k, r, observed,
+                         realised=(scenario, world, learned) if args.compare_memory else None)
             cells = []
             for name, options in ways:
                 planner = ScenarioReplanner(scenario, world, learned, row["planning_seed"], **options)
@@ -94,9 +92,12 @@ def main() -> None:
 def _redo(out: Path, row: dict, k: int, r: dict, observed, realised=None) -> tuple[RepairStep, ...]:
     """The old plan's steps the loop offered for repair: as recorded, else (evaluations from before plan
     repair) worked out for a trial's first re-plan from its saved plan, as the loop does; ``realised``
-    (scenario, world, learned): with the strategies of the saved plan's steps realised again."""
+    (scenario, world, learned): a first re-plan's steps recorded without their strategies are worked out
+    too, with the strategies of the saved plan's steps realised again."""
     if r.get("redo") is not None:
-        return tuple(RepairStep.from_dict(d) for d in r["redo"])
+        recorded = tuple(RepairStep.from_dict(d) for d in r["redo"])
+        if realised is None or k > 0 or not recorded or any(s.strategy for s in recorded):
+            return recorded
     if k > 0 or not row.get("plan_file"):
         return ()
     doc = json.loads((out / "plans" / Path(row["plan_file"]).name).read_text())

@@ -38,7 +38,7 @@ class RepairStep:
 
     @staticmethod
     def of(step: PlanStep) -> RepairStep:
-        strategy = str(getattr(step.payload, "strategy", "") or "")
+        strategy = getattr(step.payload, "strategy", "")
         if step.template == step.action:
             return RepairStep(step.action, step.template, step.goal_pose, strategy)
         X_T = step.state_before.pose(step.template)
