@@ -18,6 +18,7 @@ from tai_drake.execution.monitoring import (
     MonitorTolerances,
     Observer,
     StepWindow,
+    plan_needs,
     pose_offset,
 )
 from tai_drake.execution.recovery import STOP_S, choose_recovery, continued, undo_plan
@@ -147,6 +148,21 @@ def test_the_safe_stop_fits_what_the_robot_is_doing(scenarios, step):
     assert mon.check(placed, X_tool, 8.0).kind == "moved"
     assert recovery(placed, 8.0) == "finish"
     assert recovery(placed, 8.0, clear=False) == "hold"
+
+
+def test_a_plan_needs_what_it_still_moves_and_what_it_still_places_beside(step):
+    """The lid's step placed relative to the small box (its template): until the lid is let go at 6 s the
+    plan needs the lid and the box it goes beside; once it is let go, neither (the intention judges where
+    they ended); the big box, never named by the step, not at all."""
+    from dataclasses import replace
+
+    beside = [replace(step, template="small_box")]
+    assert plan_needs(beside, "lid", 1.0) and plan_needs(beside, "small_box", 1.0)
+    assert plan_needs(beside, "small_box", 5.9)
+    assert not plan_needs(beside, "small_box", 6.1) and not plan_needs(beside, "lid", 6.1)
+    assert not plan_needs(beside, "box", 1.0)
+    own = [replace(step, template="lid")]  # the self template: the goal is relative to where the lid started
+    assert plan_needs(own, "lid", 3.0) and not plan_needs(own, "small_box", 3.0)
 
 
 @settings(max_examples=60, deadline=None)

@@ -26,6 +26,7 @@ from tai_drake.execution.monitoring import (
     MonitorTolerances,
     Observer,
     StepWindow,
+    plan_needs,
     step_windows,
 )
 from tai_drake.execution.plan_conversion import continuous_columns, execution_plan_from
@@ -254,12 +255,12 @@ class _Loop:
 
     def _plan_holds(self, d: Deviation, windows: Sequence[StepWindow], exec_plan: ExecutionPlan,
                     observed: State) -> bool:
-        """Whether the plan can go on as it is: nothing left of it handles the moved object, its final state
-        with the object where it is now still meets the intention, and its path keeps clear of it."""
+        """Whether the plan can go on as it is: nothing left of it handles the moved object or places
+        relative to it (a goal beside the bowl moves with the bowl), its final state with the object where
+        it is now still meets the intention, and its path keeps clear of it."""
         if d.kind == "grasp_lost":
             return False
-        rest = [w for w in windows if w.t_end > d.t]
-        if any(w.object == d.object and d.t < w.t_release for w in rest):
+        if plan_needs(windows, d.object, d.t):
             return False
         final = windows[-1].after.with_object(d.object, observed.pose(d.object))
         if not self.replanner.is_complete(final):

@@ -86,6 +86,7 @@ class StepWindow:
     before: State
     after: State
     riders: frozenset[str] = frozenset()  # other objects the step moves along with its own (a lid on its box)
+    template: str = ""  # the object the step's goal is relative to (its own name: the self template)
 
     def holds(self, t: float) -> bool:
         return self.t_grasp <= t < self.t_release
@@ -101,8 +102,15 @@ def step_windows(plan: Plan, t0: float = 0.0) -> list[StepWindow]:
         riders = frozenset(n for n in step.state_before.names if n != m.object
                            and _moved(step.state_before.pose(n), step.state_after.pose(n)))
         out.append(StepWindow(i, m.object, m.side, a, a + m.duration, a + m.t_grasp, a + m.t_release,
-                              RigidTransform(m.X_GO), step.state_before, step.state_after, riders))
+                              RigidTransform(m.X_GO), step.state_before, step.state_after, riders,
+                              step.template))
     return out
+
+
+def plan_needs(windows: Sequence[StepWindow], name: str, t: float) -> bool:
+    """Whether a step of ``windows`` not yet past its release at ``t`` moves ``name`` or places its own
+    object relative to it: a goal beside the bowl moves with the bowl, so a moved bowl changes the plan."""
+    return any(name in (w.object, w.template) and t < w.t_release for w in windows if w.t_end > t)
 
 
 class Observer:

@@ -21,6 +21,7 @@ _CLEAR_OUT = 0.2
 _CLEAR_ROUND = (0.15, 0.0, 0.3)
 _CLEAR_BACK_OFFS = (0.0, 0.2, 0.3, 0.4)
 _RETRACT_STEPS = 10
+RETRACT_BASE_BACKOFF = 0.25  # m a retract that cannot fold the arm where it stands backs the base up first
 _IDLE_ARM_STEP = 0.05  # rad per 0.15 s waypoint when the idle arm tucks to pass a doorway, or parks
 # when no guided retract is free: RRT-Connect (``joint_rrt``) for the arm alone (this many tree steps),
 # then for arm and base within these ranges (m, rad) to the carry configuration this far behind (m)
@@ -65,7 +66,7 @@ class ArmPosture(ContextPart):
             return qs, None
         X0 = w.tool_pose(self.side, q)
         here = BasePose.from_array(q[w.base_indices])
-        for back_hand, back_base in ((0.1, 0.0), (0.0, 0.25), (0.1, 0.25)):
+        for back_hand, back_base in ((0.1, 0.0), (0.0, RETRACT_BASE_BACKOFF), (0.1, RETRACT_BASE_BACKOFF)):
             path, qa = [], q.copy()
             if back_hand > 0.0:
                 X = retreat(X0, DT, back=back_hand, up=0.0, n=10)

@@ -127,7 +127,7 @@ class GoalCheck(ContextPart):
             pre = self.stands.pre_pose(parent, res.base(w), self.ctx.q_tucked)
             if pre is None:
                 return None, CheckFailure("grasp base not drivable", detail="no free base before the grasp")
-            start_base = self.ctx.start.base
+            start_base = self.stands.drive_origin(parent, self.ctx.start.base, self.ctx.q_tucked)
             if np.hypot(pre.x - start_base.x, pre.y - start_base.y) > 0.05:
                 path = self.ctx.paths.plan(w, parent, start_base, pre, self.ctx.q_tucked)
                 if not path.feasible:

@@ -10,6 +10,7 @@ from pydrake.math import RigidTransform
 
 from tai_drake.learning.motion import phase_frames
 from tai_drake.planning.base_checker import BASE_LINK
+from tai_drake.planning.drake_problem.arm_posture import RETRACT_BASE_BACKOFF
 from tai_drake.planning.drake_problem.context import PRE_GRASP_BACKOFFS, ContextPart
 from tai_drake.planning.drake_problem.paths import following_bases, smoothstep
 from tai_drake.poses import invert, to_rigid_transform, wrap_angle
@@ -152,6 +153,18 @@ class Stands(ContextPart):
             w.tool_pose(self.side, q).GetAsMatrix4(), q[w.base_indices], phase_frames("reach", O_start, O_goal),
             O_start @ skill.grasp, dt=0.1, orientation="slerp")
         return BasePose.from_array(reach.base[-1])
+
+    def drive_origin(self, state: State, start: BasePose, q_ready: np.ndarray) -> BasePose:
+        """Where a drive from ``start`` begins: ``start`` itself when the robot stands free there with its
+        arms in ``q_ready``, else the base backed up as the retract backs it (a robot that stopped at a
+        table, its hand over it, cannot fold its arm where it stands: the folded upper arm meets the top)."""
+        w = self.world
+        w.set_state(state, robot_base=False)
+        w.set_robot_positions(w.robot_q(start, float(q_ready[w.torso_index]), template=q_ready))
+        if not w.robot_contacts():
+            return start
+        c, s_ = np.cos(start.yaw), np.sin(start.yaw)
+        return BasePose(start.x - RETRACT_BASE_BACKOFF * c, start.y - RETRACT_BASE_BACKOFF * s_, start.yaw)
 
     def pre_pose(self, state: State, target: BasePose, q_ready: np.ndarray) -> BasePose | None:
         """A base pose ``PRE_GRASP_BACKOFFS`` behind ``target`` (along its heading) that is free with the arm
