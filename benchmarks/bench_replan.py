@@ -8,10 +8,12 @@ seconds and whether the steps are the ones the evaluation got (they must be: the
 then median, p90 and max. ``--compare-search`` plans each re-plan both ways in one run, alternately: plan
 repair first (as the loop does now) and tree search alone (the loop before plan repair).
 ``--compare-memory``: each object's step trying first the strategy that realised it in the disturbed plan
-(as the loop does now) against the scenario's order. Evaluations that did not record the strategies get
-them for a trial's first re-plan by realising its saved plan again (a step realised otherwise is said so).
+(as the loop does now) against the scenario's order. ``--compare-carry``: its carry trying first the
+carry that realised it (learned, withdraw-then-carry, withdraw-drive-place) against that fixed order.
+Evaluations that did not record the strategies and carries get them for a trial's first re-plan by
+realising its saved plan again (a step realised otherwise is said so).
 
-    python benchmarks/bench_replan.py OUT_CLOSED [--limit N] [--compare-search | --compare-memory]
+    python benchmarks/bench_replan.py OUT_CLOSED [--limit N] [--compare-search | --compare-memory | --compare-carry]
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ def main() -> None:
                    help="also plan each re-plan by tree search alone (no plan repair), alternately in one run")
     p.add_argument("--compare-memory", action="store_true",
                    help="also plan each re-plan with the scenario's strategy order (no strategy memory)")
+    p.add_argument("--compare-carry", action="store_true",
+                   help="also plan each re-plan with the carries in their fixed order (no carry memory)")
     args = p.parse_args()
     run = json.loads((args.out / "run.json").read_text())
     scenario = load_scenario(run["scenario_file"])
@@ -57,6 +61,8 @@ def main() -> None:
         ways = [("repair", {}), ("search", {"use_repair": False})]
     elif args.compare_memory:
         ways = [("memory", {}), ("no memory", {"strategy_memory": False})]
+    elif args.compare_carry:
+        ways = [("carry memory", {}), ("no carry memory", {"carry_memory": False})]
     times: dict[str, list[float]] = {name: [] for name, _ in ways}
     same = {name: 0 for name, _ in ways}
     for row in sorted(rows, key=lambda r: r["index"]):
@@ -66,7 +72,7 @@ def main() -> None:
                 continue
             observed = state_from_json(r["observed"])
             redo = _redo(args.out, row, k, r, observed,
-                         realised=(scenario, world, learned) if args.compare_memory else None)
+                         realised=(scenario, world, learned) if args.compare_memory or args.compare_carry else None)
             cells = []
             for name, options in ways:
                 planner = ScenarioReplanner(scenario, world, learned, row["planning_seed"], **options)
@@ -93,10 +99,10 @@ def _redo(out: Path, row: dict, k: int, r: dict, observed, realised=None) -> tup
     """The old plan's steps the loop offered for repair: as recorded, else (evaluations from before plan
     repair) worked out for a trial's first re-plan from its saved plan, as the loop does; ``realised``
     (scenario, world, learned): a first re-plan's steps recorded without their strategies are worked out
-    too, with the strategies of the saved plan's steps realised again."""
+    too, with the strategies and carries of the saved plan's steps realised again."""
     if r.get("redo") is not None:
         recorded = tuple(RepairStep.from_dict(d) for d in r["redo"])
-        if realised is None or k > 0 or not recorded or any(s.strategy for s in recorded):
+        if realised is None or k > 0 or not recorded or any(s.strategy and s.carry for s in recorded):
             return recorded
     if k > 0 or not row.get("plan_file"):
         return ()

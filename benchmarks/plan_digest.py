@@ -35,13 +35,16 @@ def _rounded(x):
     return x
 
 
-def rounded_digest(plan: dict) -> str:
+def rounded_digest(plan: dict, without: tuple[str, ...] = ()) -> str:
+    """``without``: fields left out of every step's motion (a change that only records something new)."""
     stats = {k: v for k, v in plan.get("stats", {}).items() if k != "pruned_by_reason"}
-    body = {k: v for k, v in plan.items() if k != "stats"} | {"stats": stats}
+    steps = [s | {"payload": {k: v for k, v in s["payload"].items() if k not in without}}
+             if isinstance(s.get("payload"), dict) else s for s in plan.get("steps", [])]
+    body = {k: v for k, v in plan.items() if k not in ("stats", "steps")} | {"stats": stats, "steps": steps}
     return hashlib.sha256(json.dumps(_rounded(body), sort_keys=True).encode()).hexdigest()
 
 
-def digest(task: str, seed: int, workdir: Path, root: Path = ROOT) -> dict:
+def digest(task: str, seed: int, workdir: Path, root: Path = ROOT, without: tuple[str, ...] = ()) -> dict:
     out = workdir / f"{task}_{seed}"
     proc = subprocess.run([sys.executable, "-m", "tai_drake.run", str(root / "scenarios" / f"{task}.yaml"),
                            "--no-simulate", "--quiet", "--seed", str(seed), "--out", str(out)],
@@ -51,7 +54,7 @@ def digest(task: str, seed: int, workdir: Path, root: Path = ROOT) -> dict:
     plan = (out / "plan.json").read_bytes()
     result = json.loads((out / "result.json").read_text())
     return {"task": task, "seed": seed, "plan_sha256": hashlib.sha256(plan).hexdigest(),
-            "plan_rounded_sha256": rounded_digest(json.loads(plan)), "steps": len(result.get("steps", []))}
+            "plan_rounded_sha256": rounded_digest(json.loads(plan), without), "steps": len(result.get("steps", []))}
 
 
 def main(argv=None) -> int:
@@ -61,12 +64,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="JSON file of the digests")
     ap.add_argument("--compare", type=Path, help="an earlier output: report every rounded digest that differs")
     ap.add_argument("--root", type=Path, default=ROOT, help="the checkout whose code and scenarios plan")
+    ap.add_argument("--without", nargs="+", default=[], metavar="FIELD",
+                    help="leave these fields of each step's motion out of the rounded digests (both runs need "
+                         "the same list): a change that records something new is still behaviour-neutral")
     args = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for task in args.tasks:
             for seed in args.seeds:
-                rows.append(digest(task, seed, Path(tmp), args.root.resolve()))
+                rows.append(digest(task, seed, Path(tmp), args.root.resolve(), tuple(args.without)))
                 print(json.dumps(rows[-1]), flush=True)
     args.out.write_text(json.dumps(rows, indent=1) + "\n")
     if args.compare is None:

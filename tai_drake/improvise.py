@@ -252,15 +252,19 @@ class ScenarioReplanner:
     # each object's step tries first the strategy that realised it in the disturbed plan (False: the
     # scenario's order, as a first plan)
     strategy_memory: bool = True
+    # and its carry first the carry that realised it (False: as learned, then the fall-backs in turn)
+    carry_memory: bool = True
 
     def problem(self, observed: State, q_robot: np.ndarray, redo: Sequence[RepairStep] = ()
                 ) -> DrakeTaskProblem:
         """The scenario's problem from ``observed``, the robot at ``q_robot``; each object of ``redo`` tries
-        first the strategy that realised its step before (with ``strategy_memory``)."""
+        first the strategy (with ``strategy_memory``) and the carry (with ``carry_memory``) that realised its
+        step before."""
         problem = make_problem(self.scenario, self.learned, self.world, observed, q_robot)
         first = tuple((r.action, r.strategy) for r in redo if r.strategy) if self.strategy_memory else ()
-        if first:
-            problem.config = replace(problem.config, first_strategies=first)
+        carries = tuple((r.action, r.carry) for r in redo if r.carry) if self.carry_memory else ()
+        if first or carries:
+            problem.config = replace(problem.config, first_strategies=first, first_carries=carries)
         return problem
 
     @cached_property

@@ -144,3 +144,37 @@ def test_a_repaired_step_tries_first_the_strategy_that_realised_it_before(planne
     assert problem.counts.realize == 1
     off = ScenarioReplanner(s, w, learned, 0, strategy_memory=False).problem(observed, q, remembered)
     assert off.config.first_strategies == () and off.realiser.order("small_box")[0] == "learned"
+
+
+def test_a_repaired_step_carries_first_the_way_it_was_carried_before(planned):
+    """Each realised step names how its carry was realised (as learned, or a fall-back), kept through
+    plan.json and the redo records. A re-plan's carry tries that one first: the small box nudged 6 cm,
+    remembered as carried by withdraw-drive-place, is carried so, where the fixed order carries it as
+    learned; without the memory (``carry_memory=False``) the order is the fixed one."""
+    from dataclasses import replace
+
+    from tai_drake.improvise import ScenarioReplanner
+    from tai_drake.planning.drake_problem.carry import CARRIES
+    from tai_drake.planning.plan import Plan
+
+    s, w, learned, plan = planned
+    lid, small = plan.steps
+    assert {st.payload.carry for st in plan.steps} <= set(CARRIES)
+    loaded = Plan.from_dict(plan.to_dict(), payload_loader=StepMotion.from_dict)
+    assert [st.payload.carry for st in loaded.steps] == [st.payload.carry for st in plan.steps]
+    assert RepairStep.of(small).carry == small.payload.carry != ""
+    assert RepairStep.from_dict(RepairStep.of(small).to_dict()).carry == small.payload.carry
+    observed = small.state_before.with_object("small_box", _shifted(small.state_before.pose("small_box"), 0, 0.06))
+    q = lid.payload.q[-1]
+    redo = tuple(replace(r, strategy="", carry="withdraw_drive_place")
+                 for r in steps_to_redo(plan.steps, 1, observed, TOL_M, TOL_DEG))
+    plain = ScenarioReplanner(s, w, learned, 0, carry_memory=False).problem(observed, q, redo)
+    assert plain.config.first_carries == () and plain.realiser.carrier.order("small_box") == CARRIES
+    fixed = repair(plain, redo)
+    assert fixed.plan is not None and fixed.plan.steps[0].payload.carry == "learned", fixed.reason
+    problem = ScenarioReplanner(s, w, learned, 0).problem(observed, q, redo)
+    assert problem.config.first_carries == (("small_box", "withdraw_drive_place"),)
+    assert problem.realiser.carrier.order("small_box")[0] == "withdraw_drive_place"
+    assert problem.realiser.carrier.order("lid") == CARRIES
+    out = repair(problem, redo)
+    assert out.plan is not None and out.plan.steps[0].payload.carry == "withdraw_drive_place", out.reason

@@ -42,6 +42,7 @@ class StepMotion:
     base_path: np.ndarray  # (N, 3) x, y, yaw
     checks: Mapping[str, int] = field(default_factory=dict)
     strategy: str = ""  # the realisation strategy that gave this motion ("" when not recorded)
+    carry: str = ""  # how its manipulate phase was realised: as learned or by a fall-back ("" when not recorded)
 
     @property
     def duration(self) -> float:
@@ -55,7 +56,7 @@ class StepMotion:
             "segments": {k: list(v) for k, v in self.segments.items()},
             "gripper_path": np.round(self.gripper_path, 5).tolist(),
             "base_path": np.round(self.base_path, 5).tolist(),
-            "checks": dict(self.checks), "strategy": self.strategy,
+            "checks": dict(self.checks), "strategy": self.strategy, "carry": self.carry,
         }
 
     @staticmethod
@@ -75,7 +76,7 @@ class StepMotion:
             float(d["t_grasp"]), float(d["t_release"]), np.asarray(d["X_GO"], float).reshape(4, 4),
             {k: (int(v[0]), int(v[1])) for k, v in d["segments"].items()},
             np.asarray(d["gripper_path"], float).reshape(-1, 3), np.asarray(d["base_path"], float).reshape(-1, 3),
-            dict(d.get("checks", {})), str(d.get("strategy", "")),
+            dict(d.get("checks", {})), str(d.get("strategy", "")), str(d.get("carry", "")),
         )
         if not (times[0] <= motion.t_grasp <= motion.t_release <= times[-1]):
             raise ValueError("t_grasp and t_release must lie in order within the step's times")

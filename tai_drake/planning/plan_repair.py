@@ -28,30 +28,31 @@ from tai_drake.state import State
 class RepairStep:
     """A step to do again: move ``action`` relative to ``template`` to ``X_TG``, the goal in the template's
     frame as the plan had it. The self template's frame is the object where the step found it, which
-    does not move with the object: its goal stays in the world frame. ``strategy``: the realisation
-    strategy that realised the step ("" when its motion does not say)."""
+    does not move with the object: its goal stays in the world frame. ``strategy`` and ``carry``: the
+    realisation strategy and the carry that realised the step ("" when its motion does not say)."""
 
     action: str
     template: str
     X_TG: RigidTransform
     strategy: str = ""
+    carry: str = ""
 
     @staticmethod
     def of(step: PlanStep) -> RepairStep:
-        strategy = getattr(step.payload, "strategy", "")
+        how = (getattr(step.payload, "strategy", ""), getattr(step.payload, "carry", ""))
         if step.template == step.action:
-            return RepairStep(step.action, step.template, step.goal_pose, strategy)
+            return RepairStep(step.action, step.template, step.goal_pose, *how)
         X_T = step.state_before.pose(step.template)
-        return RepairStep(step.action, step.template, X_T.inverse() @ step.goal_pose, strategy)
+        return RepairStep(step.action, step.template, X_T.inverse() @ step.goal_pose, *how)
 
     def to_dict(self) -> dict:
         return {"action": self.action, "template": self.template, "goal_in_template": pose_to_json(self.X_TG),
-                "strategy": self.strategy}
+                "strategy": self.strategy, "carry": self.carry}
 
     @staticmethod
     def from_dict(d: dict) -> RepairStep:
         return RepairStep(str(d["action"]), str(d["template"]), pose_from_json(d["goal_in_template"]),
-                          str(d.get("strategy", "")))
+                          str(d.get("strategy", "")), str(d.get("carry", "")))
 
     def goal(self, state: State) -> RigidTransform:
         """The goal with the template where ``state`` has it."""

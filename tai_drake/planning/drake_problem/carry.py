@@ -18,6 +18,8 @@ from tai_drake.world.kinematics import TrackResult
 _CARRY_LIFTS = (0.0, 0.05, 0.10)  # m: extra height mid-carry tried when the path collides
 # m: a base the swinging door would hit backs off its hinge by one of these while the hand pulls
 _DOOR_STEP_BACKS = (0.04, 0.08, 0.12)
+# how a carry can be realised, in the order tried: as learned (with its deviations), then the fall-backs
+CARRIES = ("learned", "withdraw_then_carry", "withdraw_drive_place")
 
 
 class Carry(ContextPart):
@@ -27,13 +29,45 @@ class Carry(ContextPart):
         super().__init__(ctx)
         self.tracker, self.stands, self.fallbacks = tracker, stands, fallbacks
 
+    def order(self, obj: str) -> tuple[str, ...]:
+        """The carries in the order tried for ``obj``: ``CARRIES``, with the one named for this object
+        (``first_carries``) moved ahead."""
+        first = dict(self.config.first_carries).get(obj)
+        if first not in CARRIES:
+            return CARRIES
+        return (first,) + tuple(c for c in CARRIES if c != first)
+
     def carry(self, s: StepInProgress, traj, X: list, bases: list[BasePose], here: BasePose, q_here: np.ndarray
               ) -> tuple[list, TrackResult, str]:
-        """The carry's hand poses, its tracking result and why the fall-backs failed too ("" if not tried)."""
+        """The carry's hand poses and tracking result (``s.carry`` names the carry that gave them), and why
+        the fall-backs failed too ("" if not tried). A door is only carried as learned."""
+        if s.skill.motion.articulation is not None:
+            X, res = self.learned(s, X, bases, here, q_here)
+            s.carry = "learned" if res.all_feasible else ""
+            return X, res, ""
+        learned, why = None, {}
+        for kind in self.order(s.obj):
+            if kind == "learned":
+                learned = self.learned(s, X, bases, here, q_here)
+                if learned[1].all_feasible:
+                    s.carry = kind
+                    return (*learned, "")
+                continue
+            out = self.fallback(kind, s, traj, q_here)
+            if not isinstance(out, str):
+                s.carry = kind
+                return (*out, "")
+            why[kind] = out
+        X, res = learned
+        also = f" (withdraw, carry: {why['withdraw_then_carry']}; withdraw, drive, place: {why['withdraw_drive_place']})"
+        return X, res, also
+
+    def learned(self, s: StepInProgress, X: list, bases: list[BasePose], here: BasePose, q_here: np.ndarray
+                ) -> tuple[list, TrackResult]:
+        """The learned carry, deviating as necessary: carried higher if the object scrapes by, the base
+        following the hand or standing still if the learned base motion takes the gripper out of reach, a
+        door's base stepping back from its hinge. The first feasible variant, else the last one tried."""
         skill, torso, carried = s.skill, s.torso, s.carried
-        also = ""
-        # deviate as necessary: carry higher if the object scrapes by; stand still if the learned
-        # base motion takes the gripper out of reach
         articulated = skill.motion.articulation is not None
         plans: list = [bases, "follow", [here] * len(X)]
         if articulated:  # the door swings into the base: step back from its hinge while pulling
@@ -49,18 +83,14 @@ class Carry(ContextPart):
                 X_lift = X if lift == 0.0 else lifted(X, lift)
                 res = self.tracker.track_carry(X_lift, base_plan, torso, q_here, carried, exact=articulated)
                 if res.all_feasible:
-                    break
-            if res.all_feasible:
-                break
-        if not res.all_feasible and not articulated:
-            out = self.fallbacks.withdraw_then_carry(skill, s.O_start, s.O_goal, traj.gripper[0], q_here, torso,
-                                                     carried, s.after)
-            if isinstance(out, str):
-                out_drive = self.fallbacks.withdraw_drive_place(skill, s.O_start, s.O_goal, traj.gripper[0], q_here,
-                                                                torso, carried, s.before, s.after)
-                if isinstance(out_drive, str):
-                    also = f" (withdraw, carry: {out}; withdraw, drive, place: {out_drive})"
-                out = out_drive
-            if not isinstance(out, str):
-                X, res = out
-        return X, res, also
+                    return X, res
+        return X, res
+
+    def fallback(self, kind: str, s: StepInProgress, traj, q_here: np.ndarray):
+        """Fall-back carry ``kind``: (hand poses, tracking result), else why it failed."""
+        skill, G0 = s.skill, traj.gripper[0]
+        if kind == "withdraw_then_carry":
+            return self.fallbacks.withdraw_then_carry(skill, s.O_start, s.O_goal, G0, q_here, s.torso, s.carried,
+                                                      s.after)
+        return self.fallbacks.withdraw_drive_place(skill, s.O_start, s.O_goal, G0, q_here, s.torso, s.carried,
+                                                   s.before, s.after)

@@ -34,6 +34,8 @@ class ProblemConfig:
     # (object, strategy) pairs: that object's steps try that strategy first. A re-plan names the strategies
     # that realised the disturbed plan's steps: what worked for an object a moment ago is the likeliest to work
     first_strategies: tuple[tuple[str, str], ...] = ()
+    # (object, carry) pairs: that object's carry tries that one first (``carry.CARRIES``), for the same reason
+    first_carries: tuple[tuple[str, str], ...] = ()
     ik: str = "closed_form"  # the IK solver behind every query (``Kinematics``: "closed_form" or "drake")
     # tool paths tracked waypoint by waypoint ("newton") or solved whole in closed form ("closed_form")
     tracking: str = "newton"

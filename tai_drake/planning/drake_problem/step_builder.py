@@ -58,7 +58,7 @@ class StepBuilder(ContextPart):
                 path.append(qk)
         segments[name] = (start, len(path))
 
-    def finish(self, after: State, obj: str, X_GO: np.ndarray, strategy: str) -> StepMotion:
+    def finish(self, after: State, obj: str, X_GO: np.ndarray, strategy: str, carry: str = "") -> StepMotion:
         """The assembled path as a motion, its times acceleration limited, the robot left at its end."""
         w = self.world
         w.set_state(after, robot_base=False)
@@ -70,7 +70,7 @@ class StepBuilder(ContextPart):
         grip = np.array([w.tool_pose(self.side, qi).translation() for qi in qarr])
         w.set_robot_positions(qarr[-1])
         return StepMotion(obj, self.side, np.asarray(times), qarr, t_grasp, t_release, X_GO, self.segments,
-                          grip, qarr[:, w.base_indices], {}, strategy)
+                          grip, qarr[:, w.base_indices], {}, strategy, carry)
 
     def check_pieces(self, before: State, after: State, obj: str, carried: Carried) -> StepFailure | None:
         """Collisions of the in-between configurations of jumps (the tracked waypoints were checked as they
@@ -122,6 +122,7 @@ class StepInProgress:
     stand: BasePose | None = None
     stand_place: BasePose | None = None  # the stand, when the place is reachable from it too
     carried: Carried | None = None
+    carry: str = ""  # the carry that realised the manipulate phase (``carry.CARRIES``)
 
     @property
     def obj(self) -> str:

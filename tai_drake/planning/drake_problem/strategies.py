@@ -119,7 +119,7 @@ class StepRealiser(ContextPart):
         why = s.builder.check_pieces(before, after, obj, s.carried)
         if why:
             return None, why
-        return s.builder.finish(after, obj, X_GO, strategy), None
+        return s.builder.finish(after, obj, X_GO, strategy, s.carry), None
 
     def _retract(self, s: StepInProgress, q: np.ndarray) -> tuple[np.ndarray, StepFailure | None]:
         """The carry configuration the arm retracts to (appended to the path), or why it cannot."""
