@@ -1,12 +1,20 @@
 """Re-planning from where a disturbed execution stopped, on Task 2's real Drake world: the robot stands
-where its last step left it, not where a first plan starts, and the goal check must drive from there."""
+where its last step left it, not where a first plan starts, and the goal check must drive from there; an
+object a person turned on its shelf is drawn straight out toward the robot, not along its own axes."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.math import RigidTransform, RotationMatrix
 
+from tai_drake.planning.drake_problem.carry_fallbacks import ways_out
 from tai_drake.planning.plan import state_from_json
+from tai_drake.state import BasePose
 
 TASK = "task2_cabinet_cereal"
 
@@ -80,3 +88,72 @@ def test_a_door_swung_back_while_the_robot_stood_at_the_table_is_opened_again(st
     final = plan.steps[-1].state_after
     relations = check_success(replanner.scenario, final, replanner.scenario.initial(), world=replanner.world)
     assert all(relations.values()), relations
+
+
+# Task 2 with the door open and the cereal pushed 7 cm and turned 26 deg on its shelf while the robot let go
+# of the door (evaluation seed 2, trial 42): the robot stands back from the door, the cereal's step to do again
+_TURNED = {
+    "objects": {
+        "table": {"xyz": [0.85, 1.0, 0.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        "cabinet": {"xyz": [1.1, -0.8, 0.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        "cabinet_door": {"xyz": [0.85, -1.1, 0.02], "wxyz": [0.7593645378073195, 0.0, 0.0, 0.6506654276359518]},
+        "cereal": {"xyz": [1.0472775047551663, -0.8802889868284953, 0.7487014868372324],
+                   "wxyz": [0.5698805476454736, 0.0001769846338883125, -0.0007511083614297752, 0.8217271846105395]},
+        "bowl": {"xyz": [0.8682905932905669, 0.7517383240377333, 0.7196397276719441],
+                 "wxyz": [0.1621608020815931, 0.0012343705353161062, 0.001726566387867945, 0.9867620632990226]},
+    },
+    "base": [-0.18637059491973443, -1.8096585394553313, 1.48732451436151],
+    "torso": 0.19999990742230198,
+}
+_TURNED_Q = [-0.18637059491973443, -1.8096585394553313, 1.48732451436151, 0.19999990742230198, 0.000378, -0.000106,
+             -0.5841112066854958, 1.0988045788420562, -0.7522806725063781, -1.9551824835034735, 2.890528174039078,
+             -0.8174183186931584, 0.49516903446853666, 0.045, 0.045, 1.2001883379404163, 1.3499501922532497,
+             0.7999710165538539, -2.2500109807763278, -3.3e-06, -1.0000046817531127, -1.3e-07, 0.0, 0.0]
+_TURNED_REDO = {"action": "cereal", "template": "table", "strategy": "direct",
+                "goal_in_template": {"xyz": [-0.05399000420427591, -0.10809179804491187, 0.7196018715060498],
+                                     "wxyz": [0.6500775975295429, 0.0, 0.0, 0.759867828763804]}}
+
+
+def test_a_box_turned_on_its_shelf_is_drawn_straight_out_toward_the_robot(scenarios, worlds, learned_models,
+                                                                          monkeypatch):
+    """The cereal turned 26 deg: backed out along the gripper's approach it grazes the cabinet or swings the
+    forearm into the door, and no strategy realises its step; drawn toward the robot's base it comes out,
+    and the step is repaired (by a withdrawing carry)."""
+    from tai_drake.improvise import ScenarioReplanner
+    from tai_drake.planning.drake_problem import carry_fallbacks
+    from tai_drake.planning.plan_repair import RepairStep, repair
+
+    s, w = scenarios[TASK], worlds[TASK]
+    replanner = ScenarioReplanner(s, w, learned_models(TASK), 0)
+    observed, q = state_from_json(_TURNED), np.array(_TURNED_Q)
+    redo = (RepairStep.from_dict(_TURNED_REDO),)
+    out = repair(replanner.problem(observed, q, redo), redo)
+    assert out.plan is not None, out.reason
+    assert out.plan.steps[0].payload.carry in ("withdraw_then_carry", "withdraw_drive_place")
+    with monkeypatch.context() as m:
+        m.setattr(carry_fallbacks, "ways_out", lambda X, here: (None,))
+        along = repair(replanner.problem(observed, q, redo), redo)
+    assert along.plan is None and "cabinet" in along.reason, along.reason
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi), st.floats(0.3, 1.5), st.floats(-0.5, 0.5))
+def test_the_way_out_toward_the_base_is_level_and_offered_only_when_it_differs(grasp_yaw, bearing, distance, pitch):
+    """For a grasp at the origin with its approach at ``grasp_yaw`` (tilted by ``pitch``) and a base
+    ``distance`` m away at ``bearing``: the first way is always the approach's (None); a second way is a
+    level unit vector pointing at the base, offered exactly when it turns more than 10 deg (1e-9) from the
+    reversed approach in the floor plane."""
+    R = RotationMatrix.MakeZRotation(grasp_yaw) @ RotationMatrix.MakeYRotation(pitch)
+    X = RigidTransform(R, [0.0, 0.0, 0.75])
+    here = BasePose(distance * math.cos(bearing), distance * math.sin(bearing), 0.0)
+    ways = ways_out(X, here)
+    assert ways[0] is None
+    back_yaw = grasp_yaw + math.pi
+    turn = abs(math.remainder(bearing - back_yaw, 2 * math.pi))
+    if abs(turn - math.radians(10.0)) < 1e-9:
+        return
+    assert (len(ways) == 2) == (turn > math.radians(10.0))
+    if len(ways) == 2:
+        v = ways[1]
+        assert abs(np.linalg.norm(v) - 1.0) < 1e-12 and abs(v[2]) < 1e-12
+        assert abs(math.remainder(math.atan2(v[1], v[0]) - bearing, 2 * math.pi)) < 1e-9

@@ -3,6 +3,8 @@ learned; withdraw, stow, drive with it and place it (an arc, else a direct place
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from pydrake.math import RigidTransform
 
@@ -33,6 +35,9 @@ from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried, TrackResult
 
 _WITHDRAW_DISTANCES = (0.15, 0.25, 0.35)  # m the hand backs out with the object first
+# besides along the approach axis, the object is withdrawn straight toward the base when that way differs
+# from the approach's (in the floor plane) by more than this (rad)
+_WAY_OUT_MIN_TURN = float(np.deg2rad(10.0))
 _WITHDRAW_RISE = 0.012  # m lifted off the support before sliding out
 # before driving with a withdrawn object: hand raised by one of these (m) and drawn in to this far ahead
 _STOW_RISES = (0.15, 0.08, 0.25)
@@ -66,11 +71,11 @@ class CarryFallbacks(ContextPart):
         X0 = to_rigid_transform(G_grasp)
         here = BasePose.from_array(q0[w.base_indices])
         why = "no withdrawal distance"
-        for back in _WITHDRAW_DISTANCES:
-            W = withdraw(X0, back, _WITHDRAW_RISE)
+        for way, back in [(way, back) for way in ways_out(X0, here) for back in _WITHDRAW_DISTANCES]:
+            W = withdraw(X0, back, _WITHDRAW_RISE, way_out=way)
             first = self.track_withdrawal(W, here, torso, q0, carried)
             if not first.all_feasible:
-                why = f"withdraw {back:.2f} m: {first.reasons[first.first_failure]}"
+                why = f"withdraw {back:.2f} m{_toward(way)}: {first.reasons[first.first_failure]}"
                 continue
             here_out = BasePose.from_array(first.q[-1][w.base_indices])
             q_mid = first.q[-1].copy()
@@ -89,7 +94,7 @@ class CarryFallbacks(ContextPart):
                 second = self.tracker.track_carry(X_rest, bases, torso, q_mid, carried)
                 if second.all_feasible:
                     return W + X_rest, joined(first, second)
-                why = f"carry after {back:.2f} m: {second.reasons[second.first_failure]}"
+                why = f"carry after {back:.2f} m{_toward(way)}: {second.reasons[second.first_failure]}"
         return why
 
     def withdraw_drive_place(self, skill, O_start, O_goal, G_grasp, q0, torso, carried: Carried,
@@ -103,43 +108,59 @@ class CarryFallbacks(ContextPart):
         w = self.world
         X0 = to_rigid_transform(G_grasp)
         here = BasePose.from_array(q0[w.base_indices])
-        X_place = O_goal @ skill.grasp
+        X_place = to_rigid_transform(O_goal @ skill.grasp)
         why = "no base reaches the place"
-        withdrawn: dict[float, tuple[list[RigidTransform], TrackResult] | str] = {}
-        for place in self.stands.place_stands(after, to_rigid_transform(X_place), carried, here):
-            for back in _WITHDRAW_DISTANCES:
-                if back not in withdrawn:
-                    withdrawn[back] = self.withdraw_and_stow(X0, back, here, torso, q0, carried, before)
-                if isinstance(withdrawn[back], str):
-                    why = withdrawn[back]
-                    continue
-                W, first = withdrawn[back]
-                q_mid = first.q[-1].copy()
-                here_out = BasePose.from_array(q_mid[w.base_indices])
-                c, s_ = np.cos(place.yaw), np.sin(place.yaw)
-                for pre_back in PRE_GRASP_BACKOFFS:
-                    pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
-                    bp = self.ctx.paths.plan(w, before, here_out, pre, q_mid, carried=carried, config=_CARRY_DRIVE)
-                    if not bp.feasible:
-                        why = f"drive: {bp.reason}"
+        ways = ways_out(X0, here)
+        # every place stand with the object withdrawn the first way, then the second: the bases are
+        # found once (IK), as the first pass asks for them
+        places = itertools.tee(self.stands.place_stands(after, X_place, carried, here), len(ways))
+        for way, stands in zip(ways, places, strict=True):
+            withdrawn: dict[float, tuple[list[RigidTransform], TrackResult] | str] = {}
+            for place in stands:
+                for back in _WITHDRAW_DISTANCES:
+                    if back not in withdrawn:
+                        withdrawn[back] = self.withdraw_and_stow(X0, back, here, torso, q0, carried, before, way)
+                    if isinstance(withdrawn[back], str):
+                        why = withdrawn[back]
                         continue
-                    drive = np.array([w.robot_q(b, torso, template=q_mid) for b in bp.sample(DRIVE_DT)[1:]])
-                    q_pre = drive[-1] if len(drive) else q_mid
-                    G_pre = w.tool_pose(self.side, q_pre)
-                    X_rest = placing_path(G_pre, to_rigid_transform(X_place), DT)
-                    w.set_state(after, robot_base=False)
-                    second = self.tracker.track_carry(X_rest, ease_bases(pre, place, len(X_rest)), torso, q_pre,
-                                               carried)
-                    if not second.all_feasible:
-                        why = f"placing: {second.reasons[second.first_failure]}"
-                        direct = self.direct_place(q_pre, place, to_rigid_transform(X_place), torso, carried)
-                        if isinstance(direct, str):
-                            why += f" (direct: {direct})"
-                            continue
-                        X_rest, second = direct
-                    n_drive = len(drive)
-                    driven = TrackResult(drive.reshape(n_drive, -1), np.ones(n_drive, bool), [None] * n_drive)
-                    return W + [G_pre] * n_drive + X_rest, joined(first, driven, second)
+                    out = self.drive_and_place(place, *withdrawn[back], X_place, torso, carried, before, after)
+                    if not isinstance(out, str):
+                        return out
+                    why = out
+        return why
+
+    def drive_and_place(self, place: BasePose, W: list[RigidTransform], first: TrackResult,
+                        X_place: RigidTransform, torso: float, carried: Carried, before: State, after: State
+                        ) -> tuple[list[RigidTransform], TrackResult] | str:
+        """From the withdrawn, stowed object (``W``, ``first``): drive to a base behind ``place`` and set the
+        object down (hand poses, joint path), else why the last pre-place base failed."""
+        w = self.world
+        q_mid = first.q[-1].copy()
+        here_out = BasePose.from_array(q_mid[w.base_indices])
+        c, s_ = np.cos(place.yaw), np.sin(place.yaw)
+        why = "no pre-place base"
+        for pre_back in PRE_GRASP_BACKOFFS:
+            pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
+            bp = self.ctx.paths.plan(w, before, here_out, pre, q_mid, carried=carried, config=_CARRY_DRIVE)
+            if not bp.feasible:
+                why = f"drive: {bp.reason}"
+                continue
+            drive = np.array([w.robot_q(b, torso, template=q_mid) for b in bp.sample(DRIVE_DT)[1:]])
+            q_pre = drive[-1] if len(drive) else q_mid
+            G_pre = w.tool_pose(self.side, q_pre)
+            X_rest = placing_path(G_pre, X_place, DT)
+            w.set_state(after, robot_base=False)
+            second = self.tracker.track_carry(X_rest, ease_bases(pre, place, len(X_rest)), torso, q_pre, carried)
+            if not second.all_feasible:
+                why = f"placing: {second.reasons[second.first_failure]}"
+                direct = self.direct_place(q_pre, place, X_place, torso, carried)
+                if isinstance(direct, str):
+                    why += f" (direct: {direct})"
+                    continue
+                X_rest, second = direct
+            n_drive = len(drive)
+            driven = TrackResult(drive.reshape(n_drive, -1), np.ones(n_drive, bool), [None] * n_drive)
+            return W + [G_pre] * n_drive + X_rest, joined(first, driven, second)
         return why
 
     def direct_place(self, q_pre: np.ndarray, place: BasePose, X_place: RigidTransform, torso: float,
@@ -179,19 +200,20 @@ class CarryFallbacks(ContextPart):
         return X_moves + X_down, joined(moved, down)
 
     def withdraw_and_stow(self, X0: RigidTransform, back: float, here: BasePose, torso: float, q0: np.ndarray,
-                           carried: Carried, before: State) -> tuple[list[RigidTransform], TrackResult] | str:
-        """The object withdrawn ``back`` m along the approach and stowed for driving (hand poses, joint
-        path), else why not."""
+                           carried: Carried, before: State, way: np.ndarray | None = None
+                           ) -> tuple[list[RigidTransform], TrackResult] | str:
+        """The object withdrawn ``back`` m along the approach (or ``way``) and stowed for driving (hand
+        poses, joint path), else why not."""
         w = self.world
-        W = withdraw(X0, back, _WITHDRAW_RISE)
+        W = withdraw(X0, back, _WITHDRAW_RISE, way_out=way)
         w.set_state(before, robot_base=False)
         first = self.track_withdrawal(W, here, torso, q0, carried)
         if not first.all_feasible:
-            return f"withdraw {back:.2f} m: {first.reasons[first.first_failure]}"
+            return f"withdraw {back:.2f} m{_toward(way)}: {first.reasons[first.first_failure]}"
         here_out = BasePose.from_array(first.q[-1][w.base_indices])
         stowed = self.stow(W[-1], here_out, torso, first.q[-1], carried)
         if isinstance(stowed, str):
-            return f"stow after {back:.2f} m: {stowed}"
+            return f"stow after {back:.2f} m{_toward(way)}: {stowed}"
         X_stow, stow = stowed
         return W + X_stow, joined(first, stow)
 
@@ -230,3 +252,24 @@ class CarryFallbacks(ContextPart):
         moved = self.tracker.track_relaxed(W, backing_bases(W, here), torso, q0, carried, {})
         return moved if moved.all_feasible else still
 
+
+
+def ways_out(X_grasp: RigidTransform, here: BasePose) -> tuple[np.ndarray | None, ...]:
+    """The ways a grasped object is withdrawn: back along the tool's approach (None), then, when it differs
+    by more than ``_WAY_OUT_MIN_TURN``, straight toward the base in the floor plane. An object turned on a
+    shelf is grasped along its own axes, and backing out along them slides it into the shelf's side; a
+    person draws it straight out toward themselves."""
+    p = X_grasp.translation()
+    toward = np.array([here.x - p[0], here.y - p[1], 0.0])
+    if np.linalg.norm(toward) < 1e-6:
+        return (None,)
+    toward /= np.linalg.norm(toward)
+    back = -X_grasp.rotation().matrix()[:, 0]
+    if np.hypot(back[0], back[1]) < 1e-6:
+        return (None, toward)
+    turn = abs(wrap_angle(float(np.arctan2(toward[1], toward[0]) - np.arctan2(back[1], back[0]))))
+    return (None, toward) if turn > _WAY_OUT_MIN_TURN else (None,)
+
+
+def _toward(way: np.ndarray | None) -> str:
+    return "" if way is None else " toward the base"

@@ -106,10 +106,12 @@ def placing_path(X_from: RigidTransform, X_to: RigidTransform, dt: float, speed:
             for Ri, ai, ri in zip(Rs, a, rise, strict=True)]
 
 
-def withdraw(X_grasp: RigidTransform, back: float, rise: float, step: float = 0.005) -> list[RigidTransform]:
-    """Up by ``rise``, then straight back ``back`` along the tool's approach (x) axis, orientation held."""
+def withdraw(X_grasp: RigidTransform, back: float, rise: float, step: float = 0.005,
+             way_out: np.ndarray | None = None) -> list[RigidTransform]:
+    """Up by ``rise``, then straight back ``back`` along the tool's approach (x) axis, or along ``way_out``
+    (a unit vector, world frame, the way the hand leaves), orientation held."""
     p0 = X_grasp.translation()
-    x = X_grasp.rotation().matrix()[:, 0]
+    x = X_grasp.rotation().matrix()[:, 0] if way_out is None else -np.asarray(way_out, float)
     n_up = max(2, int(np.ceil(rise / 0.002)))
     n_back = max(2, int(np.ceil(back / step)))
     s_up = np.linspace(0.0, 1.0, n_up + 1)[1:]
