@@ -59,7 +59,8 @@ class Carry(ContextPart):
                 return (*out, "")
             why[kind] = out
         X, res = learned
-        also = f" (withdraw, carry: {why['withdraw_then_carry']}; withdraw, drive, place: {why['withdraw_drive_place']})"
+        also = (f" (withdraw, carry: {why['withdraw_then_carry']}; "
+                f"withdraw, drive, place: {why['withdraw_drive_place']})")
         return X, res, also
 
     def learned(self, s: StepInProgress, X: list, bases: list[BasePose], here: BasePose, q_here: np.ndarray

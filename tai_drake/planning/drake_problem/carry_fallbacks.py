@@ -75,7 +75,7 @@ class CarryFallbacks(ContextPart):
             W = withdraw(X0, back, _WITHDRAW_RISE, way_out=way)
             first = self.track_withdrawal(W, here, torso, q0, carried)
             if not first.all_feasible:
-                why = f"withdraw {back:.2f} m{_toward(way)}: {first.reasons[first.first_failure]}"
+                why = f"withdraw {back:.2f} m{_way_label(way)}: {first.reasons[first.first_failure]}"
                 continue
             here_out = BasePose.from_array(first.q[-1][w.base_indices])
             q_mid = first.q[-1].copy()
@@ -94,7 +94,7 @@ class CarryFallbacks(ContextPart):
                 second = self.tracker.track_carry(X_rest, bases, torso, q_mid, carried)
                 if second.all_feasible:
                     return W + X_rest, joined(first, second)
-                why = f"carry after {back:.2f} m{_toward(way)}: {second.reasons[second.first_failure]}"
+                why = f"carry after {back:.2f} m{_way_label(way)}: {second.reasons[second.first_failure]}"
         return why
 
     def withdraw_drive_place(self, skill, O_start, O_goal, G_grasp, q0, torso, carried: Carried,
@@ -209,11 +209,11 @@ class CarryFallbacks(ContextPart):
         w.set_state(before, robot_base=False)
         first = self.track_withdrawal(W, here, torso, q0, carried)
         if not first.all_feasible:
-            return f"withdraw {back:.2f} m{_toward(way)}: {first.reasons[first.first_failure]}"
+            return f"withdraw {back:.2f} m{_way_label(way)}: {first.reasons[first.first_failure]}"
         here_out = BasePose.from_array(first.q[-1][w.base_indices])
         stowed = self.stow(W[-1], here_out, torso, first.q[-1], carried)
         if isinstance(stowed, str):
-            return f"stow after {back:.2f} m{_toward(way)}: {stowed}"
+            return f"stow after {back:.2f} m{_way_label(way)}: {stowed}"
         X_stow, stow = stowed
         return W + X_stow, joined(first, stow)
 
@@ -271,5 +271,5 @@ def ways_out(X_grasp: RigidTransform, here: BasePose) -> tuple[np.ndarray | None
     return (None, toward) if turn > _WAY_OUT_MIN_TURN else (None,)
 
 
-def _toward(way: np.ndarray | None) -> str:
+def _way_label(way: np.ndarray | None) -> str:
     return "" if way is None else " toward the base"
