@@ -20,6 +20,7 @@ from tai_drake.planning.drake_problem.context import (
 )
 from tai_drake.planning.drake_problem.paths import (
     backing_bases,
+    behind,
     ease_bases,
     flipped,
     interpolated,
@@ -137,10 +138,9 @@ class CarryFallbacks(ContextPart):
         w = self.world
         q_mid = first.q[-1].copy()
         here_out = BasePose.from_array(q_mid[w.base_indices])
-        c, s_ = np.cos(place.yaw), np.sin(place.yaw)
         why = "no pre-place base"
         for pre_back in PRE_GRASP_BACKOFFS:
-            pre = BasePose(place.x - pre_back * c, place.y - pre_back * s_, place.yaw)
+            pre = behind(place, pre_back)
             bp = self.ctx.paths.plan(w, before, here_out, pre, q_mid, carried=carried, config=_CARRY_DRIVE)
             if not bp.feasible:
                 why = f"drive: {bp.reason}"

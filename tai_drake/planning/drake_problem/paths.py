@@ -122,6 +122,11 @@ def withdraw(X_grasp: RigidTransform, back: float, rise: float, step: float = 0.
     return [RigidTransform(X_grasp.rotation(), p) for p in up + out]
 
 
+def behind(base: BasePose, d: float) -> BasePose:
+    """``base`` moved ``d`` m back along its own heading."""
+    return BasePose(base.x - d * np.cos(base.yaw), base.y - d * np.sin(base.yaw), base.yaw)
+
+
 def backing_bases(X: list[RigidTransform], here: BasePose) -> list[BasePose]:
     """The base translated with the hand's horizontal motion from ``here`` (heading held): the arm keeps
     its shape where it cannot reach back by itself (a box pulled off a shelf, a hand leaving a far place)."""

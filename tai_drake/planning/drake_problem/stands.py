@@ -12,7 +12,7 @@ from tai_drake.learning.motion import phase_frames
 from tai_drake.planning.base_checker import BASE_LINK
 from tai_drake.planning.drake_problem.arm_posture import RETRACT_BASE_BACKOFF
 from tai_drake.planning.drake_problem.context import PRE_GRASP_BACKOFFS, ContextPart
-from tai_drake.planning.drake_problem.paths import following_bases, smoothstep
+from tai_drake.planning.drake_problem.paths import behind, following_bases, smoothstep
 from tai_drake.poses import invert, to_rigid_transform, wrap_angle
 from tai_drake.state import BasePose, State
 from tai_drake.world.kinematics import Carried
@@ -143,8 +143,7 @@ class Stands(ContextPart):
         # unchecked neighbours, and the base eases into and out of it
         wide = np.array([back[max(0, i - 10):i + 11].max() for i in range(n)])
         smooth = np.array([wide[max(0, i - 5):i + 6].mean() for i in range(n)])
-        return [BasePose(b.x - d * np.cos(b.yaw), b.y - d * np.sin(b.yaw), b.yaw) for b, d in zip(bases, smooth,
-                                                                                                   strict=True)]
+        return [behind(b, d) for b, d in zip(bases, smooth, strict=True)]
 
     def learned_grasp_base(self, skill, O_start: np.ndarray, O_goal: np.ndarray, q: np.ndarray) -> BasePose:
         """Where the learned reach brings the base, relative to the object (the reach ends at the grasp)."""
@@ -161,10 +160,7 @@ class Stands(ContextPart):
         w = self.world
         w.set_state(state, robot_base=False)
         w.set_robot_positions(w.robot_q(start, float(q_ready[w.torso_index]), template=q_ready))
-        if not w.robot_contacts():
-            return start
-        c, s_ = np.cos(start.yaw), np.sin(start.yaw)
-        return BasePose(start.x - RETRACT_BASE_BACKOFF * c, start.y - RETRACT_BASE_BACKOFF * s_, start.yaw)
+        return start if not w.robot_contacts() else behind(start, RETRACT_BASE_BACKOFF)
 
     def pre_pose(self, state: State, target: BasePose, q_ready: np.ndarray) -> BasePose | None:
         """A base pose ``PRE_GRASP_BACKOFFS`` behind ``target`` (along its heading) that is free with the arm
@@ -172,9 +168,8 @@ class Stands(ContextPart):
         to the grasp base with the arm held out in front would push the hand into a cabinet or a table."""
         w = self.world
         w.set_state(state, robot_base=False)
-        c, s_ = np.cos(target.yaw), np.sin(target.yaw)
         for back in PRE_GRASP_BACKOFFS:
-            pre = BasePose(target.x - back * c, target.y - back * s_, target.yaw)
+            pre = behind(target, back)
             w.set_robot_positions(w.robot_q(pre, float(q_ready[w.torso_index]), template=q_ready))
             if not w.robot_contacts():
                 return pre
