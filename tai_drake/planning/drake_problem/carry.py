@@ -75,16 +75,22 @@ class Carry(ContextPart):
             pivot = s.O_start @ np.append(skill.motion.articulation.pivot, 1.0)
             plans += [away_from(plan, pivot[:2], d) for d in _DOOR_STEP_BACKS
                       for plan in (bases, [here] * len(X))]
+        tried: dict[tuple[bytes, float], TrackResult] = {}
         for base_plan in plans:
             if isinstance(base_plan, str):
                 base_plan = self.stands.porter_bases(X, here, s.after, s.O_goal @ s.X_OG, s.obj)
                 if base_plan is None:
                     continue
+            key = np.array([b.as_array() for b in base_plan]).tobytes()
             for lift in (0.0,) if articulated else _CARRY_LIFTS:  # a door cannot be lifted
+                if (key, lift) in tried:  # a base plan equal to one tried (a learned base standing still)
+                    res = tried[key, lift]
+                    continue
                 X_lift = X if lift == 0.0 else lifted(X, lift)
                 res = self.tracker.track_carry(X_lift, base_plan, torso, q_here, carried, exact=articulated)
                 if res.all_feasible:
                     return X, res
+                tried[key, lift] = res
         return X, res
 
     def fallback(self, kind: str, s: StepInProgress, traj, q_here: np.ndarray):
