@@ -72,7 +72,8 @@ def main() -> None:
                 continue
             observed = state_from_json(r["observed"])
             redo = _redo(args.out, row, k, r, observed,
-                         realised=(scenario, world, learned) if args.compare_memory or args.compare_carry else None)
+                         realised=(scenario, world, learned) if args.compare_memory or args.compare_carry else None,
+                         world_goals=ScenarioReplanner(scenario, world, learned, 0).world_goals)
             cells = []
             for name, options in ways:
                 planner = ScenarioReplanner(scenario, world, learned, row["planning_seed"], **options)
@@ -95,7 +96,8 @@ def main() -> None:
         print(f"median ratio {b} / {a}: {np.median(times[b]) / np.median(times[a]):.2f}x")
 
 
-def _redo(out: Path, row: dict, k: int, r: dict, observed, realised=None) -> tuple[RepairStep, ...]:
+def _redo(out: Path, row: dict, k: int, r: dict, observed, realised=None, world_goals=frozenset()
+          ) -> tuple[RepairStep, ...]:
     """The old plan's steps the loop offered for repair: as recorded, else (evaluations from before plan
     repair) worked out for a trial's first re-plan from its saved plan, as the loop does; ``realised``
     (scenario, world, learned): a first re-plan's steps recorded without their strategies are worked out
@@ -113,7 +115,7 @@ def _redo(out: Path, row: dict, k: int, r: dict, observed, realised=None) -> tup
     kind, step = (r["recovery"] or {}).get("kind"), (r["recovery"] or {}).get("step", 0)
     first = len(plan.steps) if r["deviation"]["kind"] == "unfinished" else step + (kind == "finish")
     tol = MonitorTolerances()
-    return steps_to_redo(plan.steps, first, observed, tol.position_m, tol.angle_deg)
+    return steps_to_redo(plan.steps, first, observed, tol.position_m, tol.angle_deg, world_goals)
 
 
 def _with_strategies(plan: Plan, scenario, world, learned) -> Plan:

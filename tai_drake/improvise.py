@@ -271,6 +271,13 @@ class ScenarioReplanner:
     def _judge(self) -> DrakeTaskProblem:
         return make_problem(self.scenario, self.learned, self.world, self.scenario.initial())
 
+    @cached_property
+    def world_goals(self) -> frozenset[str]:
+        """The objects whose learned skill turns them on a joint (a door): a repair keeps their goals in
+        the world frame (``steps_to_redo``)."""
+        return frozenset(name for name, skill in self.learned.skills.items()
+                         if skill.motion.articulation is not None)
+
     def is_complete(self, state: State) -> bool:
         return self._judge.is_complete(state)
 

@@ -65,6 +65,28 @@ def test_steps_to_redo_are_the_rest_and_any_done_step_undone_since(planned):
     assert names(steps_to_redo(plan.steps, 2, turned, TOL_M, TOL_DEG)) == ["lid"]
 
 
+def test_an_object_on_a_joint_keeps_its_goal_in_the_world_when_its_template_moves(planned):
+    """A done step whose template was moved 10 cm is done again when its goal moves with the template, and
+    left alone when the object is one whose goal stays in the world frame (a door's: ``world_goals``); the
+    record of such a step says so and reads back the same goal."""
+    _s, _w, _learned, plan = planned
+    final = plan.steps[-1].state_after
+    for i, step in enumerate(plan.steps):
+        if step.template in (step.action, "table") or any(s.action == step.action for s in plan.steps[i + 1:]):
+            continue
+        moved = final.with_object(step.template, _shifted(final.pose(step.template), 0.1, 0.0))
+        if any(s.action == step.template for s in plan.steps):
+            continue  # the template is itself a step's object: its own step would be redone too
+        assert [r.action for r in steps_to_redo(plan.steps, len(plan.steps), moved, TOL_M, TOL_DEG)] == [step.action]
+        assert steps_to_redo(plan.steps, len(plan.steps), moved, TOL_M, TOL_DEG, {step.action}) == ()
+        r = RepairStep.of(step, in_world=True)
+        assert r.in_world and r.goal(moved).IsNearlyEqualTo(step.goal_pose, 1e-12)
+        back = RepairStep.from_dict(r.to_dict())
+        assert back.in_world and back.goal(moved).IsNearlyEqualTo(step.goal_pose, 1e-12)
+        return
+    pytest.fail(f"no step of {[(s.action, s.template) for s in plan.steps]} has a movable template")
+
+
 def test_a_displaced_small_box_is_repaired_in_one_step_to_the_same_place_in_its_templates_frame(planned):
     """The small box pushed 8 cm along the table before its step: the repair realises that one step from
     where the robot stands (at most its three strategies), with the goal where the template puts it (to

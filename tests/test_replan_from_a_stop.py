@@ -136,6 +136,82 @@ def test_a_box_turned_on_its_shelf_is_drawn_straight_out_toward_the_robot(scenar
     assert along.plan is None and "cabinet" in along.reason, along.reason
 
 
+# Task 2's plan of evaluation seed 2, trial 39: the door opened to a goal sampled beside the bowl, then the
+# cereal put beside the bowl; a person moved the bowl 18 cm (and turned it 19 deg) while the cereal was
+# carried, and the robot put the cereal back on its shelf (the loop's "undo") before planning again.
+_T39_START = {
+    "objects": {
+        "table": {"xyz": [0.85, 1.0, 0.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        "cabinet": {"xyz": [1.1, -0.8, 0.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        "cabinet_door": {"xyz": [0.85, -1.1, 0.02], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        "cereal": {"xyz": [1.0248112450947857, -0.7067597636156775, 0.75],
+                   "wxyz": [0.6714557441567829, 0.0, 0.0, 0.741044656980172]},
+        "bowl": {"xyz": [0.7015566673137158, 1.1273189357376063, 0.72],
+                 "wxyz": [0.45718847228905035, -0.0, -0.0, -0.8893698335372098]},
+    },
+    "base": [0.062170064820818216, 0.011452692993516311, -0.09944638747208369],
+    "torso": 0.2,
+}
+_T39_DOOR_GOAL = {"xyz": [0.8485183184141197, -1.1022217081743606, 0.02],
+                  "wxyz": [0.7627886512055451, 0.0, 0.0, 0.6466478744974155]}
+_T39_CEREAL_GOAL = {"xyz": [0.7308202349728766, 0.9205622551910198, 0.719605350661639],
+                    "wxyz": [0.6414652558027094, 0.0, 0.0, 0.7671520876579588]}
+_T39_OBSERVED = {
+    "objects": {
+        "table": {"xyz": [0.85, 1.0, 0.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        "cabinet": {"xyz": [1.1, -0.8, 0.0], "wxyz": [1.0, 0.0, 0.0, 0.0]},
+        "cabinet_door": {"xyz": [0.8500000000000003, -1.1000000000000005, 0.020000000000000007],
+                         "wxyz": [0.7598617121537977, 0.0, 0.0, 0.6500847470927917]},
+        "cereal": {"xyz": [1.0238039166507857, -0.707037525875007, 0.750083964030809],
+                   "wxyz": [0.671800420975801, -0.0013564731970778761, -0.0015585171688593522, 0.7407293199147962]},
+        "bowl": {"xyz": [0.5175641271757498, 1.1333855738222904, 0.7208565501401604],
+                 "wxyz": [0.6011808518361194, -0.0016854095530922488, -0.0007612238624385979, -0.7991108579655689]},
+    },
+    "base": [-0.1859741045695024, -1.8097470500657329, 1.4876258110953788],
+    "torso": 0.19999999987383021,
+}
+_T39_Q = [-0.1859741045695024, -1.8097470500657329, 1.4876258110953788, 0.19999999987383021, 3.05e-07, 9.8e-08,
+          -0.5841874810644724, 1.0986802752138076, -0.7522764753930544, -1.9551686480815689, 2.8905241752761466,
+          -0.817423853051014, 0.4951782206775426, 0.045, 0.045, 1.200000008318862, 1.349999957895028,
+          0.7999999868820141, -2.2499999839110587, -2.3e-09, -0.9999999967689457, 1.3e-10, 0.0, 0.0]
+
+
+def test_a_door_opened_beside_a_bowl_stays_open_when_the_bowl_is_moved(scenarios, worlds, learned_models):
+    """The door is still open where its step left it, so it is not done again: its goal is an angle about
+    the hinge, and carried along with the moved bowl (the frame its goal was sampled in) it would leave the
+    door's arc, where no reach gets it and the repair failed. The repair puts the cereal beside the bowl where
+    the bowl now stands, and the plan meets every success relation."""
+    from tai_drake.execution.monitoring import MonitorTolerances
+    from tai_drake.improvise import ScenarioReplanner
+    from tai_drake.planning.plan import PlanStep, pose_from_json
+    from tai_drake.planning.plan_repair import repair, steps_to_redo
+    from tai_drake.success import check_success
+
+    s, w = scenarios[TASK], worlds[TASK]
+    replanner = ScenarioReplanner(s, w, learned_models(TASK), 0)
+    assert replanner.world_goals == {"cabinet_door"}
+    start = state_from_json(_T39_START)
+    door_goal, cereal_goal = pose_from_json(_T39_DOOR_GOAL), pose_from_json(_T39_CEREAL_GOAL)
+    opened = start.with_object("cabinet_door", door_goal)
+    steps = (PlanStep("cabinet_door", "bowl", door_goal, start, opened),
+             PlanStep("cereal", "bowl", cereal_goal, opened, opened.with_object("cereal", cereal_goal)))
+    observed, q, tol = state_from_json(_T39_OBSERVED), np.array(_T39_Q), MonitorTolerances()
+    carried = steps_to_redo(steps, 1, observed, tol.position_m, tol.angle_deg)
+    assert [(r.action, r.template) for r in carried] == [("cabinet_door", "bowl"), ("cereal", "bowl")]
+    assert repair(replanner.problem(observed, q, carried), carried).plan is None  # the door's goal off its arc
+    redo = steps_to_redo(steps, 1, observed, tol.position_m, tol.angle_deg, replanner.world_goals)
+    assert [(r.action, r.template) for r in redo] == [("cereal", "bowl")]
+    plan = replanner.plan(observed, q, 0, redo)
+    assert plan.stats.get("repaired") == 1 and [st.action for st in plan.steps] == ["cereal"], plan.stats
+    final = plan.steps[-1].state_after
+    relations = check_success(s, final, s.initial(), world=w)
+    assert all(relations.values()), relations
+    # the cereal where its goal sits in the moved bowl's frame (to 1 mm), 18 cm from where it first went
+    expected = observed.pose("bowl") @ start.pose("bowl").inverse() @ cereal_goal
+    assert np.linalg.norm(final.pose("cereal").translation() - expected.translation()) < 1e-3
+    assert np.linalg.norm(final.pose("cereal").translation() - cereal_goal.translation()) > 0.1
+
+
 @settings(max_examples=80, deadline=None)
 @given(st.floats(-math.pi, math.pi), st.floats(-math.pi, math.pi), st.floats(0.3, 1.5), st.floats(-0.5, 0.5))
 def test_the_way_out_toward_the_base_is_level_and_offered_only_when_it_differs(grasp_yaw, bearing, distance, pitch):

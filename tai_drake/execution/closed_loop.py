@@ -123,7 +123,10 @@ class ClosedLoopRun:
 
 class Replanner(Protocol):
     """How the loop plans again: its ``k``-th re-plan's plan from an observed state and the robot's joints,
-    first by repairing the old plan's steps ``redo``; it also judges whether a state meets the intention."""
+    first by repairing the old plan's steps ``redo``; it also judges whether a state meets the intention,
+    and names the objects whose goals a repair keeps in the world frame (``steps_to_redo``)."""
+
+    world_goals: frozenset[str]
 
     def plan(self, observed: State, q_robot: np.ndarray, k: int, redo: Sequence[RepairStep] = ()) -> Plan: ...
 
@@ -360,7 +363,8 @@ class _Loop:
                                        tuple(q_plan)))
             self.status("the observed state already meets the intention")
             return None
-        redo = steps_to_redo(old.steps, first, observed, self.tol.position_m, self.tol.angle_deg)
+        redo = steps_to_redo(old.steps, first, observed, self.tol.position_m, self.tol.angle_deg,
+                             self.replanner.world_goals)
         plan = self.replanner.plan(observed, q_plan, len(self.replans), redo)
         planning_s = time.perf_counter() - wall
         steps = tuple(f"{s.action}/{s.template}" for s in plan.steps)

@@ -12,7 +12,7 @@ Only ``TaskProblem`` is called, as by the search; poses are Drake's (outside ``s
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -27,48 +27,58 @@ from tai_drake.state import State
 @dataclass(frozen=True)
 class RepairStep:
     """A step to do again: move ``action`` relative to ``template`` to ``X_TG``, the goal in the template's
-    frame as the plan had it. The self template's frame is the object where the step found it, which
-    does not move with the object: its goal stays in the world frame. ``strategy`` and ``carry``: the
-    realisation strategy and the carry that realised the step ("" when its motion does not say)."""
+    frame as the plan had it, or in the world frame (``in_world``). The self template's frame is the
+    object where the step found it, which does not move with the object: its goal stays in the world
+    frame. So does the goal of an object that turns on a joint (a door), whatever its template: that goal
+    is an angle about the hinge, and carried along with a moved bowl it would leave the door's arc.
+    ``strategy`` and ``carry``: the realisation strategy and the carry that realised the step ("" when its
+    motion does not say)."""
 
     action: str
     template: str
     X_TG: RigidTransform
     strategy: str = ""
     carry: str = ""
+    in_world: bool = False
 
     @staticmethod
-    def of(step: PlanStep) -> RepairStep:
+    def of(step: PlanStep, *, in_world: bool = False) -> RepairStep:
         how = (getattr(step.payload, "strategy", ""), getattr(step.payload, "carry", ""))
-        if step.template == step.action:
-            return RepairStep(step.action, step.template, step.goal_pose, *how)
+        if in_world or step.template == step.action:
+            return RepairStep(step.action, step.template, step.goal_pose, *how, in_world=True)
         X_T = step.state_before.pose(step.template)
         return RepairStep(step.action, step.template, X_T.inverse() @ step.goal_pose, *how)
 
     def to_dict(self) -> dict:
-        return {"action": self.action, "template": self.template, "goal_in_template": pose_to_json(self.X_TG),
+        goal = "goal_in_world" if self.in_world else "goal_in_template"
+        return {"action": self.action, "template": self.template, goal: pose_to_json(self.X_TG),
                 "strategy": self.strategy, "carry": self.carry}
 
     @staticmethod
     def from_dict(d: dict) -> RepairStep:
-        return RepairStep(str(d["action"]), str(d["template"]), pose_from_json(d["goal_in_template"]),
-                          str(d.get("strategy", "")), str(d.get("carry", "")))
+        in_world = "goal_in_world" in d  # records from before it: the self template's goal is the world's
+        action, template = str(d["action"]), str(d["template"])
+        X = pose_from_json(d["goal_in_world" if in_world else "goal_in_template"])
+        return RepairStep(action, template, X, str(d.get("strategy", "")), str(d.get("carry", "")),
+                          in_world or template == action)
 
     def goal(self, state: State) -> RigidTransform:
-        """The goal with the template where ``state`` has it."""
-        if self.template == self.action:
+        """The goal with the template where ``state`` has it (a goal in the world frame: as it is)."""
+        if self.in_world or self.template == self.action:
             return self.X_TG
         return state.pose(self.template) @ self.X_TG
 
 
 def steps_to_redo(steps: Sequence[PlanStep], first: int, observed: State, position_m: float,
-                  angle_deg: float) -> tuple[RepairStep, ...]:
+                  angle_deg: float, world_goals: Collection[str] = ()) -> tuple[RepairStep, ...]:
     """A disturbed plan's steps to do again: every step from ``first`` on, and each earlier one whose object
     ``observed`` no longer has where that step put it (in its template's frame, beyond ``position_m`` or
-    ``angle_deg``) and that no later step moves."""
+    ``angle_deg``) and that no later step moves. The objects ``world_goals`` (those that turn on a joint)
+    keep their goals in the world frame: a door left open stays done when the bowl its goal was sampled
+    beside is moved."""
     redo = []
     for i, step in enumerate(steps):
-        r = RepairStep.of(step)
+        r = RepairStep.of(step, in_world=step.action in world_goals)
         if i >= first:
             redo.append(r)
         elif not any(s.action == step.action for s in steps[i + 1:]):
