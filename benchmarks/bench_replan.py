@@ -10,10 +10,13 @@ repair first (as the loop does now) and tree search alone (the loop before plan 
 ``--compare-memory``: each object's step trying first the strategy that realised it in the disturbed plan
 (as the loop does now) against the scenario's order. ``--compare-carry``: its carry trying first the
 carry that realised it (learned, withdraw-then-carry, withdraw-drive-place) against that fixed order.
+``--digests FILE``: every re-plan's plan digest (``plan_digest.rounded_digest``), so that a change meant to
+be behaviour-neutral is shown to leave the re-plans as they were (run before and after, diff the files).
 Evaluations that did not record the strategies and carries get them for a trial's first re-plan by
 realising its saved plan again (a step realised otherwise is said so).
 
     python benchmarks/bench_replan.py OUT_CLOSED [--limit N] [--compare-search | --compare-memory | --compare-carry]
+        [--digests FILE]
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from plan_digest import rounded_digest  # noqa: E402
 from tai_drake.execution.monitoring import MonitorTolerances  # noqa: E402
 from tai_drake.improvise import ScenarioReplanner, make_problem  # noqa: E402
 from tai_drake.learning.learned import LearnedTask  # noqa: E402
@@ -50,6 +54,9 @@ def main() -> None:
                    help="also plan each re-plan with the scenario's strategy order (no strategy memory)")
     p.add_argument("--compare-carry", action="store_true",
                    help="also plan each re-plan with the carries in their fixed order (no carry memory)")
+    p.add_argument("--digests", type=Path, default=None,
+                   help="write each re-plan's plan digest (numbers rounded to 1e-9) to this JSON file; a "
+                        "behaviour-neutral change gives the same file (compare two with diff)")
     args = p.parse_args()
     run = json.loads((args.out / "run.json").read_text())
     scenario = load_scenario(run["scenario_file"])
@@ -64,6 +71,7 @@ def main() -> None:
     elif args.compare_carry:
         ways = [("carry memory", {}), ("no carry memory", {"carry_memory": False})]
     times: dict[str, list[float]] = {name: [] for name, _ in ways}
+    digests: dict[str, dict[str, str]] = {name: {} for name, _ in ways}
     same = {name: 0 for name, _ in ways}
     for row in sorted(rows, key=lambda r: r["index"]):
         replans = ((row.get("execution") or {}).get("closed_loop") or {}).get("replans", [])
@@ -82,6 +90,7 @@ def main() -> None:
                 times[name].append(time.perf_counter() - t)
                 steps = [f"{s.action}/{s.template}" for s in plan.steps]
                 same[name] += steps == r["steps"]
+                digests[name][f"{row['index']}.{k}"] = rounded_digest(json.loads(json.dumps(plan.to_dict())))
                 how = "repaired" if plan.stats.get("repaired") else "searched"
                 cells.append(f"{name} {times[name][-1]:6.2f} s {how}: {', '.join(steps) or 'no plan'}")
             print(f"trial {row['index']:2d} re-plan {k}: {r['deviation']['summary']:45s} " + " | ".join(cells)
@@ -94,6 +103,8 @@ def main() -> None:
     if len(ways) == 2 and times[ways[0][0]]:
         (a, _), (b, _) = ways
         print(f"median ratio {b} / {a}: {np.median(times[b]) / np.median(times[a]):.2f}x")
+    if args.digests is not None:
+        args.digests.write_text(json.dumps(digests if len(ways) > 1 else digests[ways[0][0]], indent=1) + "\n")
 
 
 def _redo(out: Path, row: dict, k: int, r: dict, observed, realised=None, world_goals=frozenset()
