@@ -3,12 +3,15 @@
 The tutorials share one output directory (tutorial 5 executes the plan tutorial 4 saved), so they run in
 file order. They use the shared learned-model cache: the first one needing Task 1's model learns it (or
 finds it from the rest of the suite), the others load it. Whether the planner finds a plan is not asserted
-here -- the tutorials print what happened either way.
+here -- the tutorials print what happened either way -- except in tutorial 7, whose text tells what a push
+does open loop and closed loop: its run must still show it. Tutorial 7 runs two whole disturbed
+simulations, so it is an ``episode`` test (CI's step of its own), not part of the suite's ten minutes.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -27,8 +30,10 @@ EXPECTED = {
     "04_planning.py": ["04_search.png", "04_plan.json", "04_tree.txt"],
     "05_simulation_replay.py": ["05_replay.html"],
     "06_your_own_task.py": ["06_small_box_beside/small_box_beside.yaml", "06_tracked_demo.png", "06_replay.html"],
+    "07_closed_loop.py": ["07_closed_loop.png", "07_closed_loop.html"],
 }
 SLOW = {"03_action_models.py", "04_planning.py", "05_simulation_replay.py", "06_your_own_task.py"}
+EPISODES = {"07_closed_loop.py"}  # two whole disturbed simulations: CI's ``-m episode`` step
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +68,8 @@ def _size_floor(name: str) -> int:
     return PNG_MIN if name.endswith(".png") else HTML_MIN if name.endswith(".html") else OTHER_MIN
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else
+                                  pytest.param(n, marks=pytest.mark.episode) if n in EPISODES else n
                                   for n in sorted(EXPECTED)])
 def test_tutorial_runs(name, out_dir):
     # a script's sys.path starts at tutorials/: put this checkout first, not whichever tai_drake is installed
@@ -78,3 +84,8 @@ def test_tutorial_runs(name, out_dir):
         f = out_dir / rel
         assert f.is_file(), f"{name} did not write {rel}"
         assert f.stat().st_size > _size_floor(rel), f"{rel} is only {f.stat().st_size} bytes"
+    if name == "07_closed_loop.py":  # its text says what happens: the push costs the open loop, not the closed
+        m = re.search(r"open loop: (\d+) of (\d+) success relations; closed loop: (\d+) of (\d+)", proc.stdout)
+        assert m, proc.stdout[-3000:]
+        open_met, total, closed_met, _ = (int(g) for g in m.groups())
+        assert open_met < total and closed_met == total, m.group(0)
