@@ -74,9 +74,9 @@ def test_an_object_on_a_joint_keeps_its_goal_in_the_world_when_its_template_move
     for i, step in enumerate(plan.steps):
         if step.template in (step.action, "table") or any(s.action == step.action for s in plan.steps[i + 1:]):
             continue
-        moved = final.with_object(step.template, _shifted(final.pose(step.template), 0.1, 0.0))
         if any(s.action == step.template for s in plan.steps):
             continue  # the template is itself a step's object: its own step would be redone too
+        moved = final.with_object(step.template, _shifted(final.pose(step.template), 0.1, 0.0))
         assert [r.action for r in steps_to_redo(plan.steps, len(plan.steps), moved, TOL_M, TOL_DEG)] == [step.action]
         assert steps_to_redo(plan.steps, len(plan.steps), moved, TOL_M, TOL_DEG, {step.action}) == ()
         r = RepairStep.of(step, in_world=True)
