@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from plan_digest import rounded_digest  # noqa: E402
+
 from tai_drake.execution.monitoring import MonitorTolerances  # noqa: E402
 from tai_drake.improvise import ScenarioReplanner, make_problem  # noqa: E402
 from tai_drake.learning.learned import LearnedTask  # noqa: E402
