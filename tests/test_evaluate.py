@@ -279,6 +279,41 @@ def test_cli_refuses_output_it_cannot_use_before_any_work(tmp_path, capsys):
     assert a_file.read_text() == "keep" and log.read_bytes() == before
 
 
+def test_cli_only_names_the_trials_it_runs_and_refuses_others_before_any_work(tmp_path, capsys):
+    """``--only`` takes indices below ``--trials`` (sorted, repeats dropped); anything else is one line naming
+    the option, exit 2, before any work and with nothing written."""
+    from tai_drake.cli.evaluate import main, trial_indices
+
+    assert trial_indices("14,4,17,4", 50) == (4, 14, 17) and trial_indices(None, 50) is None
+    assert trial_indices("0, 49", 50) == (0, 49)
+    for bad, message in (("50", "run from 0 to 49"), ("-1", "run from 0 to 49"), ("4,x", "not a list"),
+                         (",", "run from 0 to 49")):
+        t = time.perf_counter()
+        assert main([str(scenario_path(TASK)), "--only", bad, "--out", str(tmp_path / "o")]) == 2, bad
+        assert time.perf_counter() - t < 5.0, bad
+        err = capsys.readouterr().err
+        assert "--only" in err and message in err and len(err.strip().splitlines()) == 1, (bad, err)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_cli_only_runs_those_trials_and_a_resume_the_rest(tmp_path):
+    """Two of three trials by ``--only``, the third by a ``--resume``; each row as the whole run draws it."""
+    from tai_drake.cli.evaluate import main
+
+    args = [str(scenario_path(TASK)), "--trials", "3", "--seed", "2", "--iterations", "3", "--workers", "1",
+            "--out", str(tmp_path), "--quiet"]
+    assert main([*args, "--only", "2,0"]) == 0
+    rows = [json.loads(line) for line in (tmp_path / TRIALS_FILE).read_text().splitlines()]
+    assert sorted(r["index"] for r in rows) == [0, 2]
+    assert main([*args, "--resume"]) == 0
+    again = {json.loads(line)["index"]: json.loads(line) for line in (tmp_path / TRIALS_FILE).read_text().splitlines()}
+    assert sorted(again) == [0, 1, 2]
+    for r in rows:  # kept, not run again
+        assert again[r["index"]]["planning_seed"] == r["planning_seed"] == planning_seed(2, r["index"])
+        assert again[r["index"]]["plan_time_s"] == r["plan_time_s"]
+
+
 # ------------------------------------------------------------------------------------ the real thing
 
 

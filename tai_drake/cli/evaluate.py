@@ -38,6 +38,9 @@ def build_arg_parser(prog: str = "python -m tai_drake.evaluate"):
     p.add_argument("--ray-address", metavar="ADDR", default=None,
                    help="connect to this Ray cluster (e.g. auto, ray://head:10001); default: start a local Ray")
     p.add_argument("--resume", action="store_true", help="keep the finished trials in OUT/trials.jsonl, run the rest")
+    p.add_argument("--only", metavar="I,J,...", default=None,
+                   help="run only these trials (indices below --trials, each drawn as in the whole run); the "
+                   "others stay missing until a --resume without --only runs them")
     p.add_argument("--overwrite", action="store_true",
                    help="start over in an OUT that holds finished trials (without it, or --resume, they are kept "
                    "and the run refused)")
@@ -98,9 +101,27 @@ def _checked_evaluation(args) -> int:
             raise ScenarioError("<command line>", "--ray-address", "only with --backend ray")
         if args.resume and args.overwrite:
             raise ScenarioError("<command line>", "--overwrite", "not with --resume")
+        args.only = trial_indices(args.only, args.trials)
         return evaluate_cli(load_scenario(args.scenario), args)
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def trial_indices(text: str | None, trials: int) -> tuple[int, ...] | None:
+    """``--only``'s trials, sorted and without repeats (None: all of them)."""
+    from tai_drake.scenario import ScenarioError
+
+    if text is None:
+        return None
+    try:
+        indices = sorted({int(part) for part in text.split(",") if part.strip()})
+    except ValueError:
+        raise ScenarioError("<command line>", "--only",
+                            f"not a list of trial indices: {text!r} (e.g. 4,14,17)") from None
+    if not indices or indices[0] < 0 or indices[-1] >= trials:
+        raise ScenarioError("<command line>", "--only", f"{text!r}: trial indices run from 0 to {trials - 1} "
+                            f"(--trials {trials})")
+    return tuple(indices)
 
 
 def evaluate_cli(scenario, args) -> int:
@@ -158,12 +179,13 @@ def evaluate_cli(scenario, args) -> int:
                    closed_loop=args.closed_loop)
     setup = WorkerSetup(info.scenario_file, info.model)
     backend = make_backend(args.backend, setup, workers=workers, address=args.ray_address)
-    rep.stage(f"{args.trials} trials on the {args.backend} backend"
+    rep.stage((f"{len(args.only)} of {args.trials} trials ({', '.join(map(str, args.only))})" if args.only
+               else f"{args.trials} trials") + f" on the {args.backend} backend"
               + (f" ({workers} workers)" if workers else "") + f", seed {seed}, "
               f"{budget_text(info.iterations, info.time_budget_s)} per search"
               + (", simulated" if args.simulate else "") + (", closed loop" if args.closed_loop else ""))
     result = evaluate(out, info, backend, resume=args.resume, overwrite=args.overwrite,
-                      progress=not args.quiet)
+                      indices=args.only, progress=not args.quiet)
     from tai_drake.evaluation import summary_text
 
     print(summary_text(scenario.name, result.summary))
