@@ -74,6 +74,7 @@ def main() -> None:
     times: dict[str, list[float]] = {name: [] for name, _ in ways}
     digests: dict[str, dict[str, str]] = {name: {} for name, _ in ways}
     same = {name: 0 for name, _ in ways}
+    world_goals = ScenarioReplanner(scenario, world, learned, 0).world_goals
     for row in sorted(rows, key=lambda r: r["index"]):
         replans = ((row.get("execution") or {}).get("closed_loop") or {}).get("replans", [])
         for k, r in enumerate(replans):
@@ -82,7 +83,7 @@ def main() -> None:
             observed = state_from_json(r["observed"])
             redo = _redo(args.out, row, k, r, observed,
                          realised=(scenario, world, learned) if args.compare_memory or args.compare_carry else None,
-                         world_goals=ScenarioReplanner(scenario, world, learned, 0).world_goals)
+                         world_goals=world_goals)
             cells = []
             for name, options in ways:
                 planner = ScenarioReplanner(scenario, world, learned, row["planning_seed"], **options)

@@ -39,7 +39,11 @@ class RepairStep:
     X_TG: RigidTransform
     strategy: str = ""
     carry: str = ""
-    in_world: bool = False
+    in_world: bool = False  # always True for the self template
+
+    def __post_init__(self):
+        if self.template == self.action:
+            object.__setattr__(self, "in_world", True)
 
     @staticmethod
     def of(step: PlanStep, *, in_world: bool = False) -> RepairStep:
@@ -57,14 +61,13 @@ class RepairStep:
     @staticmethod
     def from_dict(d: dict) -> RepairStep:
         in_world = "goal_in_world" in d  # records from before it: the self template's goal is the world's
-        action, template = str(d["action"]), str(d["template"])
         X = pose_from_json(d["goal_in_world" if in_world else "goal_in_template"])
-        return RepairStep(action, template, X, str(d.get("strategy", "")), str(d.get("carry", "")),
-                          in_world or template == action)
+        return RepairStep(str(d["action"]), str(d["template"]), X, str(d.get("strategy", "")),
+                          str(d.get("carry", "")), in_world)
 
     def goal(self, state: State) -> RigidTransform:
         """The goal with the template where ``state`` has it (a goal in the world frame: as it is)."""
-        if self.in_world or self.template == self.action:
+        if self.in_world:
             return self.X_TG
         return state.pose(self.template) @ self.X_TG
 
