@@ -3,6 +3,8 @@ configurations the plant confirms."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from tai_drake.state import BasePose
@@ -108,3 +110,39 @@ def test_a_path_solved_whole_is_exact_smooth_and_moves_least(worlds):
 def test_whole_path_tracking_needs_the_closed_form():
     with pytest.raises(ValueError, match="unknown tracking"):
         Kinematics(None, "r", solver="drake", tracking="closed_form")  # refused before the world is read
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.tuples(*[st.floats(-1.0, 1.0)] * 3).filter(lambda v: np.linalg.norm(v) > 1e-3),
+       st.one_of(st.floats(0.0, np.pi), st.sampled_from([0.0, 1e-10, 1e-6, np.pi - 1e-4, np.pi])))
+def test_newtons_rotation_vector_is_the_logarithm_of_the_rotation(axis, angle):
+    """Newton's rotation error (plain floats, for speed): its exponential is the rotation to 1e-9, and its
+    norm the geodesic angle to 1e-9 rad, from the identity to a half turn."""
+    from scipy.spatial.transform import Rotation
+
+    from tai_drake.world.drake_ik import rotvec
+
+    R = Rotation.from_rotvec(np.asarray(axis) / np.linalg.norm(axis) * angle).as_matrix()
+    v = rotvec(R)
+    assert np.abs(Rotation.from_rotvec(v).as_matrix() - R).max() < 1e-9
+    assert abs(np.linalg.norm(v) - Rotation.from_matrix(R).magnitude()) < 1e-9
+
+
+def test_a_newton_step_from_near_a_pose_converges_onto_it(worlds):
+    """Damped least squares from 0.05 rad (per joint) off a configuration whose tool pose is the target: within
+    Newton's own tolerances (0.2 mm, 2 mrad) in at most 12 steps, 40 random targets of Task 1's world."""
+    from tai_drake.world.drake_ik import newton
+
+    w = worlds[TASK]
+    kin = Kinematics(w)
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        q = w.q_nominal.copy()
+        q[kin.arm_indices] = np.clip(q[kin.arm_indices] + rng.normal(size=7) * 0.3, kin.newton_lower + 0.1,
+                                     kin.newton_upper - 0.1)
+        X = w.tool_pose(kin.side, q)
+        seed = q.copy()
+        seed[kin.arm_indices] += rng.uniform(-0.05, 0.05, 7)
+        q_out, converged = newton(kin, seed, X)
+        dp, da = kin.pose_error(q_out, X)
+        assert converged and dp < 2e-4 + 1e-9 and da < 2e-3 + 1e-9

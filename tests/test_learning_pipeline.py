@@ -198,3 +198,28 @@ def test_the_model_key_follows_the_adaptation_section_only_when_set(scenarios):
     assert both.adaptation == '{"node_spacing": 0.2, "w_follow": 50.0}'  # sorted: the order written is no matter
     assert len({base, spaced.digest(), both.digest(), learning_inputs(with_adaptation(node_spacing=0.3)).digest()}) == 4
     assert learning_inputs(with_adaptation(node_spacing=0.2)).digest() == spaced.digest()
+
+
+def test_rekeying_keeps_the_shipped_model_under_the_current_digest(scenarios, tmp_path, monkeypatch):
+    """``--rekey`` renames the one shipped model of a scenario to the learner's current digest and records it;
+    every number stays as shipped. Without exactly one shipped model it refuses with a message naming the file."""
+    import json
+    import shutil
+
+    from tai_drake.learning import pipeline
+    from tai_drake.scenario import ScenarioError
+
+    s = scenarios["task1_box_lid"]
+    (shipped,) = sorted(shipped_models_dir(s).glob(f"{s.name}-*.json"))
+    old = tmp_path / f"{s.name}-0123456789abcdef.json"
+    shutil.copy(shipped, old)
+    monkeypatch.setattr(pipeline, "shipped_models_dir", lambda scenario: tmp_path)
+    (out,) = pipeline.rekey([str(s.source)], log=lambda _: None)
+    assert out.name == f"{s.name}-{learning_inputs(s).digest()}.json" and not old.exists()
+    a, b = json.loads(shipped.read_text()), json.loads(out.read_text())
+    assert b["extras"]["report"].pop("digest") == learning_inputs(s).digest()
+    a["extras"]["report"].pop("digest")
+    assert a == b
+    out.unlink()
+    with pytest.raises(ScenarioError, match="0 shipped models"):
+        pipeline.rekey([str(s.source)], log=lambda _: None)

@@ -102,6 +102,8 @@ def product_of_frames(predictions: Sequence[tuple[np.ndarray, np.ndarray, np.nda
 
 # ------------------------------------------------------------------------------------ generation
 
+_NEAR_PI = math.pi - 1e-3  # nearer pi than this, a rotation's log is taken by scipy (its axis from the matrix)
+
 
 @dataclass(frozen=True)
 class GenerationSettings:
@@ -173,83 +175,101 @@ def _integrate(cfg: GenerationSettings, g0, b0, pos, rot, base, d_pos, dd_pos, w
                n_sub: int, h: float) -> PhaseTrajectory:
     """Semi-implicit Euler of the critically damped pursuit, then a bounded settle at the final attractor.
 
-    In plain Python floats: thousands of steps of 3-vectors, where numpy's per-call overhead was most of the
-    time of a plan's motion generation."""
+    In plain Python floats, each 3-vector as three names: thousands of steps of 3-vectors, where numpy's
+    per-call overhead (and then list building) was most of the time of a plan's motion generation."""
     kp, kv = float(cfg.kp), float(cfg.kv)
     P, Rr, B = pos.tolist(), rot.tolist(), base.tolist()
     dP, ddP, W, dW, dB, ddB = (np.asarray(a, float).tolist() for a in (d_pos, dd_pos, w_ref, dw_ref, d_base, dd_base))
-    x = [float(c) for c in g0[:3, 3]]
-    R = [[float(c) for c in row] for row in g0[:3, :3]]
-    xb, yaw = [float(b0[0]), float(b0[1])], float(b0[2])
-    v, w, vb, wy = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0], 0.0
+    x0, x1, x2 = (float(c) for c in g0[:3, 3])
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = ([float(c) for c in row] for row in g0[:3, :3])
+    xb0, xb1, yaw = float(b0[0]), float(b0[1]), float(b0[2])
+    v0 = v1 = v2 = w0 = w1 = w2 = vb0 = vb1 = wy = 0.0
     g_speed, g_rate, b_speed, b_rate = (float(cfg.max_gripper_speed), float(cfg.max_gripper_rate),
                                         float(cfg.max_base_speed), float(cfg.max_base_rate))
     times, grip, bases = [0.0], [np.asarray(g0, float).copy()], [np.asarray(b0, float).reshape(3).copy()]
     n = len(P)
     n_settle = int(np.ceil(cfg.settle_max / h))
     zero = (0.0, 0.0, 0.0)
+    sqrt, acos, sin, cos = math.sqrt, math.acos, math.sin, math.cos
     for k in range(1, n + n_settle):
         i = min(k, n - 1)
         moving = k < n
         dp, ddp = (dP[i], ddP[i]) if moving else (zero, zero)
-        v = _capf([v[j] + (kp * (P[i][j] - x[j]) + kv * (dp[j] - v[j]) + ddp[j]) * h for j in range(3)], g_speed)
-        x = [x[j] + v[j] * h for j in range(3)]
-        e = _log_rt(Rr[i], R)
+        p = P[i]
+        v0 = v0 + (kp * (p[0] - x0) + kv * (dp[0] - v0) + ddp[0]) * h
+        v1 = v1 + (kp * (p[1] - x1) + kv * (dp[1] - v1) + ddp[1]) * h
+        v2 = v2 + (kp * (p[2] - x2) + kv * (dp[2] - v2) + ddp[2]) * h
+        nv = sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        if nv > g_speed:
+            f = g_speed / nv
+            v0, v1, v2 = v0 * f, v1 * f, v2 * f
+        x0, x1, x2 = x0 + v0 * h, x1 + v1 * h, x2 + v2 * h
+        # e = log(Rr[i] R^T), as ``rotation_vector`` takes it
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = Rr[i]
+        m00 = a00 * r00 + a01 * r01 + a02 * r02
+        m11 = a10 * r10 + a11 * r11 + a12 * r12
+        m22 = a20 * r20 + a21 * r21 + a22 * r22
+        m21 = a20 * r10 + a21 * r11 + a22 * r12
+        m12 = a10 * r20 + a11 * r21 + a12 * r22
+        m02 = a00 * r20 + a01 * r21 + a02 * r22
+        m20 = a20 * r00 + a21 * r01 + a22 * r02
+        m10 = a10 * r00 + a11 * r01 + a12 * r02
+        m01 = a00 * r10 + a01 * r11 + a02 * r12
+        th = acos(min(max((m00 + m11 + m22 - 1.0) * 0.5, -1.0), 1.0))
+        if th < 1e-7:
+            e0, e1, e2 = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
+        elif th > _NEAR_PI:
+            e0, e1, e2 = Rotation.from_matrix(np.array([[m00, m01, m02], [m10, m11, m12], [m20, m21, m22]])
+                                              ).as_rotvec().tolist()
+        else:
+            f = th / (2.0 * sin(th))
+            e0, e1, e2 = f * (m21 - m12), f * (m02 - m20), f * (m10 - m01)
         wr, dwr = (W[i], dW[i]) if moving else (zero, zero)
-        w = _capf([w[j] + (kp * e[j] + kv * (wr[j] - w[j]) + dwr[j]) * h for j in range(3)], g_rate)
-        R = _exp_times([w[0] * h, w[1] * h, w[2] * h], R)
+        w0 = w0 + (kp * e0 + kv * (wr[0] - w0) + dwr[0]) * h
+        w1 = w1 + (kp * e1 + kv * (wr[1] - w1) + dwr[1]) * h
+        w2 = w2 + (kp * e2 + kv * (wr[2] - w2) + dwr[2]) * h
+        nw = sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+        if nw > g_rate:
+            f = g_rate / nw
+            w0, w1, w2 = w0 * f, w1 * f, w2 * f
+        # R = exp(w h) R (Rodrigues; exp(u) = I + a K + b K^2, with K^2 = u u^T - |u|^2 I)
+        ux, uy, uz = w0 * h, w1 * h, w2 * h
+        t2 = ux * ux + uy * uy + uz * uz
+        th = sqrt(t2)
+        if th < 1e-9:
+            a, b = 1.0, 0.0
+        else:
+            a, b = sin(th) / th, (1.0 - cos(th)) / t2
+        e00, e01, e02 = 1.0 + b * (ux * ux - t2), -a * uz + b * ux * uy, a * uy + b * ux * uz
+        e10, e11, e12 = a * uz + b * ux * uy, 1.0 + b * (uy * uy - t2), -a * ux + b * uy * uz
+        e20, e21, e22 = -a * uy + b * ux * uz, a * ux + b * uy * uz, 1.0 + b * (uz * uz - t2)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
+            e00 * r00 + e01 * r10 + e02 * r20, e00 * r01 + e01 * r11 + e02 * r21, e00 * r02 + e01 * r12 + e02 * r22,
+            e10 * r00 + e11 * r10 + e12 * r20, e10 * r01 + e11 * r11 + e12 * r21, e10 * r02 + e11 * r12 + e12 * r22,
+            e20 * r00 + e21 * r10 + e22 * r20, e20 * r01 + e21 * r11 + e22 * r21, e20 * r02 + e21 * r12 + e22 * r22)
         db, ddb = (dB[i], ddB[i]) if moving else (zero, zero)
-        vb = _capf([vb[j] + (kp * (B[i][j] - xb[j]) + kv * (db[j] - vb[j]) + ddb[j]) * h for j in range(2)], b_speed)
-        xb = [xb[0] + vb[0] * h, xb[1] + vb[1] * h]
-        wy = min(max(wy + (kp * (B[i][2] - yaw) + kv * (db[2] - wy) + ddb[2]) * h, -b_rate), b_rate)
+        bk = B[i]
+        vb0 = vb0 + (kp * (bk[0] - xb0) + kv * (db[0] - vb0) + ddb[0]) * h
+        vb1 = vb1 + (kp * (bk[1] - xb1) + kv * (db[1] - vb1) + ddb[1]) * h
+        nb = sqrt(vb0 * vb0 + vb1 * vb1)
+        if nb > b_speed:
+            f = b_speed / nb
+            vb0, vb1 = vb0 * f, vb1 * f
+        xb0, xb1 = xb0 + vb0 * h, xb1 + vb1 * h
+        wy = min(max(wy + (kp * (bk[2] - yaw) + kv * (db[2] - wy) + ddb[2]) * h, -b_rate), b_rate)
         yaw = yaw + wy * h
         if k % n_sub:
             continue
         T = np.eye(4)
-        T[:3, :3], T[:3, 3] = R, x
+        T[:3, :3], T[:3, 3] = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), (x0, x1, x2)
         times.append(k * h)
         grip.append(T)
-        bases.append(np.array([xb[0], xb[1], yaw]))
-        if k >= n - 1 and _converged(cfg, np.array(x), np.array(R), np.array(xb), yaw, np.array(v), np.array(w),
-                                     np.array(vb), wy, pos[-1], rot[-1], base[-1]):
+        bases.append(np.array([xb0, xb1, yaw]))
+        if k >= n - 1 and _converged(cfg, np.array([x0, x1, x2]), T[:3, :3].copy(), np.array([xb0, xb1]), yaw,
+                                     np.array([v0, v1, v2]), np.array([w0, w1, w2]), np.array([vb0, vb1]), wy,
+                                     pos[-1], rot[-1], base[-1]):
             break
     return PhaseTrajectory(np.asarray(times), np.asarray(grip), np.asarray(bases))
-
-
-def _capf(v: list[float], vmax: float) -> list[float]:
-    n = math.sqrt(sum(c * c for c in v))
-    return [c * (vmax / n) for c in v] if n > vmax else v
-
-
-def _log_rt(A, R) -> list[float]:
-    """Rotation vector of ``A R^T`` (lists of rows), as ``rotation_vector`` does it."""
-    M = [[A[r][0] * R[c][0] + A[r][1] * R[c][1] + A[r][2] * R[c][2] for c in range(3)] for r in range(3)]
-    cth = min(max((M[0][0] + M[1][1] + M[2][2] - 1.0) * 0.5, -1.0), 1.0)
-    th = math.acos(cth)
-    wv = [M[2][1] - M[1][2], M[0][2] - M[2][0], M[1][0] - M[0][1]]
-    if th < 1e-7:
-        return [0.5 * c for c in wv]
-    if th > math.pi - 1e-3:
-        return Rotation.from_matrix(np.array(M)).as_rotvec().tolist()
-    f = th / (2.0 * math.sin(th))
-    return [f * c for c in wv]
-
-
-def _exp_times(u: list[float], R) -> list[list[float]]:
-    """``exp(u) R`` (Rodrigues) for a rotation vector and a rotation as lists of rows."""
-    ux, uy, uz = u
-    t2 = ux * ux + uy * uy + uz * uz
-    th = math.sqrt(t2)
-    if th < 1e-9:
-        a, b = 1.0, 0.0
-    else:
-        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / t2
-    # I + a K + b K^2, with K^2 = u u^T - |u|^2 I
-    E = ((1.0 + b * (ux * ux - t2), -a * uz + b * ux * uy, a * uy + b * ux * uz),
-         (a * uz + b * ux * uy, 1.0 + b * (uy * uy - t2), -a * ux + b * uy * uz),
-         (-a * uy + b * ux * uz, a * ux + b * uy * uz, 1.0 + b * (uz * uz - t2)))
-    r0, r1, r2 = R
-    return [[e[0] * r0[c] + e[1] * r1[c] + e[2] * r2[c] for c in range(3)] for e in E]
 
 
 def _converged(cfg, x, R, xb, yaw, v, w, vb, wy, p_t, R_t, b_t) -> bool:

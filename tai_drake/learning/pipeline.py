@@ -304,6 +304,35 @@ def ship(paths: list[str], log: Callable[[str], None] = print) -> list[Path]:
     return written
 
 
+def rekey(paths: list[str], log: Callable[[str], None] = print) -> list[Path]:
+    """Keep each scenario's shipped model as it is, named (and recording) the learner's current digest.
+
+    For a change to the learner's modules shown to leave what it computes unchanged (relearn before and
+    after the change on one machine; the two agree apart from timings): relearning here instead could move
+    the adaptation's last bits (a nonconvex program, SNOPT and the BLAS differ from machine to machine) and
+    with them every plan. A scenario without exactly one shipped model is refused."""
+    from tai_drake.scenario import load_scenario
+
+    written = []
+    for p in paths:
+        scenario = load_scenario(p)
+        folder = shipped_models_dir(scenario)
+        found = sorted(folder.glob(f"{scenario.name}-*.json"))
+        if len(found) != 1:
+            raise ScenarioError(scenario.source, "", f"{len(found)} shipped models of {scenario.name} in {folder}; "
+                                "re-keying needs exactly one (relearn instead)")
+        digest = learning_inputs(scenario).digest()
+        out = folder / f"{scenario.name}-{digest}.json"
+        learned = LearnedTask.load(found[0])
+        learned.report["digest"] = digest
+        learned.save(out)
+        if found[0] != out:
+            found[0].unlink()
+        log(f"{scenario.name}: {found[0].name} -> {out.name} (content kept)")
+        written.append(out)
+    return written
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m tai_drake.learning.pipeline SCENARIO.yaml ...``: regenerate the shipped models."""
     import argparse
@@ -312,9 +341,12 @@ def main(argv: list[str] | None = None) -> int:
                                  description="Relearn scenarios from their demonstrations and ship the models "
                                              "(scenarios/models/).")
     ap.add_argument("scenarios", nargs="+", help="scenario YAML files")
+    ap.add_argument("--rekey", action="store_true",
+                    help="do not relearn: keep each shipped model, named for the learner's current digest (for "
+                         "a code change shown not to change what the learner computes)")
     args = ap.parse_args(argv)
     try:
-        ship(args.scenarios)
+        (rekey if args.rekey else ship)(args.scenarios)
     except ScenarioError as e:
         print(f"error: {e}", flush=True)
         return 2

@@ -9,6 +9,7 @@ tracking uses where a waypoint has no exact solution.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING
 
@@ -18,6 +19,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import SnoptSolver, Solve, SolverOptions
+from scipy.linalg import lapack
 from scipy.spatial.transform import Rotation
 
 from tai_drake.poses import wrap_angle
@@ -289,36 +291,44 @@ def _program(w, seed: np.ndarray):
 
 def newton(kin: Kinematics, q: np.ndarray, X_WG: RigidTransform, iters: int = 12, damping: float = 1e-3
            ) -> tuple[np.ndarray, bool]:
-    """Damped least-squares steps on the arm joints toward the tool pose; joint limits by clipping."""
+    """Damped least-squares steps on the arm joints toward the tool pose; joint limits by clipping.
+
+    Tracking runs this a few times per waypoint, so each step does the least Python work: the 6x6 system
+    goes to LAPACK's ``gesv`` directly (what ``numpy.linalg.solve`` calls, without its checks), the small
+    vector arithmetic in floats."""
     w = kin.world
-    plant = w.plant
+    plant, context, tool = w.plant, w.plant_context, kin.tool
+    world_frame = plant.world_frame()
     t0 = time.perf_counter()
     q = q.copy()
     arm, arm_v = kin.arm_indices, kin.arm_velocity_indices
+    lower, upper = kin.newton_lower, kin.newton_upper
+    p_goal, R_goal = X_WG.translation(), X_WG.rotation().matrix()
+    damped = damping * np.eye(6)
+    origin = np.zeros(3)
     converged = None
     for _ in range(iters):
         w.set_robot_positions(q)
-        X = kin.tool.CalcPoseInWorld(w.plant_context)
-        dp = X_WG.translation() - X.translation()
-        R_err = X_WG.rotation().matrix() @ X.rotation().matrix().T
-        dw = rotvec(R_err)
-        if np.linalg.norm(dp) < 2e-4 and np.linalg.norm(dw) < 2e-3:
+        X = tool.CalcPoseInWorld(context)
+        dp = p_goal - X.translation()
+        dw = rotvec(R_goal @ X.rotation().matrix().T)
+        dx, dy, dz = dp.tolist()
+        wx, wy, wz = dw.tolist()
+        if math.sqrt(dx * dx + dy * dy + dz * dz) < 2e-4 and math.sqrt(wx * wx + wy * wy + wz * wz) < 2e-3:
             converged = True
             break
-        J = plant.CalcJacobianSpatialVelocity(
-            w.plant_context, JacobianWrtVariable.kV, kin.tool, np.zeros(3),
-            plant.world_frame(), plant.world_frame())[:, arm_v]
-        err = np.concatenate([dw, dp])
-        JJt = J @ J.T + damping * np.eye(6)
-        dq = J.T @ np.linalg.solve(JJt, err)
+        J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, tool, origin, world_frame,
+                                              world_frame)[:, arm_v]
+        err = np.array((wx, wy, wz, dx, dy, dz))
+        dq = J.T @ lapack.dgesv(J @ J.T + damped, err)[2]
         step = np.max(np.abs(dq))
         if step > 0.4:
             dq *= 0.4 / step
-        q[arm] = np.clip(q[arm] + dq, kin.newton_lower, kin.newton_upper)
+        q[arm] = np.minimum(np.maximum(q[arm] + dq, lower), upper)
     if converged is None:
         w.set_robot_positions(q)
-        X = kin.tool.CalcPoseInWorld(w.plant_context)
-        converged = bool(np.linalg.norm(X_WG.translation() - X.translation()) < 1e-3)
+        X = tool.CalcPoseInWorld(context)
+        converged = bool(np.linalg.norm(p_goal - X.translation()) < 1e-3)
     w.counts.ik_newton += 1
     w.counts.ik_newton_s += time.perf_counter() - t0
     return q, converged
@@ -326,14 +336,15 @@ def newton(kin: Kinematics, q: np.ndarray, X_WG: RigidTransform, iters: int = 12
 
 def rotvec(R: np.ndarray) -> np.ndarray:
     """The rotation vector (axis x angle) of a rotation matrix."""
-    angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    angle = math.acos(min(max((r00 + r11 + r22 - 1) / 2, -1.0), 1.0))
     if angle < 1e-9:
         return np.zeros(3)
-    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = np.linalg.norm(axis)
+    ax, ay, az = r21 - r12, r02 - r20, r10 - r01
+    s = math.sqrt(ax * ax + ay * ay + az * az)
     if s < 1e-9:  # angle ~ pi
         return Rotation.from_matrix(R).as_rotvec()
-    return axis / s * angle
+    return np.array((ax / s * angle, ay / s * angle, az / s * angle))
 
 
 def points_down(R_WG: np.ndarray) -> bool:

@@ -187,12 +187,21 @@ def table_key(side: str, config: ReachabilityConfig | None = None) -> str:
     return f"pr2_reachability_{side}-{h.hexdigest()[:16]}.npz"
 
 
+# tables read in this process, by file: every planning problem (each re-plan's) asks for its arm's table,
+# and reading one takes ~0.08 s; a table is never changed once made
+_LOADED: dict[Path, InverseReachability] = {}
+
+
 def load_or_build(chain: ArmChain, config: ReachabilityConfig | None = None, *, log=None) -> InverseReachability:
-    """The table of ``chain``'s arm from the cache, built and cached if it is not there (or unreadable)."""
+    """The table of ``chain``'s arm from the cache, built and cached if it is not there (or unreadable); read
+    once per process."""
     path = cache_dir() / table_key(chain.side, config)
+    if path in _LOADED:
+        return _LOADED[path]
     if path.is_file():
         try:
-            return InverseReachability.load(path)
+            _LOADED[path] = InverseReachability.load(path)
+            return _LOADED[path]
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache file is rebuilt
     t = time.perf_counter()
@@ -204,6 +213,7 @@ def load_or_build(chain: ArmChain, config: ReachabilityConfig | None = None, *, 
     if log is not None:
         log(f"built the PR2 inverse-reachability table ({len(table.offsets):,} entries) in "
             f"{time.perf_counter() - t:.1f} s: {path}")
+    _LOADED[path] = table
     return table
 
 
