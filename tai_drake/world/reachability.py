@@ -188,7 +188,7 @@ def table_key(side: str, config: ReachabilityConfig | None = None) -> str:
 
 
 # tables read in this process, by file: every planning problem (each re-plan's) asks for its arm's table,
-# and reading one takes ~0.08 s; a table is never changed once made
+# and reading one means decompressing it; a table is never changed once made
 _LOADED: dict[Path, InverseReachability] = {}
 
 
