@@ -181,7 +181,7 @@ def _integrate(cfg: GenerationSettings, g0, b0, pos, rot, base, d_pos, dd_pos, w
     P, Rr, B = pos.tolist(), rot.tolist(), base.tolist()
     dP, ddP, W, dW, dB, ddB = (np.asarray(a, float).tolist() for a in (d_pos, dd_pos, w_ref, dw_ref, d_base, dd_base))
     x0, x1, x2 = (float(c) for c in g0[:3, 3])
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = ([float(c) for c in row] for row in g0[:3, :3])
+    R = tuple(float(c) for c in np.asarray(g0, float)[:3, :3].ravel())  # row-major, as the helpers take it
     xb0, xb1, yaw = float(b0[0]), float(b0[1]), float(b0[2])
     v0 = v1 = v2 = w0 = w1 = w2 = vb0 = vb1 = wy = 0.0
     g_speed, g_rate, b_speed, b_rate = (float(cfg.max_gripper_speed), float(cfg.max_gripper_rate),
@@ -190,7 +190,7 @@ def _integrate(cfg: GenerationSettings, g0, b0, pos, rot, base, d_pos, dd_pos, w
     n = len(P)
     n_settle = int(np.ceil(cfg.settle_max / h))
     zero = (0.0, 0.0, 0.0)
-    sqrt, acos, sin, cos = math.sqrt, math.acos, math.sin, math.cos
+    sqrt = math.sqrt
     for k in range(1, n + n_settle):
         i = min(k, n - 1)
         moving = k < n
@@ -204,26 +204,7 @@ def _integrate(cfg: GenerationSettings, g0, b0, pos, rot, base, d_pos, dd_pos, w
             f = g_speed / nv
             v0, v1, v2 = v0 * f, v1 * f, v2 * f
         x0, x1, x2 = x0 + v0 * h, x1 + v1 * h, x2 + v2 * h
-        # e = log(Rr[i] R^T), as ``rotation_vector`` takes it
-        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = Rr[i]
-        m00 = a00 * r00 + a01 * r01 + a02 * r02
-        m11 = a10 * r10 + a11 * r11 + a12 * r12
-        m22 = a20 * r20 + a21 * r21 + a22 * r22
-        m21 = a20 * r10 + a21 * r11 + a22 * r12
-        m12 = a10 * r20 + a11 * r21 + a12 * r22
-        m02 = a00 * r20 + a01 * r21 + a02 * r22
-        m20 = a20 * r00 + a21 * r01 + a22 * r02
-        m10 = a10 * r00 + a11 * r01 + a12 * r02
-        m01 = a00 * r10 + a01 * r11 + a02 * r12
-        th = acos(min(max((m00 + m11 + m22 - 1.0) * 0.5, -1.0), 1.0))
-        if th < 1e-7:
-            e0, e1, e2 = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
-        elif th > _NEAR_PI:
-            e0, e1, e2 = Rotation.from_matrix(np.array([[m00, m01, m02], [m10, m11, m12], [m20, m21, m22]])
-                                              ).as_rotvec().tolist()
-        else:
-            f = th / (2.0 * sin(th))
-            e0, e1, e2 = f * (m21 - m12), f * (m02 - m20), f * (m10 - m01)
+        e0, e1, e2 = _log_times_transposed(Rr[i], R)
         wr, dwr = (W[i], dW[i]) if moving else (zero, zero)
         w0 = w0 + (kp * e0 + kv * (wr[0] - w0) + dwr[0]) * h
         w1 = w1 + (kp * e1 + kv * (wr[1] - w1) + dwr[1]) * h
@@ -232,21 +213,7 @@ def _integrate(cfg: GenerationSettings, g0, b0, pos, rot, base, d_pos, dd_pos, w
         if nw > g_rate:
             f = g_rate / nw
             w0, w1, w2 = w0 * f, w1 * f, w2 * f
-        # R = exp(w h) R (Rodrigues; exp(u) = I + a K + b K^2, with K^2 = u u^T - |u|^2 I)
-        ux, uy, uz = w0 * h, w1 * h, w2 * h
-        t2 = ux * ux + uy * uy + uz * uz
-        th = sqrt(t2)
-        if th < 1e-9:
-            a, b = 1.0, 0.0
-        else:
-            a, b = sin(th) / th, (1.0 - cos(th)) / t2
-        e00, e01, e02 = 1.0 + b * (ux * ux - t2), -a * uz + b * ux * uy, a * uy + b * ux * uz
-        e10, e11, e12 = a * uz + b * ux * uy, 1.0 + b * (uy * uy - t2), -a * ux + b * uy * uz
-        e20, e21, e22 = -a * uy + b * ux * uz, a * ux + b * uy * uz, 1.0 + b * (uz * uz - t2)
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
-            e00 * r00 + e01 * r10 + e02 * r20, e00 * r01 + e01 * r11 + e02 * r21, e00 * r02 + e01 * r12 + e02 * r22,
-            e10 * r00 + e11 * r10 + e12 * r20, e10 * r01 + e11 * r11 + e12 * r21, e10 * r02 + e11 * r12 + e12 * r22,
-            e20 * r00 + e21 * r10 + e22 * r20, e20 * r01 + e21 * r11 + e22 * r21, e20 * r02 + e21 * r12 + e22 * r22)
+        R = _exp_times(w0 * h, w1 * h, w2 * h, R)
         db, ddb = (dB[i], ddB[i]) if moving else (zero, zero)
         bk = B[i]
         vb0 = vb0 + (kp * (bk[0] - xb0) + kv * (db[0] - vb0) + ddb[0]) * h
@@ -261,7 +228,7 @@ def _integrate(cfg: GenerationSettings, g0, b0, pos, rot, base, d_pos, dd_pos, w
         if k % n_sub:
             continue
         T = np.eye(4)
-        T[:3, :3], T[:3, 3] = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), (x0, x1, x2)
+        T[:3, :3], T[:3, 3] = (R[0:3], R[3:6], R[6:9]), (x0, x1, x2)
         times.append(k * h)
         grip.append(T)
         bases.append(np.array([xb0, xb1, yaw]))
@@ -270,6 +237,46 @@ def _integrate(cfg: GenerationSettings, g0, b0, pos, rot, base, d_pos, dd_pos, w
                                      pos[-1], rot[-1], base[-1]):
             break
     return PhaseTrajectory(np.asarray(times), np.asarray(grip), np.asarray(bases))
+
+
+def _log_times_transposed(A, R: tuple) -> tuple[float, float, float]:
+    """Rotation vector of ``A R^T`` (``A`` as rows, ``R`` row-major), as ``rotation_vector`` takes it."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = A
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    m00 = a00 * r00 + a01 * r01 + a02 * r02
+    m11 = a10 * r10 + a11 * r11 + a12 * r12
+    m22 = a20 * r20 + a21 * r21 + a22 * r22
+    m21 = a20 * r10 + a21 * r11 + a22 * r12
+    m12 = a10 * r20 + a11 * r21 + a12 * r22
+    m02 = a00 * r20 + a01 * r21 + a02 * r22
+    m20 = a20 * r00 + a21 * r01 + a22 * r02
+    m10 = a10 * r00 + a11 * r01 + a12 * r02
+    m01 = a00 * r10 + a01 * r11 + a02 * r12
+    th = math.acos(min(max((m00 + m11 + m22 - 1.0) * 0.5, -1.0), 1.0))
+    if th < 1e-7:
+        return 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
+    if th > _NEAR_PI:
+        return tuple(Rotation.from_matrix(np.array([[m00, m01, m02], [m10, m11, m12], [m20, m21, m22]])
+                                          ).as_rotvec().tolist())
+    f = th / (2.0 * math.sin(th))
+    return f * (m21 - m12), f * (m02 - m20), f * (m10 - m01)
+
+
+def _exp_times(ux: float, uy: float, uz: float, R: tuple) -> tuple:
+    """``exp(u) R`` (Rodrigues: I + a K + b K^2, with K^2 = u u^T - |u|^2 I), ``R`` row-major."""
+    t2 = ux * ux + uy * uy + uz * uz
+    th = math.sqrt(t2)
+    if th < 1e-9:
+        a, b = 1.0, 0.0
+    else:
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / t2
+    e00, e01, e02 = 1.0 + b * (ux * ux - t2), -a * uz + b * ux * uy, a * uy + b * ux * uz
+    e10, e11, e12 = a * uz + b * ux * uy, 1.0 + b * (uy * uy - t2), -a * ux + b * uy * uz
+    e20, e21, e22 = -a * uy + b * ux * uz, a * ux + b * uy * uz, 1.0 + b * (uz * uz - t2)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    return (e00 * r00 + e01 * r10 + e02 * r20, e00 * r01 + e01 * r11 + e02 * r21, e00 * r02 + e01 * r12 + e02 * r22,
+            e10 * r00 + e11 * r10 + e12 * r20, e10 * r01 + e11 * r11 + e12 * r21, e10 * r02 + e11 * r12 + e12 * r22,
+            e20 * r00 + e21 * r10 + e22 * r20, e20 * r01 + e21 * r11 + e22 * r21, e20 * r02 + e21 * r12 + e22 * r22)
 
 
 def _converged(cfg, x, R, xb, yaw, v, w, vb, wy, p_t, R_t, b_t) -> bool:
