@@ -10,13 +10,16 @@ repair first (as the loop does now) and tree search alone (the loop before plan 
 ``--compare-memory``: each object's step trying first the strategy that realised it in the disturbed plan
 (as the loop does now) against the scenario's order. ``--compare-carry``: its carry trying first the
 carry that realised it (learned, withdraw-then-carry, withdraw-drive-place) against that fixed order.
+``--compare-iterations N``: the scenario's re-plan search budget against N iterations per round (a re-plan
+that repairs does not search: both ways give it the same plan); each re-plan's Psi and whether it completes
+the task are printed, and the re-plans where the second way ends lower.
 ``--digests FILE``: every re-plan's plan digest (``plan_digest.rounded_digest``), so that a change meant to
 be behaviour-neutral is shown to leave the re-plans as they were (run before and after, diff the files).
 Evaluations that did not record the strategies and carries get them for a trial's first re-plan by
 realising its saved plan again (a step realised otherwise is said so).
 
-    python benchmarks/bench_replan.py OUT_CLOSED [--limit N] [--compare-search | --compare-memory | --compare-carry]
-        [--digests FILE]
+    python benchmarks/bench_replan.py OUT_CLOSED [--limit N] [--compare-search | --compare-memory | --compare-carry
+        | --compare-iterations N] [--digests FILE]
 """
 
 from __future__ import annotations
@@ -55,6 +58,8 @@ def main() -> None:
                    help="also plan each re-plan with the scenario's strategy order (no strategy memory)")
     p.add_argument("--compare-carry", action="store_true",
                    help="also plan each re-plan with the carries in their fixed order (no carry memory)")
+    p.add_argument("--compare-iterations", type=int, default=None, metavar="N",
+                   help="also plan each re-plan with N search iterations per round")
     p.add_argument("--digests", type=Path, default=None,
                    help="write each re-plan's plan digest (numbers rounded to 1e-9) to this JSON file; a "
                         "behaviour-neutral change gives the same file (compare two with diff)")
@@ -71,9 +76,12 @@ def main() -> None:
         ways = [("memory", {}), ("no memory", {"strategy_memory": False})]
     elif args.compare_carry:
         ways = [("carry memory", {}), ("no carry memory", {"carry_memory": False})]
+    elif args.compare_iterations:
+        ways = [("as set", {}), (f"{args.compare_iterations} iterations", {"iterations": args.compare_iterations})]
     times: dict[str, list[float]] = {name: [] for name, _ in ways}
     digests: dict[str, dict[str, str]] = {name: {} for name, _ in ways}
     same = {name: 0 for name, _ in ways}
+    ends: dict[str, list[tuple[float, bool]]] = {name: [] for name, _ in ways}  # (Psi, complete) per re-plan
     world_goals = ScenarioReplanner(scenario, world, learned, 0).world_goals
     for row in sorted(rows, key=lambda r: r["index"]):
         replans = ((row.get("execution") or {}).get("closed_loop") or {}).get("replans", [])
@@ -94,7 +102,9 @@ def main() -> None:
                 same[name] += steps == r["steps"]
                 digests[name][f"{row['index']}.{k}"] = rounded_digest(json.loads(json.dumps(plan.to_dict())))
                 how = "repaired" if plan.stats.get("repaired") else "searched"
-                cells.append(f"{name} {times[name][-1]:6.2f} s {how}: {', '.join(steps) or 'no plan'}")
+                ends[name].append((plan.psi_final, plan.complete))
+                cells.append(f"{name} {times[name][-1]:6.2f} s {how}: {', '.join(steps) or 'no plan'} "
+                             f"(Psi {plan.psi_final:.3f}{', complete' if plan.complete else ''})")
             print(f"trial {row['index']:2d} re-plan {k}: {r['deviation']['summary']:45s} " + " | ".join(cells)
                   + f"  (the evaluation: {', '.join(r['steps']) or 'no plan'})", flush=True)
     for name, _ in ways:
@@ -105,6 +115,9 @@ def main() -> None:
     if len(ways) == 2 and times[ways[0][0]]:
         (a, _), (b, _) = ways
         print(f"median ratio {b} / {a}: {np.median(times[b]) / np.median(times[a]):.2f}x")
+        lower = sum(eb[0] < ea[0] - 1e-9 for ea, eb in zip(ends[a], ends[b], strict=True))
+        lost = sum(ea[1] and not eb[1] for ea, eb in zip(ends[a], ends[b], strict=True))
+        print(f"{b} against {a}: Psi lower in {lower}, completion lost in {lost}, of {len(ends[a])} re-plans")
     if args.digests is not None:
         args.digests.write_text(json.dumps(digests if len(ways) > 1 else digests[ways[0][0]], indent=1) + "\n")
 

@@ -254,6 +254,8 @@ class ScenarioReplanner:
     strategy_memory: bool = True
     # and its carry first the carry that realised it (False: as learned, then the fall-backs in turn)
     carry_memory: bool = True
+    # the search's iterations per round (None: ``planner.replan_iterations``, else ``planner.iterations``)
+    iterations: int | None = None
 
     def problem(self, observed: State, q_robot: np.ndarray, redo: Sequence[RepairStep] = ()
                 ) -> DrakeTaskProblem:
@@ -297,5 +299,6 @@ class ScenarioReplanner:
         cap = min(REPLAN_ATTEMPTS_MAX, config.retrieve_attempts_max or REPLAN_ATTEMPTS_MAX)
         config = replace(config, retrieve_attempts_max=cap,
                          retrieve_attempts=min(cap, config.retrieve_attempts or cap))
-        return solve(problem, iterations=p.iterations, rng=np.random.default_rng([self.seed, REPLAN_STREAM, k]),
+        iterations = self.iterations or p.replan_iterations or p.iterations
+        return solve(problem, iterations=iterations, rng=np.random.default_rng([self.seed, REPLAN_STREAM, k]),
                      config=config).plan

@@ -190,6 +190,8 @@ def test_interrupt_and_resume_gives_the_same_table(tmp_path, inline_run):
     assert again.ran == 0 and table(again) == table(inline_run)
     with pytest.raises(ResumeError, match="seed"):
         evaluate(tmp_path, info(seed=4), backend, resume=True, progress=False)
+    with pytest.raises(ResumeError, match="replan_iterations None -> 50"):  # another re-plan budget
+        evaluate(tmp_path, info(replan_iterations=50), backend, resume=True, progress=False)
 
 
 def test_process_backend_matches_inline(tmp_path, inline_run):

@@ -200,3 +200,34 @@ def test_a_repaired_step_carries_first_the_way_it_was_carried_before(planned):
     assert problem.realiser.carrier.order("lid") == CARRIES
     out = repair(problem, redo)
     assert out.plan is not None and out.plan.steps[0].payload.carry == "withdraw_drive_place", out.reason
+
+
+def test_a_re_plan_searches_with_the_re_plan_budget(planned):
+    """A re-plan that searches grows its tree ``planner.replan_iterations`` iterations per round (a round
+    more while incomplete: ``regrow_rounds``), ``planner.iterations`` when that is unset, and the
+    replanner's own ``iterations`` over both; the budget counts iterations, so the same seed gives the same
+    plan."""
+    from dataclasses import replace
+
+    from tai_drake.improvise import ScenarioReplanner
+
+    s, w, learned, plan = planned
+    lid, small = plan.steps
+    observed = small.state_before.with_object("small_box", _shifted(small.state_before.pose("small_box"), 0, 0.05))
+    q = lid.payload.q[-1]
+    rounds = 1 + s.planner.regrow_rounds
+
+    def grown(planner_spec, **options):
+        out = ScenarioReplanner(replace(s, planner=planner_spec), w, learned, 3, **options).plan(observed, q, 0)
+        assert not out.stats.get("repaired")
+        return out.stats["iterations"], out
+
+    small_budget = replace(s.planner, iterations=12, replan_iterations=4)
+    its, first = grown(small_budget)
+    assert its in range(4, 4 * rounds + 1, 4), its
+    its_again, again = grown(small_budget)
+    assert its_again == its and again.to_dict()["steps"] == first.to_dict()["steps"]
+    its, _ = grown(replace(small_budget, replan_iterations=None))
+    assert its in range(12, 12 * rounds + 1, 12), its
+    its, _ = grown(small_budget, iterations=6)
+    assert its in range(6, 6 * rounds + 1, 6), its

@@ -51,6 +51,14 @@ def test_wrong_type(tmp_path):
     assert e.field == "planner.iterations" and "integer" in e.problem
 
 
+def test_a_re_plan_budget_below_one_iteration_is_refused(tmp_path):
+    p = _write_variant(tmp_path, lambda r: r["planner"].update(replan_iterations=0))
+    e = _error(p)
+    assert e.file == str(p) and e.field == "planner.replan_iterations" and "at least 1" in e.problem
+    p = _write_variant(tmp_path, lambda r: r["planner"].update(replan_iterations=None))
+    assert load_scenario(p).planner.replan_iterations is None
+
+
 def test_unknown_ik_solver(tmp_path):
     p = _write_variant(tmp_path, lambda r: r["planner"].update(ik="ikfast"))
     with pytest.raises(ScenarioError) as ei:

@@ -161,19 +161,22 @@ class RunInfo:
     model: str = ""
     disturb: int = 0  # disturbances per simulated trial
     closed_loop: bool = False  # executions watched and re-planned after deviations
+    replan_iterations: int | None = None  # the scenario's planner.replan_iterations (None: unset)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def resume_key(self) -> dict[str, Any]:
         """The settings a resumed run must share with the original (trials may grow; workers may change)."""
         return {"scenario": self.scenario, "seed": self.seed, "simulate": self.simulate,
                 "iterations": self.iterations, "time_budget_s": self.time_budget_s, "disturb": self.disturb,
-                "closed_loop": self.closed_loop}
+                "closed_loop": self.closed_loop, "replan_iterations": self.replan_iterations}
 
     def to_dict(self) -> dict[str, Any]:
         return {"scenario": self.scenario, "scenario_file": self.scenario_file, "seed": self.seed,
                 "simulate": self.simulate, "iterations": self.iterations, "time_budget_s": self.time_budget_s,
                 "trials": self.trials, "backend": self.backend, "workers": self.workers, "model": self.model,
-                "disturb": self.disturb, "closed_loop": self.closed_loop, **self.extra}
+                "disturb": self.disturb, "closed_loop": self.closed_loop,
+                **({} if self.replan_iterations is None else {"replan_iterations": self.replan_iterations}),
+                **self.extra}
 
 
 def results_document(info: RunInfo, rows: Sequence[TrialResult]) -> dict[str, Any]:

@@ -169,6 +169,9 @@ class MotionSpec:
 class PlannerSpec:
     """The search's budgets and knobs for this task (``SearchConfig``, ``ProblemConfig``)."""
     iterations: int = 300
+    # a closed-loop re-plan's search iterations per round (None: ``iterations``). A re-plan starts from a
+    # world the plan had mostly solved, so its tree rarely needs the first plan's budget
+    replan_iterations: int | None = None
     # retrieval attempts (recommend + realise the best path): after ``retrieve_attempts`` a proven prefix
     # that completes the task is taken; after ``retrieve_attempts_max`` the best proven prefix (SearchConfig)
     retrieve_attempts: int = 15

@@ -189,6 +189,8 @@ def _validate_planner(s: Scenario) -> None:
     f, p = s.source, s.planner
     if p.iterations < 1:
         raise ScenarioError(f, "planner.iterations", "must be at least 1")
+    if p.replan_iterations is not None and p.replan_iterations < 1:
+        raise ScenarioError(f, "planner.replan_iterations", "must be at least 1 (or null: planner.iterations)")
     if p.time_budget_s is not None and not (math.isfinite(p.time_budget_s) and p.time_budget_s > 0):
         raise ScenarioError(f, "planner.time_budget_s", "must be positive (or null: no wall-clock cap)")
     if p.retrieve_attempts < 1:
