@@ -338,3 +338,14 @@ def test_real_trial_with_a_tiny_budget(scenarios, worlds):
     assert set(a.success_relations) == set(RELS)
     assert a.plan_time_s is not None and a.queries["collision"] > 0 and a.start_state is not None
     assert a.start_state == rounded_state(draw_trial_start(s, w, 1, 0))
+
+
+def test_the_re_plan_budget_is_recorded_and_stated_only_when_set():
+    """run.json and results.md name the scenario's re-plan search budget when it sets one; a run that sets
+    none writes run.json as before it existed (so such a directory stays resumable)."""
+    from tai_drake.evaluation.report import markdown
+
+    plain, set_ = info(closed_loop=True), info(closed_loop=True, replan_iterations=50)
+    assert "replan_iterations" not in plain.to_dict() and set_.to_dict()["replan_iterations"] == 50
+    assert "per re-plan search" not in markdown(plain, [])
+    assert "closed loop (re-planned after deviations, 50 iterations per re-plan search)." in markdown(set_, [])

@@ -183,7 +183,9 @@ def evaluate_cli(scenario, args) -> int:
                else f"{args.trials} trials") + f" on the {args.backend} backend"
               + (f" ({workers} workers)" if workers else "") + f", seed {seed}, "
               f"{budget_text(info.iterations, info.time_budget_s)} per search"
-              + (", simulated" if args.simulate else "") + (", closed loop" if args.closed_loop else ""))
+              + (", simulated" if args.simulate else "") + (", closed loop" if args.closed_loop else "")
+              + (f" ({info.replan_iterations} iterations per re-plan search)"
+                 if args.closed_loop and info.replan_iterations else ""))
     result = evaluate(out, info, backend, resume=args.resume, overwrite=args.overwrite,
                       indices=args.only, progress=not args.quiet)
     from tai_drake.evaluation import summary_text
