@@ -136,7 +136,7 @@ def evaluate_cli(scenario, args) -> int:
         make_backend,
     )
     from tai_drake.evaluation.backends import import_ray
-    from tai_drake.evaluation.report import budget_text
+    from tai_drake.evaluation.report import budget_text, replan_budget_text
     from tai_drake.evaluation.sampling import draw_trial_start
     from tai_drake.learning.learned import LearnedTask
     from tai_drake.learning.pipeline import learn_or_load
@@ -183,9 +183,8 @@ def evaluate_cli(scenario, args) -> int:
                else f"{args.trials} trials") + f" on the {args.backend} backend"
               + (f" ({workers} workers)" if workers else "") + f", seed {seed}, "
               f"{budget_text(info.iterations, info.time_budget_s)} per search"
-              + (", simulated" if args.simulate else "") + (", closed loop" if args.closed_loop else "")
-              + (f" ({info.replan_iterations} iterations per re-plan search)"
-                 if args.closed_loop and info.replan_iterations else ""))
+              + (", simulated" if args.simulate else "")
+              + (", closed loop" + replan_budget_text(info.replan_iterations) if args.closed_loop else ""))
     result = evaluate(out, info, backend, resume=args.resume, overwrite=args.overwrite,
                       indices=args.only, progress=not args.quiet)
     from tai_drake.evaluation import summary_text

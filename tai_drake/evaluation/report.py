@@ -199,8 +199,9 @@ def _plan_text(r: TrialResult) -> str:
     return " → ".join(f"{a}@{ref}" for a, ref in r.plan) or "-"
 
 
-def _replan_budget(info: RunInfo) -> str:
-    return "" if info.replan_iterations is None else f", {info.replan_iterations} iterations per re-plan search"
+def replan_budget_text(replan_iterations: int | None) -> str:
+    """", 50 iterations per re-plan search", or "" when the scenario sets no re-plan budget."""
+    return "" if replan_iterations is None else f", {replan_iterations} iterations per re-plan search"
 
 
 def markdown(info: RunInfo, rows: Sequence[TrialResult]) -> str:
@@ -211,7 +212,7 @@ def markdown(info: RunInfo, rows: Sequence[TrialResult]) -> str:
            f"{s['trials']} trials, seed {info.seed}, {'simulated' if info.simulate else 'planned'} final states, "
            f"{budget_text(info.iterations, info.time_budget_s)} per search"
            + (f", {info.disturb} disturbance{'s' if info.disturb > 1 else ''} per trial" if info.disturb else "")
-           + (f", closed loop (re-planned after deviations{_replan_budget(info)})." if info.closed_loop
+           + (f", closed loop (re-planned after deviations{replan_budget_text(info.replan_iterations)})." if info.closed_loop
               else " (open loop)." if info.disturb else "."), "",
            "| outcome | trials | share |", "|---|---:|---:|"]
     n = max(1, s["trials"])
