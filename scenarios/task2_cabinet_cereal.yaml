@@ -64,7 +64,6 @@ teacher:
   separate_actions: true
 planner:
   iterations: 150
-  replan_iterations: 50  # a re-plan's tree: the world is mostly solved already
   retrieve_attempts: 15
   retrieve_attempts_max: 40
   seed: 0
