@@ -10,9 +10,10 @@ repair first (as the loop does now) and tree search alone (the loop before plan 
 ``--compare-memory``: each object's step trying first the strategy that realised it in the disturbed plan
 (as the loop does now) against the scenario's order. ``--compare-carry``: its carry trying first the
 carry that realised it (learned, withdraw-then-carry, withdraw-drive-place) against that fixed order.
-``--compare-iterations N``: the scenario's re-plan search budget against N iterations per round (a re-plan
-that repairs does not search: both ways give it the same plan); each re-plan's Psi and whether it completes
-the task are printed, and the re-plans where the second way ends lower.
+``--compare-iterations N``: the re-plan search budget of the scenario file the evaluation ran (its run.json's
+``scenario_file``, not this checkout's) against N iterations per round (a re-plan that repairs does not
+search: both ways give it the same plan); each re-plan's Psi and whether it completes the task are printed,
+and the re-plans where the second way ends lower.
 ``--digests FILE``: every re-plan's plan digest (``plan_digest.rounded_digest``), so that a change meant to
 be behaviour-neutral is shown to leave the re-plans as they were (run before and after, diff the files).
 Evaluations that did not record the strategies and carries get them for a trial's first re-plan by
