@@ -114,18 +114,21 @@ def test_whole_path_tracking_needs_the_closed_form():
 
 @settings(max_examples=400, deadline=None)
 @given(st.tuples(*[st.floats(-1.0, 1.0)] * 3).filter(lambda v: np.linalg.norm(v) > 1e-3),
-       st.one_of(st.floats(0.0, np.pi), st.sampled_from([0.0, 1e-10, 1e-6, np.pi - 1e-4, np.pi])))
+       st.one_of(st.floats(0.0, np.pi),
+                 st.sampled_from([0.0, 1e-10, 1e-9, 5e-9, 1e-8, 1e-7, 1e-6, np.pi - 1e-4, np.pi])))
 def test_newtons_rotation_vector_is_the_logarithm_of_the_rotation(axis, angle):
-    """Newton's rotation error (plain floats, for speed): its exponential is the rotation to 1e-9, and its
-    norm the geodesic angle to 1e-9 rad, from the identity to a half turn."""
+    """Newton's rotation error (plain floats, for speed): its exponential is the rotation, and its norm the
+    geodesic angle, to 1e-9 from 1e-6 rad to a half turn. Nearer the identity the angle comes from the acos
+    of the trace, which loses angles below sqrt(2 eps) ~ 1.5e-8 rad: there to 3e-8 (Newton stops at 2 mrad)."""
     from scipy.spatial.transform import Rotation
 
     from tai_drake.world.drake_ik import rotvec
 
     R = Rotation.from_rotvec(np.asarray(axis) / np.linalg.norm(axis) * angle).as_matrix()
     v = rotvec(R)
-    assert np.abs(Rotation.from_rotvec(v).as_matrix() - R).max() < 1e-9
-    assert abs(np.linalg.norm(v) - Rotation.from_matrix(R).magnitude()) < 1e-9
+    tol = 1e-9 if angle >= 1e-6 else 3e-8
+    assert np.abs(Rotation.from_rotvec(v).as_matrix() - R).max() < tol
+    assert abs(np.linalg.norm(v) - Rotation.from_matrix(R).magnitude()) < tol
 
 
 def test_a_newton_step_from_near_a_pose_converges_onto_it(worlds):
