@@ -176,7 +176,8 @@ def evaluate_cli(scenario, args) -> int:
                    time_budget_s=args.time_budget if args.time_budget is not None else scenario.planner.time_budget_s,
                    trials=args.trials,
                    backend=args.backend, workers=workers or 0, model=str(model_path.resolve()), disturb=args.disturb,
-                   closed_loop=args.closed_loop, replan_iterations=scenario.planner.replan_iterations)
+                   closed_loop=args.closed_loop,
+                   replan_iterations=scenario.planner.replan_iterations if args.closed_loop else None)
     setup = WorkerSetup(info.scenario_file, info.model)
     backend = make_backend(args.backend, setup, workers=workers, address=args.ray_address)
     rep.stage((f"{len(args.only)} of {args.trials} trials ({', '.join(map(str, args.only))})" if args.only

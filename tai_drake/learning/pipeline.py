@@ -257,6 +257,17 @@ def shipped_models_dir(scenario: Scenario) -> Path:
     return scenario.directory / "models"
 
 
+def model_file_name(scenario: Scenario) -> str:
+    """The file a scenario's model is kept in, in the user cache and among the shipped models:
+    ``<scenario>-<digest of its learning inputs>.json``."""
+    return f"{scenario.name}-{learning_inputs(scenario).digest()}.json"
+
+
+def _shipped_models(scenario: Scenario) -> list[Path]:
+    """The shipped models of ``scenario``, whatever their digests."""
+    return sorted(shipped_models_dir(scenario).glob(f"{scenario.name}-*.json"))
+
+
 def learn_or_load(scenario: Scenario, world: PlanningWorld, *, progress: Progress | None = None,
                   cache: bool = True) -> tuple[LearnedTask, bool]:
     """The learned task for a scenario, from the cache when the demonstrations are unchanged.
@@ -266,8 +277,7 @@ def learn_or_load(scenario: Scenario, world: PlanningWorld, *, progress: Progres
     Learning always draws from ``default_rng(LEARNING_SEED)``, as the shipped models were learned: the digest
     names the model, so it must not depend on which run (or which planning seed) happened to learn it first.
     """
-    inputs = learning_inputs(scenario)
-    name = f"{scenario.name}-{inputs.digest()}.json"
+    name = model_file_name(scenario)
     path = cache_dir() / name
     if cache:
         for candidate in (path, shipped_models_dir(scenario) / name):
@@ -293,9 +303,9 @@ def ship(paths: list[str], log: Callable[[str], None] = print) -> list[Path]:
         scenario = load_scenario(p)
         t = time.perf_counter()
         learned = learn_task(scenario, PlanningWorld(scenario), rng=np.random.default_rng(LEARNING_SEED))
-        out = shipped_models_dir(scenario) / f"{scenario.name}-{learning_inputs(scenario).digest()}.json"
+        out = shipped_models_dir(scenario) / model_file_name(scenario)
         learned.save(out)
-        for stale in shipped_models_dir(scenario).glob(f"{scenario.name}-*.json"):
+        for stale in _shipped_models(scenario):
             if stale != out:
                 stale.unlink()
         shares = {k: [round(x, 3) for x in v["shares"]] for k, v in learned.report["adaptation"].items()}
@@ -316,15 +326,13 @@ def rekey(paths: list[str], log: Callable[[str], None] = print) -> list[Path]:
     written = []
     for p in paths:
         scenario = load_scenario(p)
-        folder = shipped_models_dir(scenario)
-        found = sorted(folder.glob(f"{scenario.name}-*.json"))
+        found = _shipped_models(scenario)
         if len(found) != 1:
-            raise ScenarioError(scenario.source, "", f"{len(found)} shipped models of {scenario.name} in {folder}; "
-                                "re-keying needs exactly one (relearn instead)")
-        digest = learning_inputs(scenario).digest()
-        out = folder / f"{scenario.name}-{digest}.json"
+            raise ScenarioError(scenario.source, "", f"{len(found)} shipped models of {scenario.name} in "
+                                f"{shipped_models_dir(scenario)}; re-keying needs exactly one (relearn instead)")
+        out = shipped_models_dir(scenario) / model_file_name(scenario)
         learned = LearnedTask.load(found[0])
-        learned.report["digest"] = digest
+        learned.report["digest"] = learning_inputs(scenario).digest()
         learned.save(out)
         if found[0] != out:
             found[0].unlink()
